@@ -1,0 +1,54 @@
+"""``gustctrl bench``: timing benchmarks (``bench solver``; more targets join as they land)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+BAR_MS = 8.0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="timing benchmarks", description="Timing benchmarks.")
+    targets = p.add_subparsers(dest="target", metavar="TARGET")
+    s = targets.add_parser(
+        "solver",
+        help="median ms per solver step on the paper grid",
+        description="Median wall time per step (one core) on the paper grid "
+        "for a fixed and a pitching plate, set-up time and peak memory, "
+        f"against the bar of {BAR_MS} ms per step for the pitching plate.",
+    )
+    s.add_argument("--steps", type=int, default=200, help="steps per timed block")
+    s.add_argument("--repeats", type=int, default=5, help="alternating blocks per configuration")
+    s.add_argument("--profile", action="store_true", help="also break a step down by component")
+    s.add_argument("--json", action="store_true", help="print the result as JSON")
+    s.set_defaults(func=run_solver)
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
+def run_solver(args: argparse.Namespace) -> int:
+    from gustctrl.benchmarking import bench_solver, profile_step
+
+    res = bench_solver(steps=args.steps, repeats=args.repeats)
+    res["bar_ms"] = BAR_MS
+    res["meets_bar"] = res["pitching_ms_per_step"] <= BAR_MS
+    if args.profile:
+        res["profile_ms_per_step"] = dict(profile_step())
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    print(f"paper grid {res['grid']}, {res['body_points']} plate points")
+    print(
+        f"fixed plate    : {res['fixed_ms_per_step']:.2f} ms/step (median of {args.repeats} blocks)"
+    )
+    print(
+        f"pitching plate : {res['pitching_ms_per_step']:.2f} ms/step "
+        f"({res['pitching_over_fixed']:.2f}x fixed; bar {BAR_MS} ms: "
+        f"{'met' if res['meets_bar'] else 'NOT met'})"
+    )
+    print(f"set-up         : {res['setup_cold_s']:.2f} s cold, {res['setup_warm_s']:.2f} s warm")
+    print(f"peak memory    : {res['peak_rss_mb']:.0f} MB")
+    if args.profile:
+        for k, v in res["profile_ms_per_step"].items():
+            print(f"  {k:45s} {v:6.2f} ms")
+    return 0

@@ -1,0 +1,123 @@
+"""Lattice Green's function of the 5-point Laplacian and the free-space Poisson solver.
+
+G(m, n) = (1/2pi) int_0^pi (1 - cos(m t) e^{-|n| s}) / sinh(s) dt,  cosh s = 2 - cos t,
+
+normalised so that G(0, 0) = 0; it satisfies L G = delta for the unscaled 5-point
+Laplacian L on the infinite lattice. Convolving node vorticity with -dx^2 G gives the
+streamfunction of the unbounded flow (nabla^2 psi = -omega), evaluated only where it is
+needed. The convolution is linear (not periodic): both arrays are zero-padded to at
+least twice the grid in each direction, and the FFT sizes are rounded up to 5-smooth
+numbers. Tables are cached on disk, keyed by their size.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import scipy.fft as sfft
+
+from gustctrl.flow.grid import Grid
+
+__all__ = ["LGFPoisson", "cache_dir", "lgf_table"]
+
+_TABLE_VERSION = 1
+
+
+def cache_dir() -> Path:
+    """Directory for cached solver tables (``$GUSTCTRL_CACHE`` or ``~/.cache/gustctrl``)."""
+    root = os.environ.get("GUSTCTRL_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "gustctrl"
+    )
+    path = Path(root)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _lgf_quadrature(m_max: int, n_max: int) -> np.ndarray:
+    """G(m, n) for 0 <= m <= m_max, 0 <= n <= n_max by Gauss-Legendre quadrature.
+
+    The integrand is smooth on [0, pi] (the 1/sinh(s) singularity is removable), so a
+    Gauss rule with a few nodes per oscillation of cos(m t) converges exponentially.
+    Splitting the sum into two matrix products is exact for a fixed rule.
+    """
+    q = 4 * max(m_max, n_max) + 400
+    x, w = np.polynomial.legendre.leggauss(q)
+    t = 0.5 * np.pi * (x + 1.0)
+    w = 0.5 * np.pi * w
+    half = np.sin(0.5 * t)
+    s = 2.0 * np.arcsinh(half)  # cosh s = 2 - cos t
+    sinh_s = 2.0 * half * np.sqrt(1.0 + half**2)
+    ws = w / sinh_s
+    cos_mt = np.cos(np.outer(np.arange(m_max + 1), t))
+    exp_ns = np.exp(-np.outer(np.arange(n_max + 1), s))
+    table = (ws.sum() - (cos_mt * ws) @ exp_ns.T) / (2.0 * np.pi)
+    table[0, 0] = 0.0
+    return table
+
+
+def lgf_table(m_max: int, n_max: int, use_cache: bool = True) -> np.ndarray:
+    """Table of G(m, n), 0 <= m <= m_max, 0 <= n <= n_max (cached on disk)."""
+    size = max(m_max, n_max)
+    path = cache_dir() / f"lgf_v{_TABLE_VERSION}_{size}.npy"
+    table = None
+    if use_cache and path.exists():
+        try:
+            table = np.load(path)
+            if table.shape != (size + 1, size + 1) or not np.isfinite(table).all():
+                table = None
+        except (OSError, ValueError):
+            table = None
+    if table is None:
+        table = _lgf_quadrature(size, size)
+        table = 0.5 * (table + table.T)  # G is symmetric; average away quadrature noise
+        if use_cache:
+            tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
+            np.save(tmp, table)
+            os.replace(tmp, path)
+    return table[: m_max + 1, : n_max + 1]
+
+
+def _smooth_size(n: int) -> int:
+    """Smallest 5-smooth integer >= n that is even (fast for real FFTs)."""
+    while True:
+        if n % 2 == 0:
+            k = n
+            for p in (2, 3, 5):
+                while k % p == 0:
+                    k //= p
+            if k == 1:
+                return n
+        n += 1
+
+
+class LGFPoisson:
+    """Free-space solve of nabla^2 psi = -omega on the nodes of a grid.
+
+    ``solve`` maps node vorticity (shape ``(..., nx+1, ny+1)``) to the node
+    streamfunction of the same shape. The forward transform runs only over the rows
+    that hold data and the inverse only over the rows that are kept (pruned FFT).
+    """
+
+    def __init__(self, grid: Grid, use_cache: bool = True):
+        self.grid = grid
+        n0, n1 = grid.node_shape
+        self.m0 = _smooth_size(2 * n0 - 1)
+        self.m1 = _smooth_size(2 * n1 - 1)
+        g = lgf_table(self.m0 // 2, self.m1 // 2, use_cache=use_cache)
+        i = np.arange(self.m0)
+        j = np.arange(self.m1)
+        kernel = g[np.minimum(i, self.m0 - i)][:, np.minimum(j, self.m1 - j)]
+        # The kernel is even, so its transform is real; the -dx^2 factor maps L^-1 to psi.
+        khat = sfft.fft(sfft.rfft(kernel, axis=0), axis=1)
+        self.kernel_hat = (-(grid.dx**2)) * khat.real
+
+    def solve(self, omega: np.ndarray) -> np.ndarray:
+        n0, n1 = self.grid.node_shape
+        # real transform along the long axis first, then a contiguous complex one
+        f = sfft.rfft(omega, n=self.m0, axis=-2, workers=1)
+        f = sfft.fft(f, n=self.m1, axis=-1, workers=1, overwrite_x=True)
+        f *= self.kernel_hat
+        f = sfft.ifft(f, axis=-1, workers=1, overwrite_x=True)[..., :n1]
+        return sfft.irfft(f, n=self.m0, axis=-2, workers=1)[..., :n0, :]

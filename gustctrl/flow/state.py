@@ -1,0 +1,78 @@
+"""Flow states: an in-memory copy of the solver state and its on-disk format.
+
+File format (``.npz``, written atomically): arrays ``omega`` (node vorticity in body
+coordinates, shape (nx+1, ny+1)) and ``f`` (constraint force per unit length on the
+fluid, body components, [fx..., fy...]); scalars ``t`` and ``step``; and ``meta``, a
+JSON string with the grid, Re, dt, body, pivot and the motion state, so a file can be
+checked against the solver it is loaded into.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FlowState"]
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class FlowState:
+    omega: np.ndarray
+    t: float
+    step: int
+    f: np.ndarray
+    motion: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+
+    def copy(self) -> FlowState:
+        return FlowState(
+            self.omega.copy(),
+            self.t,
+            self.step,
+            self.f.copy(),
+            dict(self.motion),
+            json.loads(json.dumps(self.meta)),
+        )
+
+    def save(self, path: str | os.PathLike) -> Path:
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        header = {"format": FORMAT_VERSION, "motion": self.motion, "meta": self.meta}
+        with open(tmp, "wb") as fh:
+            np.savez(
+                fh,
+                omega=self.omega,
+                f=self.f,
+                t=np.float64(self.t),
+                step=np.int64(self.step),
+                meta=np.array(json.dumps(header)),
+            )
+        os.replace(tmp, path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> FlowState:
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                header = json.loads(str(data["meta"]))
+                if header.get("format") != FORMAT_VERSION:
+                    raise ValueError(f"unsupported flow-state format {header.get('format')!r}")
+                return cls(
+                    data["omega"].copy(),
+                    float(data["t"]),
+                    int(data["step"]),
+                    data["f"].copy(),
+                    header["motion"],
+                    header["meta"],
+                )
+        except (OSError, KeyError, ValueError, EOFError) as exc:
+            raise ValueError(f"{path}: not a readable gustctrl flow state ({exc})") from exc

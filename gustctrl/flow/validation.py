@@ -1,0 +1,396 @@
+"""Validation cases of the flow solver against exact solutions and published numbers.
+
+Each case runs at one of two resolutions: ``coarse`` (seconds, used by the test suite
+and ``gustctrl validate``) or ``full`` (the resolution the issue's bars refer to, run by
+``benchmarks/validate_solver.py`` and recorded in docs/validation.md). A case returns
+`Check` rows: what was measured, the reference, the tolerance and whether it passed.
+Coarse runs are held to the looser tolerances stated with them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from gustctrl.flow.bodies import cylinder
+from gustctrl.flow.grid import Grid
+from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature
+from gustctrl.flow.motion import FixedAngle, PitchRamp
+from gustctrl.flow.solver import FlowSolver
+from gustctrl.gusts import Gust
+
+__all__ = ["CASES", "Check", "run_cases"]
+
+
+@dataclass
+class Check:
+    case: str
+    quantity: str
+    computed: float
+    reference: float | str
+    tolerance: str
+    passed: bool
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _within(value: float, ref: float, rel: float) -> bool:
+    return bool(abs(value - ref) <= rel * abs(ref))
+
+
+# -- lattice Green's function -------------------------------------------------------------
+def case_lgf(level: str = "coarse") -> list[Check]:
+    g = _lgf_quadrature(8, 8)
+    exact = {
+        "G(1,0)": (g[1, 0], 0.25),
+        "G(1,1)": (g[1, 1], 1 / math.pi),
+        "G(2,0)": (g[2, 0], 1 - 2 / math.pi),
+    }
+    rows = [Check("lgf", k, v, r, "abs 1e-12", abs(v - r) < 1e-12) for k, (v, r) in exact.items()]
+    big = _lgf_quadrature(160, 80)
+    m, n = 160, 80
+    r, phi = math.hypot(m, n), math.atan2(n, m)
+    far = (math.log(r) + np.euler_gamma + 1.5 * math.log(2)) / (2 * math.pi) - math.cos(4 * phi) / (
+        24 * math.pi * r**2
+    )
+    rows.append(
+        Check(
+            "lgf",
+            "G(160,80) vs far-field series",
+            big[m, n],
+            far,
+            "abs 1e-9",
+            abs(big[m, n] - far) < 1e-9,
+        )
+    )
+    asym = float(np.abs(big[:81, :81] - big[:81, :81].T).max())
+    rows.append(
+        Check("lgf", "max |G(m,n) - G(n,m)| (raw quadrature)", asym, 0.0, "abs 1e-11", asym < 1e-11)
+    )
+    return rows
+
+
+def _blob_velocity_error(dx: float) -> float:
+    """Max velocity error of the free-space solve for a Gaussian vortex, relative to peak."""
+    grid = Grid((-1.2, 1.2), (-1.2, 1.2), dx)
+    sigma, gamma = 0.2, 1.0
+    x, y = grid.node_coords()
+    omega = gamma / (math.pi * sigma**2) * np.exp(-(x**2 + y**2) / sigma**2)
+    omega[[0, -1], :] = 0.0
+    omega[:, [0, -1]] = 0.0
+    u, v = grid.velocity(LGFPoisson(grid).solve(omega))
+
+    def exact(xx, yy):
+        r2 = xx**2 + yy**2
+        ut = gamma / (2 * math.pi * r2) * (1 - np.exp(-r2 / sigma**2))
+        return -ut * yy, ut * xx
+
+    ue, _ = exact(*grid.xface_coords())
+    _, ve = exact(*grid.yface_coords())
+    peak = max(np.abs(ue).max(), np.abs(ve).max())
+    return max(np.abs(u - ue).max(), np.abs(v - ve).max()) / peak
+
+
+def case_poisson(level: str = "coarse") -> list[Check]:
+    dxs = (0.08, 0.04, 0.02) if level == "coarse" else (0.04, 0.02, 0.01)
+    errs = [_blob_velocity_error(dx) for dx in dxs]
+    orders = [math.log2(errs[i] / errs[i + 1]) for i in range(2)]
+    rows = [
+        Check("poisson", f"velocity error dx={dx:g}", e, "-", "-", True)
+        for dx, e in zip(dxs, errs, strict=True)
+    ]
+    rows.append(
+        Check(
+            "poisson", "observed order (finest pair)", orders[-1], 2.0, ">= 1.8", orders[-1] >= 1.8
+        )
+    )
+    return rows
+
+
+# -- Lamb-Oseen vortex ----------------------------------------------------------------------
+def case_lamb_oseen(level: str = "coarse") -> list[Check]:
+    dx = 0.03 if level == "coarse" else 0.015
+    tol = 0.01 if level == "coarse" else 0.005
+    grid = Grid((-1.395, 2.175), (-0.885, 0.885), dx)
+    re, dt, t_end, sigma0 = 200.0, 0.4 * dx, 1.0, 0.2
+    # no free stream: the vortex decays in place, and the discrete nonlinear term must
+    # leave the axisymmetric solution alone
+    solver = FlowSolver(grid, body=None, Re=re, dt=dt, freestream=0.0)
+    nu = 1.0 / re
+
+    def exact(t):
+        s2 = sigma0**2 + 4 * nu * t
+        x, y = grid.node_coords()
+        return np.exp(-(x**2 + y**2) / s2) / (math.pi * s2)
+
+    solver.set_vorticity(exact(0.0))
+    nsteps = round(t_end / dt)
+    solver.step(nsteps)
+    ref = exact(solver.t)
+    err = float(np.sqrt(((solver.omega - ref) ** 2).sum() / (ref**2).sum()))
+    maxerr = float(np.abs(solver.omega - ref).max() / ref.max())
+    return [
+        Check(
+            "lamb-oseen",
+            f"relative L2 error of vorticity at t=1 (dx={dx})",
+            err,
+            0.0,
+            f"< {tol}",
+            err < tol,
+        ),
+        Check("lamb-oseen", "max error / peak", maxerr, 0.0, f"< {2 * tol}", maxerr < 2 * tol),
+    ]
+
+
+# -- cylinders ------------------------------------------------------------------------------
+def _cylinder_run(re: float, dx: float, xlim, ylim, t_end: float, perturb: bool):
+    grid = Grid(xlim, ylim, dx)
+    dt = 0.4 * dx
+    forcing = (
+        [Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3, sigma_y=0.3, t0=2.0, sigma_t=0.5)]
+        if perturb
+        else None
+    )
+    solver = FlowSolver(grid, body=cylinder(0.5, dx=dx), Re=re, dt=dt, forcing=forcing)
+    n = round(t_end / dt)
+    t = np.empty(n)
+    cl = np.empty(n)
+    cd = np.empty(n)
+    for k in range(n):
+        out = solver.step()
+        t[k], cl[k], cd[k] = out.t, out.cl, out.cd
+    return t, cl, cd
+
+
+def case_cylinder40(level: str = "coarse") -> list[Check]:
+    if level == "coarse":
+        dx, xlim, ylim, t_end, tol = 0.05, (-2.0, 5.0), (-2.0, 2.0), 25.0, 0.08
+    else:
+        dx, xlim, ylim, t_end, tol = 0.02, (-2.0, 6.0), (-2.5, 2.5), 40.0, 0.03
+    t, _, cd = _cylinder_run(40.0, dx, xlim, ylim, t_end, perturb=False)
+    last = cd[t > t_end - 2.0]
+    drift = float(np.ptp(last))
+    value = float(last.mean())
+    return [
+        Check(
+            "cylinder Re=40",
+            f"steady C_D (dx={dx})",
+            value,
+            1.54,
+            f"within {tol:.0%}",
+            _within(value, 1.54, tol),
+        ),
+        Check(
+            "cylinder Re=40",
+            "C_D drift over last 2 time units",
+            drift,
+            0.0,
+            "< 1%",
+            drift < 0.01 * value,
+        ),
+    ]
+
+
+def case_cylinder100(level: str = "coarse") -> list[Check]:
+    if level == "coarse":
+        dx, xlim, ylim, t_end, window = 0.05, (-2.0, 8.0), (-3.0, 3.0), 80.0, 25.0
+        st_rng, cd_rng, cl_rng = (0.15, 0.18), (1.25, 1.45), (0.25, 0.40)
+    else:
+        dx, xlim, ylim, t_end, window = 0.025, (-2.0, 10.0), (-3.0, 3.0), 150.0, 40.0
+        st_rng, cd_rng, cl_rng = (0.164, 0.167), (1.33, 1.37), (0.32, 0.34)
+    t, cl, cd = _cylinder_run(100.0, dx, xlim, ylim, t_end, perturb=True)
+    sel = t > t_end - window
+    ts, cls = t[sel], cl[sel] - cl[sel].mean()
+    ups = np.nonzero((cls[:-1] < 0) & (cls[1:] >= 0))[0]
+    crossings = ts[ups] - cls[ups] * (ts[ups + 1] - ts[ups]) / (cls[ups + 1] - cls[ups])
+    st = float((len(crossings) - 1) / (crossings[-1] - crossings[0])) if len(crossings) > 2 else 0.0
+    mean_cd = float(cd[sel].mean())
+    amp = float(0.5 * (cl[sel].max() - cl[sel].min()))
+    return [
+        Check(
+            "cylinder Re=100",
+            f"Strouhal number (dx={dx})",
+            st,
+            f"{st_rng[0]}-{st_rng[1]}",
+            "in range",
+            st_rng[0] <= st <= st_rng[1],
+        ),
+        Check(
+            "cylinder Re=100",
+            "mean C_D",
+            mean_cd,
+            f"{cd_rng[0]}-{cd_rng[1]}",
+            "in range",
+            cd_rng[0] <= mean_cd <= cd_rng[1],
+        ),
+        Check(
+            "cylinder Re=100",
+            "C_L amplitude",
+            amp,
+            f"{cl_rng[0]}-{cl_rng[1]}",
+            "in range",
+            cl_rng[0] <= amp <= cl_rng[1],
+        ),
+    ]
+
+
+# -- flat plate -------------------------------------------------------------------------------
+def _coarse_box(dx: float) -> Grid:
+    return Grid((-1.44, 2.16), (-0.96, 0.96), dx)
+
+
+def _plate_lift(dx: float, alpha: float, t_end: float, box: Grid | None = None):
+    grid = box or Grid((-1.395, 2.175), (-0.885, 0.885), dx)
+    solver = FlowSolver(grid, Re=200.0, dt=0.4 * dx, motion=FixedAngle(alpha))
+    n = round(t_end / solver.dt)
+    t = np.empty(n)
+    cl = np.empty(n)
+    gam = np.empty(n)
+    for k in range(n):
+        out = solver.step()
+        t[k], cl[k], gam[k] = out.t, out.cl, out.circulation
+    return t, cl, gam
+
+
+def case_plate(level: str = "coarse") -> list[Check]:
+    dx = 0.03 if level == "coarse" else 0.015
+    rows = []
+    _, cl0, _ = _plate_lift(dx, 0.0, 0.5)
+    sym = float(np.abs(cl0[10:]).max())
+    rows.append(Check("plate", "max |C_L| at alpha = 0", sym, 0.0, "< 1e-8", sym < 1e-8))
+    t5, cl5, gam5 = _plate_lift(dx, math.radians(5.0), 1.0)
+    final = float(cl5[-1])
+    rows.append(
+        Check(
+            "plate",
+            "C_L at alpha = +5 deg, t = 1",
+            final,
+            "< 0 (C_L ~ -2 pi alpha)",
+            "sign and 0.3-1.0 of 2 pi alpha",
+            -0.55 < final < -0.16,
+        )
+    )
+    kelvin = float(np.abs(gam5[t5 < 0.6]).max())
+    rows.append(
+        Check(
+            "kelvin",
+            "max |total circulation| before vorticity leaves",
+            kelvin,
+            0.0,
+            "< 1e-10",
+            kelvin < 1e-10,
+        )
+    )
+    return rows
+
+
+def case_plate_convergence(level: str = "coarse") -> list[Check]:
+    dxs = (0.06, 0.03, 0.015) if level == "coarse" else (0.03, 0.015, 0.0075)
+    box = _coarse_box if level == "coarse" else (lambda dx: None)
+    t_end, alpha = 1.0, math.radians(10.0)
+    sample = np.linspace(0.2, t_end, 41)
+    hist = []
+    for dx in dxs:
+        t, cl, _ = _plate_lift(dx, alpha, t_end + 1e-9, box(dx))
+        hist.append(np.interp(sample, t, cl))
+    e1 = float(np.abs(hist[0] - hist[2]).max())
+    e2 = float(np.abs(hist[1] - hist[2]).max())
+    rows = [
+        Check(
+            "plate convergence", f"max |C_L(dx={dxs[0]}) - C_L(dx={dxs[2]})|", e1, "-", "-", True
+        ),
+        Check(
+            "plate convergence",
+            f"max |C_L(dx={dxs[1]}) - C_L(dx={dxs[2]})|",
+            e2,
+            "-",
+            "< half the coarser difference",
+            e2 < 0.5 * e1,
+        ),
+        Check(
+            "plate convergence", f"C_L(t=1), finest dx={dxs[2]}", float(hist[2][-1]), "-", "-", True
+        ),
+    ]
+    return rows
+
+
+def case_added_mass(level: str = "coarse") -> list[Check]:
+    dx = 0.03 if level == "coarse" else 0.015
+    tol = 0.2 if level == "coarse" else 0.1
+    rows = []
+    for name, d in (("quarter", -0.25), ("mid", 0.0)):
+        grid = Grid((-1.395, 2.175), (-0.885, 0.885), dx)
+        t_start, accel = 0.3, 2.0
+        dt = 0.4 * dx
+        solver = FlowSolver(
+            grid,
+            Re=200.0,
+            dt=dt,
+            pivot=d,
+            motion=PitchRamp(accel, t_start=round(t_start / dt) * dt),
+        )
+        before = solver.step(round(t_start / dt)).cl
+        c1, c2 = solver.step().cl, solver.step().cl
+        # the circulatory lift keeps changing after the step; extrapolate it back linearly
+        jump = (2 * c1 - c2) - before
+        if name == "quarter":
+            rows.append(
+                Check(
+                    "added mass",
+                    "quarter-chord C_L jump / delta(alpha_ddot)",
+                    jump / accel,
+                    -math.pi / 8,
+                    f"within {tol:.0%}",
+                    _within(jump / accel, -math.pi / 8, tol),
+                )
+            )
+        else:
+            rows.append(
+                Check(
+                    "added mass",
+                    "mid-chord |C_L jump| / delta(alpha_ddot)",
+                    abs(jump) / accel,
+                    0.0,
+                    "< 0.05 (vs pi/8 = 0.39)",
+                    abs(jump) / accel < 0.05,
+                )
+            )
+    return rows
+
+
+CASES: dict[str, Callable[[str], list[Check]]] = {
+    "lgf": case_lgf,
+    "poisson": case_poisson,
+    "lamb-oseen": case_lamb_oseen,
+    "plate": case_plate,
+    "added-mass": case_added_mass,
+    "plate-convergence": case_plate_convergence,
+    "cylinder40": case_cylinder40,
+    "cylinder100": case_cylinder100,
+}
+
+
+def run_cases(
+    names: list[str] | None = None,
+    level: str = "coarse",
+    progress: Callable[[str], None] | None = None,
+) -> list[Check]:
+    """Run validation cases by name (all by default) and return every check."""
+    rows: list[Check] = []
+    for name in names or list(CASES):
+        if name not in CASES:
+            raise ValueError(f"unknown validation case {name!r}; choose from {sorted(CASES)}")
+        if progress:
+            progress(name)
+        start = time.perf_counter()
+        got = CASES[name](level)
+        for row in got:
+            row.seconds = time.perf_counter() - start
+        rows.extend(got)
+    return rows

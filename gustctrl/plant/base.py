@@ -1,0 +1,146 @@
+"""The discrete-time plant interface shared by the IBPM gust plant and the linear plants.
+
+A plant takes a pitch acceleration command, holds it constant over one control step
+(zero-order hold), saturates it to its input limits, and returns the next `Measurement`.
+The measurement after step k is taken at the end of that step, so the lift it reports
+already feels the command of step k (the quarter-chord added-mass feedthrough).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gustctrl.gusts import GustSequence
+
+__all__ = ["PIVOTS", "Measurement", "PitchLimitReached", "Plant", "pivot_offset"]
+
+#: Named pivots: distance d from mid-chord, positive downstream (NOTES.md section 2).
+PIVOTS = {"mid": 0.0, "quarter": -0.25}
+
+
+def pivot_offset(pivot: str | float) -> float:
+    """Distance ``d`` of the pivot from mid-chord (chords, positive downstream)."""
+    if isinstance(pivot, str):
+        try:
+            return PIVOTS[pivot]
+        except KeyError:
+            raise ValueError(
+                f"pivot must be one of {sorted(PIVOTS)} or a number, got {pivot!r}"
+            ) from None
+    d = float(pivot)
+    if not -0.5 <= d <= 0.5 or not math.isfinite(d):
+        raise ValueError(f"pivot offset d must lie on the chord, in [-0.5, 0.5], got {pivot!r}")
+    return d
+
+
+class PitchLimitReached(RuntimeError):
+    """Raised when a plant whose run ended at the pitch limit is stepped again."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a plant reports after a step (or at reset).
+
+    Attributes
+    ----------
+    t : float
+        Time (convective units).
+    cdp : numpy.ndarray
+        Pressure-jump coefficients (P_lower - P_upper) / (0.5 rho U^2) at the sensors.
+    cl, cd : float
+        Lift and drag coefficients (inertial frame).
+    alpha, alpha_dot : float
+        Pitch angle (positive counter-clockwise, i.e. nose down) and rate.
+    action : float
+        The pitch acceleration actually applied over the step that ended here (after
+        saturation); 0 at reset.
+    """
+
+    t: float
+    cdp: np.ndarray
+    cl: float
+    cd: float
+    alpha: float
+    alpha_dot: float
+    action: float = 0.0
+    extra: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def observation(self) -> np.ndarray:
+        """The paper's observation vector [C_dp(1..n), C_L, alpha] (float64)."""
+        return np.concatenate([np.asarray(self.cdp, dtype=float), [self.cl, self.alpha]])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t": float(self.t),
+            "cdp": [float(v) for v in self.cdp],
+            "cl": float(self.cl),
+            "cd": float(self.cd),
+            "alpha": float(self.alpha),
+            "alpha_dot": float(self.alpha_dot),
+            "action": float(self.action),
+        }
+
+
+class Plant(ABC):
+    """A sampled pitching-plate plant.
+
+    Subclasses set the attributes below and implement `reset`, `step`, `snapshot` and
+    `restore`. ``step`` must refuse NaN/inf commands without touching the state.
+    """
+
+    #: Control step (convective time units).
+    dt_control: float
+    #: Input limits (low, high) for the pitch acceleration.
+    action_limits: tuple[float, float]
+    #: Chord positions of the pressure sensors, measured from mid-chord (chords).
+    sensor_positions: np.ndarray
+    #: Pivot offset d from mid-chord.
+    pivot: float
+    #: Pitch-angle limit; the run ends when |alpha| exceeds it.
+    alpha_limit: float = math.pi / 4
+
+    @property
+    def n_sensors(self) -> int:
+        return len(self.sensor_positions)
+
+    @property
+    def observation_size(self) -> int:
+        return self.n_sensors + 2
+
+    @abstractmethod
+    def reset(self, gusts: GustSequence | None = None) -> Measurement:
+        """Start a run in the undisturbed flow with ``gusts``; return the first measurement."""
+
+    @abstractmethod
+    def step(self, alpha_ddot: float) -> tuple[Measurement, bool]:
+        """Apply ``alpha_ddot`` for one control step; return (measurement, ended_at_limit)."""
+
+    @abstractmethod
+    def snapshot(self) -> Any:
+        """A copy of the complete plant state (restorable with `restore`)."""
+
+    @abstractmethod
+    def restore(self, state: Any) -> None:
+        """Return the plant to a state taken by `snapshot`."""
+
+    @abstractmethod
+    def config(self) -> dict[str, Any]:
+        """JSON-serialisable description of the plant (used as a cache key)."""
+
+    def _check_action(self, alpha_ddot: float) -> tuple[float, float]:
+        """Validate a command and return (commanded, applied-after-saturation)."""
+        try:
+            a = float(alpha_ddot)
+        except (TypeError, ValueError):
+            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r}") from None
+        if not math.isfinite(a):
+            raise ValueError(
+                f"alpha_ddot must be finite, got {alpha_ddot!r}; the plant state is unchanged"
+            )
+        lo, hi = self.action_limits
+        return a, min(max(a, lo), hi)

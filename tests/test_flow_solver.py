@@ -1,0 +1,156 @@
+"""The IBPM solver on coarse grids: symmetry, signs, added mass, Kelvin, states, errors."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gustctrl.flow import (
+    FixedAngle,
+    FlowSolver,
+    FlowState,
+    Grid,
+    SolverDivergedError,
+    StabilityError,
+    ZeroOrderHoldPitch,
+    cylinder,
+)
+from gustctrl.flow.validation import case_added_mass, case_lamb_oseen, case_plate
+from gustctrl.gusts import Gust
+
+COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
+
+
+def test_plate_symmetry_lift_sign_and_kelvin():
+    rows = case_plate("coarse")
+    assert all(r.passed for r in rows), [r for r in rows if not r.passed]
+
+
+def test_added_mass_jump_quarter_chord_and_none_at_mid_chord():
+    rows = case_added_mass("coarse")
+    assert all(r.passed for r in rows), [r for r in rows if not r.passed]
+
+
+def test_lamb_oseen_viscous_decay():
+    rows = case_lamb_oseen("coarse")
+    assert all(r.passed for r in rows), [r for r in rows if not r.passed]
+
+
+def test_schur_complement_is_well_conditioned():
+    s = FlowSolver(COARSE, dt=0.012)
+    assert s.schur_cond < 1e3
+
+
+def test_no_slip_holds_at_the_body_points():
+    motion = ZeroOrderHoldPitch()
+    s = FlowSolver(COARSE, dt=0.012, motion=motion, pivot=-0.25)
+    motion.hold(0.0, 3.0)
+    s.step(20)
+    rhs = s._constraint_rhs(s.t)
+    slip = s.b2 @ s.omega.ravel() - rhs
+    assert np.abs(slip).max() < 1e-10 * np.abs(rhs).max()
+
+
+def test_zero_acceleration_hold_equals_fixed_angle():
+    a = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(0.0))
+    b = FlowSolver(COARSE, dt=0.012, motion=ZeroOrderHoldPitch())
+    a.step(15)
+    b.step(15)
+    np.testing.assert_array_equal(a.omega, b.omega)
+
+
+def test_same_inputs_give_bit_identical_runs():
+    def run():
+        m = ZeroOrderHoldPitch()
+        s = FlowSolver(COARSE, dt=0.012, motion=m, forcing=[Gust(Dx=0.3, Dy=0.2, t0=0.1)])
+        out = []
+        for k in range(6):
+            m.hold(s.t, [1.0, -2.0, 0.5, 3.0, 0.0, -1.0][k])
+            out.append(s.step(3).cl)
+        return np.array(out), s.omega
+
+    (c1, w1), (c2, w2) = run(), run()
+    np.testing.assert_array_equal(c1, c2)
+    np.testing.assert_array_equal(w1, w2)
+
+
+def test_state_save_load_continues_identically(tmp_path):
+    m = ZeroOrderHoldPitch()
+    s = FlowSolver(COARSE, dt=0.012, motion=m, pivot=-0.25)
+    m.hold(0.0, 2.0)
+    s.step(10)
+    path = s.get_state().save(tmp_path / "state.npz")
+    copy = s.get_state()
+    ref = s.step(10).cl
+    m2 = ZeroOrderHoldPitch()
+    s2 = FlowSolver(COARSE, dt=0.012, motion=m2, pivot=-0.25)
+    s2.set_state(FlowState.load(path))
+    assert s2.step(10).cl == ref
+    s.set_state(copy)  # in-memory copy restores too
+    assert s.step(10).cl == ref
+
+
+def test_state_mismatch_and_corrupt_file_are_refused(tmp_path):
+    s = FlowSolver(COARSE, dt=0.012)
+    state = s.get_state()
+    other = FlowSolver(COARSE, dt=0.006)
+    with pytest.raises(ValueError, match="dt"):
+        other.set_state(state)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"not a state")
+    with pytest.raises(ValueError, match="not a readable"):
+        FlowState.load(bad)
+
+
+def test_unstable_time_step_is_refused_with_the_limit():
+    with pytest.raises(StabilityError, match=r"Courant number .* limit 0.5"):
+        FlowSolver(COARSE, dt=0.03)
+
+
+def test_divergence_raises_with_step_and_time_and_keeps_last_good_state():
+    huge = Gust(
+        Dx=50.0, Dy=50.0, x0=-0.2, y0=0.05, sigma_x=0.05, sigma_y=0.05, t0=0.3, sigma_t=0.05
+    )
+    s = FlowSolver(COARSE, dt=0.012, forcing=[huge])
+    with pytest.raises(SolverDivergedError) as info:
+        s.step(200)
+    assert info.value.step > 0 and info.value.t > 0
+    assert np.isfinite(s.omega).all()
+    assert s.step_count == info.value.step - 1 > 0
+
+
+def test_gust_impulse_is_applied_in_the_inertial_frame():
+    """The vorticity source of a gust carries its lab impulse whatever the plate angle."""
+    g = Gust(Dx=1.2, Dy=-0.7, x0=-0.6, y0=0.1, sigma_x=0.08, sigma_y=0.08, t0=0.0)
+    for alpha in (0.0, 0.4):
+        s = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(alpha), pivot=-0.25, forcing=[g])
+        src = s._forcing_curl(0.0, alpha)
+        xb, yb = COARSE.node_coords()
+        area = COARSE.dx**2
+        pb = np.array([(yb * src).sum() * area, -((xb - s.pivot) * src).sum() * area])
+        c, sn = math.cos(alpha), math.sin(alpha)
+        lab = np.array([c * pb[0] - sn * pb[1], sn * pb[0] + c * pb[1]])
+        expected = np.array([g.Dx, g.Dy]) * g.amplitude(0.0) * math.pi * g.sigma_x * g.sigma_y
+        np.testing.assert_allclose(lab, expected, rtol=2e-3)
+
+
+def test_cylinder_runs_with_drag_and_no_lift():
+    grid = Grid((-2.0, 4.0), (-2.0, 2.0), 0.1)
+    s = FlowSolver(grid, body=cylinder(0.5, dx=0.1), Re=40.0, dt=0.04)
+    out = s.step(100)
+    assert 1.3 < out.cd < 2.5
+    assert abs(out.cl) < 1e-8
+
+
+def test_pressure_jump_is_smooth_and_integrates_to_normal_force():
+    s = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(math.radians(5)))
+    s.step(50)
+    cdp = s.pressure_jump()
+    inner = cdp[3:-3]
+    # no point-to-point (grid-scale) oscillation: second differences << the signal range
+    assert np.abs(np.diff(inner, 2)).max() < 0.05 * np.ptp(inner)
+    normal = s.traction(frame="body")[:, 1] @ s.body.ds / 0.5
+    assert cdp @ s.body.ds == pytest.approx(normal, rel=1e-12)
+    assert normal < 0  # nose-down plate: negative lift
+    with pytest.raises(ValueError, match="on the plate"):
+        s.pressure_jump([0.7])
