@@ -47,8 +47,9 @@ def test_no_slip_holds_at_the_body_points():
     motion.hold(0.0, 3.0)
     s.step(20)
     rhs = s._constraint_rhs(s.t)
-    slip = s.b2 @ s.omega.ravel() - rhs
-    assert np.abs(slip).max() < 1e-10 * np.abs(rhs).max()
+    assert np.abs(s.slip()).max() < 1e-10 * np.abs(rhs).max()
+    # the streamfunction the step carries is that of its vorticity
+    np.testing.assert_allclose(s.psi, s.poisson.solve(s.omega), atol=1e-12)
 
 
 def test_zero_acceleration_hold_equals_fixed_angle():

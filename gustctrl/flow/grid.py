@@ -139,14 +139,18 @@ class Grid:
         the boundary vorticity is zero.
         """
         out = np.zeros(omega.shape)
-        v4 = v[..., :-1, :-1] + v[..., 1:, :-1] + v[..., :-1, 1:] + v[..., 1:, 1:]
-        fx = v4 * (omega[..., 1:-1, :-1] + omega[..., 1:-1, 1:])  # x-faces i = 1..nx-1
-        u4 = u[..., :-1, :-1] + u[..., 1:, :-1] + u[..., :-1, 1:] + u[..., 1:, 1:]
-        fy = u4 * (omega[..., :-1, 1:-1] + omega[..., 1:, 1:-1])  # y-faces j = 1..ny-1
+        vs = v[..., :-1, :] + v[..., 1:, :]
+        fx = vs[..., :, :-1] + vs[..., :, 1:]  # 4 v's around x-faces i = 1..nx-1
+        fx *= omega[..., 1:-1, :-1] + omega[..., 1:-1, 1:]
+        us = u[..., :, :-1] + u[..., :, 1:]
+        fy = us[..., :-1, :] + us[..., 1:, :]  # 4 u's around y-faces j = 1..ny-1
+        fy *= omega[..., :-1, 1:-1] + omega[..., 1:, 1:-1]
         # fy carries -u*omega: the minus sign is folded into the difference below
-        out[..., 1:-1, 1:-1] = (
-            -(fy[..., 1:, :] - fy[..., :-1, :]) - (fx[..., :, 1:] - fx[..., :, :-1])
-        ) * (0.125 / self.dx)
+        inner = out[..., 1:-1, 1:-1]
+        np.subtract(fy[..., :-1, :], fy[..., 1:, :], out=inner)
+        inner += fx[..., :, :-1]
+        inner -= fx[..., :, 1:]
+        inner *= 0.125 / self.dx
         return out
 
     def velocity_matrix(self) -> sp.csr_matrix:

@@ -114,10 +114,49 @@ class LGFPoisson:
         self.kernel_hat = (-(grid.dx**2)) * khat.real
 
     def solve(self, omega: np.ndarray) -> np.ndarray:
-        n0, n1 = self.grid.node_shape
+        return self.inverse(self.forward(omega))
+
+    # The pieces below let the solver reuse one transform for both the constraint and
+    # the velocity: psi in a small window (at the body) and the transform of a field that
+    # is non-zero only in a small window (the constraint correction) cost a fraction of
+    # a full solve.
+    def forward(self, omega: np.ndarray) -> np.ndarray:
+        """Transform of node vorticity, multiplied by the LGF symbol (psi in Fourier space)."""
         # real transform along the long axis first, then a contiguous complex one
         f = sfft.rfft(omega, n=self.m0, axis=-2, workers=1)
         f = sfft.fft(f, n=self.m1, axis=-1, workers=1, overwrite_x=True)
         f *= self.kernel_hat
-        f = sfft.ifft(f, axis=-1, workers=1, overwrite_x=True)[..., :n1]
+        return f
+
+    def inverse(self, psi_hat: np.ndarray) -> np.ndarray:
+        """Node streamfunction from `forward`'s output."""
+        n0, n1 = self.grid.node_shape
+        f = sfft.ifft(psi_hat, axis=-1, workers=1)[..., :n1]
         return sfft.irfft(f, n=self.m0, axis=-2, workers=1)[..., :n0, :]
+
+    def window_inverse(self, rows: slice, cols: slice):
+        """A function psi_hat -> psi[rows, cols] (partial inverse transform)."""
+        j = np.arange(cols.start, cols.stop)
+        k = np.arange(self.m1)
+        w = np.exp(2j * np.pi * np.outer(k, j) / self.m1) / self.m1
+
+        def apply(psi_hat: np.ndarray) -> np.ndarray:
+            f = psi_hat @ w
+            return sfft.irfft(f, n=self.m0, axis=-2, workers=1)[..., rows, :]
+
+        return apply
+
+    def window_forward(self, rows: slice, cols: slice):
+        """A function w -> forward(field that equals w on [rows, cols], zero elsewhere)."""
+        phase = np.exp(-2j * np.pi * np.arange(self.m0 // 2 + 1) * rows.start / self.m0)[:, None]
+        width = cols.stop - cols.start
+
+        def apply(w: np.ndarray) -> np.ndarray:
+            f = sfft.rfft(w, n=self.m0, axis=-2, workers=1) * phase
+            full = np.zeros((*f.shape[:-1], self.m1), dtype=complex)
+            full[..., cols.start : cols.start + width] = f
+            full = sfft.fft(full, axis=-1, workers=1, overwrite_x=True)
+            full *= self.kernel_hat
+            return full
+
+        return apply

@@ -173,15 +173,28 @@ class FlowSolver:
             cols = ect[:, start : start + 32].toarray().T.reshape((-1, *g.node_shape))
             b2[start : start + 32] = self.poisson.solve(cols).reshape(len(cols), -1)
         b2 *= interior.ravel()[None, :]
-        self.b2 = b2
         ds2 = np.concatenate([self.body.ds, self.body.ds])
         reg = (interp.T @ sp.diags(ds2 / g.dx**2)).tocsr()  # R = E^T diag(ds)/dx^2
         cr = (mask @ vel.T @ reg).tocsc()  # curl of the regularised point forces
-        hcr = self.half_if.apply(cr.toarray().T.reshape((-1, *g.node_shape)))
-        self.cr = cr.tocsr()
-        self.hcr = sp.csr_matrix(hcr.reshape(2 * nb, -1).T)
-        s_half = b2 @ self.hcr.toarray()
-        s_zero = b2 @ cr.toarray()
+        cr_dense = cr.toarray().T.reshape((-1, *g.node_shape))
+        hcr = self.half_if.apply(cr_dense)
+        s_half = b2 @ hcr.reshape(2 * nb, -1).T
+        s_zero = b2 @ cr_dense.reshape(2 * nb, -1).T
+        # Windows: the nodes the body velocity reads (for E C psi) and the nodes the
+        # constraint correction touches; both are small, so the step works on them only.
+        rows, cols = np.unravel_index(np.unique(ec.indices), g.node_shape)
+        self._read_win = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
+        nz = np.nonzero(np.abs(hcr).sum(axis=0))
+        self._corr_win = (slice(nz[0].min(), nz[0].max() + 1), slice(nz[1].min(), nz[1].max() + 1))
+        rw = self._read_win
+        sub_idx = np.arange(n_nodes).reshape(g.node_shape)[rw].ravel()
+        self._ec_win = ec[:, sub_idx].tocsr()
+        self._ec = ec
+        self._psi_window = self.poisson.window_inverse(*rw)
+        self._corr_forward = self.poisson.window_forward(*self._corr_win)
+        cw = self._corr_win
+        self._hcr_win = np.ascontiguousarray(hcr[(slice(None), *cw)])
+        self._cr_win = np.ascontiguousarray(cr_dense[(slice(None), *cw)])
         self.schur_cond = float(np.linalg.cond(s_half))
         self.s_half_inv = np.linalg.pinv(s_half, rcond=1e-12)
         self.s_zero_inv = np.linalg.pinv(s_zero, rcond=1e-12)
@@ -252,13 +265,22 @@ class FlowSolver:
             return None
         return (slice(i0, i1), slice(j0, j1))
 
-    def _rates(self, omega: np.ndarray, psi: np.ndarray, t: float) -> np.ndarray:
+    def _rates(self, omega: np.ndarray, psi: np.ndarray, t: float, check: bool = False):
         """Explicit right-hand side: advection by the relative velocity plus body forcing."""
         alpha, alpha_dot, _ = self.motion(t)
         ub, vb = self._freestream_body(alpha)
         u, v = self.grid.velocity(psi)
         u += ub + alpha_dot * self._y_xf
         v += vb - alpha_dot * (self._x_yf - self.pivot)
+        if check:
+            self._check_speed(u, v, t)
+        rate = self.grid.lamb_curl(omega, u, v)
+        src = self._forcing_curl(t, alpha)
+        if src is not None:
+            rate += src
+        return rate
+
+    def _check_speed(self, u: np.ndarray, v: np.ndarray, t: float) -> None:
         speed = max(float(np.max(np.abs(u))), float(np.max(np.abs(v))))
         if not (speed * self.dt / self.grid.dx < _BLOWUP_CFL):
             raise SolverDivergedError(
@@ -267,11 +289,6 @@ class FlowSolver:
                 f"local Courant number {speed * self.dt / self.grid.dx:.3g} "
                 f"(max speed {speed:.3g})",
             )
-        rate = self.grid.lamb_curl(omega, u, v)
-        src = self._forcing_curl(t, alpha)
-        if src is not None:
-            rate += src
-        return rate
 
     # -- time marching --------------------------------------------------------------------
     def step(self, n: int = 1) -> StepOutput:
@@ -284,37 +301,56 @@ class FlowSolver:
         if self.body is None:
             return self._step_unconstrained()
         dt, t, h = self.dt, self.t, self.half_if.apply
+        cw = self._corr_win
         y = self.omega
-        n0 = self._rates(y, self.psi, t)
+        n0 = self._rates(y, self.psi, t, check=True)
         p = h(y)
         q = h(n0)
-        hr1 = p + (dt * _A11) * q
-        z1 = self.s_half_inv @ (self._constraint_rhs(t + 0.5 * dt) - self.b2 @ hr1.ravel())
-        corr1 = (self.hcr @ z1).reshape(self.grid.node_shape)
-        y1 = hr1 + corr1
-        k1 = q + corr1 / (dt * _A11)
-        n1 = self._rates(y1, self.poisson.solve(y1), t + 0.5 * dt)
-        hr2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
-        z2 = self.s_half_inv @ (self._constraint_rhs(t + dt) - self.b2 @ hr2.ravel())
-        y2 = hr2 + (self.hcr @ z2).reshape(self.grid.node_shape)
-        n2 = self._rates(y2, self.poisson.solve(y2), t + dt)
-        k2 = n1 + (self.cr @ z2).reshape(self.grid.node_shape) / (dt * _A22)
-        r3 = h(p + (dt * _A31) * k1 + (dt * _A32) * k2) + (dt * _A33) * n2
-        z3 = self.s_zero_inv @ (self._constraint_rhs(t + dt) - self.b2 @ r3.ravel())
-        y3 = r3 + (self.cr @ z3).reshape(self.grid.node_shape)
+        y1 = p + (dt * _A11) * q
+        _z1, corr1, psi1 = self._project(y1, t + 0.5 * dt, self.s_half_inv, self._hcr_win)
+        k1 = q
+        k1[cw] += corr1 * (1.0 / (dt * _A11))
+        n1 = self._rates(y1, psi1, t + 0.5 * dt)
+        y2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
+        z2, _, psi2 = self._project(y2, t + dt, self.s_half_inv, self._hcr_win)
+        n2 = self._rates(y2, psi2, t + dt)
+        k2 = n1
+        k2[cw] += np.tensordot(z2, self._cr_win, axes=1) * (1.0 / (dt * _A22))
+        y3 = h(p + (dt * _A31) * k1 + (dt * _A32) * k2)
+        y3 += (dt * _A33) * n2
+        z3, _, psi3 = self._project(y3, t + dt, self.s_zero_inv, self._cr_win)
         f = z3 / (dt * _A33)
         if not (np.isfinite(f).all() and np.isfinite(y3.sum())):
             raise SolverDivergedError(self.step_count + 1, t + dt, "non-finite vorticity or force")
-        self.omega, self.psi, self.f = y3, self.poisson.solve(y3), f
+        self.omega, self.psi, self.f = y3, psi3, f
         self.t = t + dt
         self.step_count += 1
+
+    def _project(self, y: np.ndarray, t: float, s_inv: np.ndarray, corr_op: np.ndarray):
+        """Enforce no slip on the candidate ``y`` (in place); return (z, correction, psi).
+
+        One forward transform serves twice: its partial inverse at the body gives the
+        slip of ``y``, and after adding the (windowed) transform of the correction its
+        full inverse is the streamfunction of the corrected field.
+        """
+        psi_hat = self.poisson.forward(y)
+        slip = self._ec_win @ self._psi_window(psi_hat).ravel()
+        z = s_inv @ (self._constraint_rhs(t) - slip)
+        corr = np.tensordot(z, corr_op, axes=1)
+        y[self._corr_win] += corr
+        psi_hat += self._corr_forward(corr)
+        return z, corr, self.poisson.inverse(psi_hat)
+
+    def slip(self) -> np.ndarray:
+        """E u - u_body at the body points now ([u..., v...]); zero to round-off."""
+        return self._ec @ self.psi.ravel() - self._constraint_rhs(self.t)
 
     def _step_unconstrained(self) -> None:
         """The same scheme with no body (no constraint force)."""
         dt, t, h = self.dt, self.t, self.half_if.apply
         y = self.omega
         p = h(y)
-        k1 = h(self._rates(y, self.psi, t))
+        k1 = h(self._rates(y, self.psi, t, check=True))
         y1 = p + (dt * _A11) * k1
         n1 = self._rates(y1, self.poisson.solve(y1), t + 0.5 * dt)
         y2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
@@ -426,6 +462,7 @@ class FlowSolver:
             f=self.f.copy(),
             motion=self.motion.get_state(),
             meta=self.describe(),
+            psi=self.psi.copy(),
         )
 
     def set_state(self, state: FlowState, check: bool = True) -> None:
@@ -445,7 +482,10 @@ class FlowSolver:
         self.t, self.step_count = float(state.t), int(state.step)
         if state.motion.get("type") == self.motion.get_state().get("type"):
             self.motion.set_state(state.motion)
-        self.psi = self.poisson.solve(self.omega)
+        if state.psi is not None and state.psi.shape == self.grid.node_shape:
+            self.psi = state.psi.copy()
+        else:
+            self.psi = self.poisson.solve(self.omega)
 
     def describe(self) -> dict:
         return {

@@ -1,8 +1,9 @@
 """Flow states: an in-memory copy of the solver state and its on-disk format.
 
 File format (``.npz``, written atomically): arrays ``omega`` (node vorticity in body
-coordinates, shape (nx+1, ny+1)) and ``f`` (constraint force per unit length on the
-fluid, body components, [fx..., fy...]); scalars ``t`` and ``step``; and ``meta``, a
+coordinates, shape (nx+1, ny+1)), ``psi`` (its streamfunction, kept so that a restored
+run continues bit for bit) and ``f`` (constraint force per unit length on the fluid,
+body components, [fx..., fy...]); scalars ``t`` and ``step``; and ``meta``, a
 JSON string with the grid, Re, dt, body, pivot and the motion state, so a file can be
 checked against the solver it is loaded into.
 """
@@ -29,6 +30,7 @@ class FlowState:
     f: np.ndarray
     motion: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
+    psi: np.ndarray | None = None
 
     def copy(self) -> FlowState:
         return FlowState(
@@ -38,6 +40,7 @@ class FlowState:
             self.f.copy(),
             dict(self.motion),
             json.loads(json.dumps(self.meta)),
+            None if self.psi is None else self.psi.copy(),
         )
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -48,8 +51,10 @@ class FlowState:
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         header = {"format": FORMAT_VERSION, "motion": self.motion, "meta": self.meta}
         with open(tmp, "wb") as fh:
+            extra = {} if self.psi is None else {"psi": self.psi}
             np.savez(
                 fh,
+                **extra,
                 omega=self.omega,
                 f=self.f,
                 t=np.float64(self.t),
@@ -66,6 +71,7 @@ class FlowState:
                 header = json.loads(str(data["meta"]))
                 if header.get("format") != FORMAT_VERSION:
                     raise ValueError(f"unsupported flow-state format {header.get('format')!r}")
+                psi = data["psi"].copy() if "psi" in data.files else None
                 return cls(
                     data["omega"].copy(),
                     float(data["t"]),
@@ -73,6 +79,7 @@ class FlowState:
                     data["f"].copy(),
                     header["motion"],
                     header["meta"],
+                    psi,
                 )
         except (OSError, KeyError, ValueError, EOFError) as exc:
             raise ValueError(f"{path}: not a readable gustctrl flow state ({exc})") from exc
