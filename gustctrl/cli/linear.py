@@ -1,0 +1,99 @@
+"""``gustctrl linear``: stability of the sampled P loop and linear controller design on the
+thin-airfoil models (gustctrl.linear)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from gustctrl.linear import analysis
+from gustctrl.linear.models import PRESETS
+
+
+def _gains(text: str) -> list[float]:
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--gains must be comma-separated numbers, got {text!r}") from None
+
+
+def _stability(args: argparse.Namespace) -> int:
+    rng = analysis.stable_gain_range(args.pivot, args.model, args.dt, kp_max=args.kp_max)
+    sampled = analysis.pitch_model(args.pivot, args.model, args.dt)
+    gains = []
+    for kp in args.gains:
+        z = analysis.closed_loop_poles(kp, sampled)
+        gains.append({"kp": kp, "spectral_radius": float(np.abs(z).max()),
+                      "stable": bool(np.abs(z).max() < 1.0),
+                      "poles": [[float(v.real), float(v.imag)] for v in z]})
+    out = {**rng.to_dict(), "gains": gains}
+    if args.plot:
+        out["plot"] = analysis.plot_spectral_radius_sweep(args.plot, (args.pivot,), args.model,
+                                                          args.dt)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    print(f"P law alpha_ddot = Kp (C_L - C_Lref), one-step delay, {args.model} model, "
+          f"pivot d = {rng.pivot:+.3f}, dt = {rng.dt}")
+    if not rng.intervals:
+        print(f"  no stable gain in [-{rng.kp_max:g}, {rng.kp_max:g}]")
+    for lo, hi in rng.intervals:
+        print(f"  stable for {lo:.6g} < Kp < {hi:.6g}")
+    for g in gains:
+        z = np.array([complex(*p) for p in g["poles"]])
+        lead = ", ".join(f"{v.real:+.4f}{v.imag:+.4f}j" for v in z[:3])
+        print(f"  Kp = {g['kp']:g}: spectral radius {g['spectral_radius']:.6f} "
+              f"({'stable' if g['stable'] else 'UNSTABLE'}); leading poles {lead}")
+    if args.plot:
+        print(f"  sweep plot written to {args.plot}")
+    return 0
+
+
+def _design(args: argparse.Namespace) -> int:
+    if args.kind == "lqg":
+        ctrl = analysis.design_lqg(args.pivot, args.model, args.dt,
+                                   measure_sensors=args.sensors)
+    else:
+        try:
+            ctrl = analysis.design_mixsyn(args.pivot, args.model, args.dt)
+        except ImportError as exc:
+            print(f"gustctrl linear design hinf: {exc}", file=sys.stderr)
+            return 1
+    spec = analysis.controller_spec(ctrl)
+    with open(args.out, "w") as f:
+        json.dump(spec, f, indent=1)
+    print(f"{args.kind} controller for the {args.pivot}-chord {args.model} model "
+          f"({ctrl.nstates} states, inputs {spec['inputs']}, dt {spec['dt']}) written to "
+          f"{args.out}")
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("linear", help="linear (Theodorsen/Wagner/Kussner) analysis and "
+                              "controller design")
+    sub = p.add_subparsers(dest="linear_command", metavar="ACTION", required=True)
+
+    def common(q: argparse.ArgumentParser) -> None:
+        q.add_argument("--pivot", choices=["mid", "quarter"], default="mid")
+        q.add_argument("--model", choices=sorted(PRESETS), default="classical")
+        q.add_argument("--dt", type=float, default=0.03, help="control step (default 0.03)")
+
+    s = sub.add_parser("stability", help="stable Kp range of the sampled P loop")
+    common(s)
+    s.add_argument("--gains", type=_gains, default=[1.0, 2.0, 3.0],
+                   help="comma-separated gains at which to print closed-loop poles")
+    s.add_argument("--kp-max", type=float, default=1000.0, help="search |Kp| up to this")
+    s.add_argument("--json", action="store_true", help="print JSON")
+    s.add_argument("--plot", metavar="PNG", help="write a spectral-radius sweep plot")
+    s.set_defaults(func=_stability)
+
+    d = sub.add_parser("design", help="design a discrete linear controller, write it as JSON")
+    d.add_argument("kind", choices=["lqg", "hinf"])
+    common(d)
+    d.add_argument("--sensors", action="store_true", help="LQG: also measure the 10 taps")
+    d.add_argument("--out", required=True, help="output JSON file")
+    d.set_defaults(func=_design)

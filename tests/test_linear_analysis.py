@@ -1,0 +1,167 @@
+"""P-loop stability and LQG design on the sampled models (gustctrl.linear.analysis)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from gustctrl.cli import main
+from gustctrl.gusts import Gust, GustSequence
+from gustctrl.linear import analysis
+from gustctrl.plant.linear import LinearPlant
+from gustctrl.reward import episode_rewards
+
+
+@pytest.fixture(scope="module")
+def ranges():
+    return {piv: analysis.stable_gain_range(piv) for piv in ("mid", "quarter")}
+
+
+def test_zero_gain_is_marginal_and_sign_convention():
+    s = analysis.pitch_model("mid")
+    assert analysis.spectral_radius(0.0, s) == pytest.approx(1.0, abs=1e-7)  # free plate
+    assert analysis.spectral_radius(1.0, s) < 1.0        # positive Kp regulates ...
+    assert analysis.spectral_radius(10.0, s) < 1.0
+    assert analysis.spectral_radius(-1.0, s) > 1.0       # ... negative Kp diverges
+
+
+def test_stable_ranges(ranges):
+    for piv, r in ranges.items():
+        print(f"{piv}: stable Kp intervals {r.intervals}")
+        assert len(r.intervals) == 1
+        lo, hi = r.intervals[0]
+        assert 0.0 <= lo < 0.1
+        s = analysis.pitch_model(piv)
+        # bisection edges: inside stable, just outside unstable
+        assert analysis.spectral_radius(hi * (1 - 1e-6), s) < 1.0
+        assert analysis.spectral_radius(hi * (1 + 1e-6), s) > 1.0
+    # quarter chord: the -pi/8 feedthrough acting one step late makes a z ~ -pi Kp / 8 pole;
+    # the paper's IBPM run blows up between Kp = 2 and 3
+    hi_q = ranges["quarter"].intervals[0][1]
+    assert 2.0 < hi_q < 3.0 and hi_q < 8 / math.pi
+    assert ranges["mid"].intervals[0][1] > 5 * hi_q
+
+
+def test_prediction_matches_plant_behaviour(ranges):
+    # a smooth gust has almost nothing at the Nyquist rate where the instability lives, so
+    # kick the loop with a one-step command pulse first
+    hi_q = ranges["quarter"].intervals[0][1]
+    gust = GustSequence((Gust(Dx=0.12, Dy=0.05, y0=0.1, sigma_x=0.08, sigma_y=0.08),))
+    result = {}
+    for kp in (0.9 * hi_q, 1.1 * hi_q):
+        p = LinearPlant("quarter")
+        p.reset(gust)
+        m, _ = p.step(0.1)
+        cls, acts = [], []
+        for _ in range(99):
+            m, cut = p.step(kp * m.cl)
+            cls.append(abs(m.cl))
+            acts.append(m.action)
+            assert not cut
+        result[kp] = (np.array(cls), np.array(acts))
+    cl_s, _ = result[0.9 * hi_q]
+    cl_u, a_u = result[1.1 * hi_q]
+    assert cl_s[-10:].max() < 0.5 * cl_s.max()            # decays after the gust
+    # grows into a saturated period-2 oscillation, as the pole z < -1 predicts
+    assert np.all(np.abs(a_u[-10:]) == 10.0)
+    assert np.all(np.sign(a_u[-10:-1]) == -np.sign(a_u[-9:]))
+    assert cl_u[-10:].min() > 10 * cl_s[-10:].max()
+
+
+def test_closed_loop_poles_match_spectral_radius():
+    s = analysis.pitch_model("quarter")
+    z = analysis.closed_loop_poles(3.0, s)
+    assert abs(z[0]) == pytest.approx(analysis.spectral_radius(3.0, s))
+    assert z[0].real < -1  # the instability is a period-2 (sign-flipping) oscillation
+
+
+def _run_controller(plant, ctrl, gusts, n=100, return_cl=False):
+    """Episode reward with a discrete controller (inputs [cl, alpha, action]); None: a = 0."""
+    m = plant.reset(gusts)
+    if ctrl is not None:
+        A, B, C, D = (np.asarray(M) for M in (ctrl.A, ctrl.B, ctrl.C, ctrl.D))
+        xc = np.zeros(A.shape[0])
+    cl, act, cut = [], [], False
+    for _ in range(n):
+        a = 0.0
+        if ctrl is not None:
+            u = np.array([m.cl, m.alpha, m.action])
+            a = float(C[0] @ xc + D[0] @ u)
+            xc = A @ xc + B @ u
+        m, cut = plant.step(a)
+        cl.append(m.cl)
+        act.append(m.action)
+        if cut:
+            break
+    if return_cl:
+        return np.array(cl)
+    return episode_rewards(np.array(cl), np.array(act), cut).sum()
+
+
+@pytest.mark.parametrize("pivot", ["mid", "quarter"])
+def test_lqg_design(pivot):
+    ctrl = analysis.design_lqg(pivot)
+    assert ctrl.isdtime(strict=True) and ctrl.dt == 0.03
+    assert list(ctrl.input_labels) == ["cl", "alpha", "action"]
+    plant = LinearPlant(pivot)
+    M = analysis.closed_loop_matrix(plant.sampled, ctrl)
+    assert np.abs(np.linalg.eigvals(M)).max() < 1.0
+    gust = GustSequence((Gust(Dx=1.2, Dy=0.5, y0=0.1, sigma_x=0.08, sigma_y=0.08),))
+    r_lqg = _run_controller(plant, ctrl, gust)
+    r_none = _run_controller(plant, None, gust)
+    print(f"{pivot}: LQG reward {r_lqg:.2f}, no control {r_none:.2f} on the linear plant")
+    assert r_lqg > r_none + 10
+    with_sensors = analysis.design_lqg(pivot, measure_sensors=True)
+    assert with_sensors.ninputs == 13
+
+
+def test_spec_roundtrip_and_linear_controller():
+    ctrl = analysis.design_lqg("quarter", measure_sensors=True)
+    spec = json.loads(json.dumps(analysis.controller_spec(ctrl)))
+    assert spec["inputs"][:3] == ["cl", "alpha", "cdp[0]"] and spec["inputs"][-1] == "action"
+    back = analysis.controller_from_spec(spec)
+    for a, b in zip((ctrl.A, ctrl.B, ctrl.C, ctrl.D), (back.A, back.B, back.C, back.D),
+                    strict=True):
+        np.testing.assert_array_equal(a, b)
+    # the spec is what gustctrl.controllers builds a LinearController from
+    from gustctrl.controllers.spec import controller_from_spec
+
+    plain = analysis.design_lqg("quarter")
+    wrapped = controller_from_spec(analysis.controller_spec(plain))
+    plant = LinearPlant("quarter")
+    gust = GustSequence((Gust(Dx=1.2, Dy=0.5, y0=0.1, sigma_x=0.08, sigma_y=0.08),))
+    m = plant.reset(gust)
+    wrapped.reset()
+    cl_wrapped = []
+    for _ in range(50):
+        m, _ = plant.step(wrapped(m))
+        cl_wrapped.append(m.cl)
+    r_own = _run_controller(plant, plain, gust, n=50, return_cl=True)
+    np.testing.assert_allclose(cl_wrapped, r_own, rtol=1e-12, atol=1e-12)
+
+
+def test_mixsyn_optional():
+    pytest.importorskip("slycot", reason="H-infinity design needs the optional slycot extra")
+    ctrl = analysis.design_mixsyn("mid")
+    M = analysis.closed_loop_matrix(LinearPlant("mid").sampled, ctrl)
+    print("mixsyn closed-loop spectral radius", np.abs(np.linalg.eigvals(M)).max())
+    assert ctrl.isdtime(strict=True)
+    assert np.abs(np.linalg.eigvals(M)).max() < 1.0
+    gust = GustSequence((Gust(Dx=0.12, Dy=0.05, y0=0.1, sigma_x=0.08, sigma_y=0.08),))
+    r, r0 = (_run_controller(LinearPlant("mid"), c, gust) for c in (ctrl, None))
+    print(f"mixsyn reward {r:.2f}, no control {r0:.2f} (weak gust, linear plant)")
+    assert r > r0
+
+
+def test_cli(tmp_path, capsys):
+    assert main(["linear", "stability", "--pivot", "quarter", "--json", "--gains", "1,3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [g["stable"] for g in out["gains"]] == [True, False]
+    png = tmp_path / "sweep.png"
+    assert main(["linear", "stability", "--pivot", "mid", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 1000
+    spec = tmp_path / "lqg.json"
+    assert main(["linear", "design", "lqg", "--pivot", "mid", "--out", str(spec)]) == 0
+    data = json.loads(spec.read_text())
+    assert data["inputs"] == ["cl", "alpha", "action"] and data["dt"] == 0.03
