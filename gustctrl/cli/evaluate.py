@@ -1,0 +1,121 @@
+"""``gustctrl evaluate``: mean/std metrics of controllers over a named gust case set.
+
+Also home of the plant/cache options shared with ``gustctrl sweep`` and ``gustctrl compare``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from gustctrl.controllers.spec import parse_value
+
+__all__ = ["add_common_args", "cache_dir_from_args", "plant_from_args", "register"]
+
+
+def default_cache_dir() -> Path:
+    """``$GUSTCTRL_CACHE``, else ``~/.cache/gustctrl/evaluation``."""
+    env = os.environ.get("GUSTCTRL_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "gustctrl" / "evaluation"
+
+
+def add_common_args(p: argparse.ArgumentParser,
+                    pivot_help: str = "pitch axis: mid, quarter, or an offset d from mid-chord"
+                    ) -> None:
+    """Plant, parallelism and cache options."""
+    g = p.add_argument_group("plant and run")
+    g.add_argument("--plant", default="linear",
+                   help="plant kind: linear, ibpm, or module:factory (default linear)")
+    g.add_argument("--pivot", default="mid", help=pivot_help)
+    g.add_argument("--plant-opt", action="append", default=[], metavar="KEY=VALUE",
+                   help="extra plant constructor option (repeatable), e.g. model=br")
+    g.add_argument("--steps", type=int, default=None,
+                   help="control steps per episode (default: 100 up to 3 gusts, 200 for 8)")
+    g.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    g.add_argument("--cache", type=Path, default=None,
+                   help=f"results cache folder (default {default_cache_dir()})")
+    g.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
+    g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def _pivot(text: str) -> str | float:
+    return text if text in ("mid", "quarter") else float(text)
+
+
+def plant_from_args(args: argparse.Namespace, pivot: str | float | None = None):
+    """The `PlantSpec` the options describe (``pivot`` overrides ``--pivot``)."""
+    from gustctrl.evaluation import PlantSpec
+
+    options: dict[str, Any] = {}
+    for item in args.plant_opt:
+        key, eq, value = item.partition("=")
+        if not eq:
+            raise SystemExit(f"--plant-opt expects KEY=VALUE, got {item!r}")
+        options[key.strip()] = parse_value(value.strip())
+    piv = _pivot(args.pivot) if pivot is None else pivot
+    return PlantSpec(args.plant, piv, options)
+
+
+def cache_dir_from_args(args: argparse.Namespace) -> Path | None:
+    if args.no_cache:
+        return None
+    return args.cache if args.cache is not None else default_cache_dir()
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "evaluate", help="evaluate controllers on a gust case set",
+        description="Run each controller on every case of a named, seeded gust case set "
+        "(single-15, three-45, eight-10, train:single-30, single-15:3, ...) and report the "
+        "episode reward and norms as mean ± std over cases. Results are cached.")
+    p.add_argument("--controller", "-c", action="append", required=True, metavar="SPEC",
+                   help="controller spec, e.g. none, p:kp=60, 'pid:kp=60,ki=5,kd=0.5', "
+                   "@file.json (repeatable)")
+    p.add_argument("--cases", default="single-15", help="case set (default single-15)")
+    p.add_argument("--json", action="store_true", help="print the full results as JSON")
+    p.add_argument("--out", type=Path, default=None, help="also write the JSON results here")
+    add_common_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gustctrl.evaluation import Evaluator
+
+    try:
+        with Evaluator(plant_from_args(args), n_workers=args.workers,
+                       cache_dir=cache_dir_from_args(args),
+                       progress=not args.no_progress) as ev:
+            results = ev.evaluate_many(args.controller, args.cases, n_steps=args.steps)
+    except (ValueError, RuntimeError, TypeError) as exc:
+        print(f"gustctrl evaluate: error: {exc}", file=sys.stderr)
+        return 2
+    payload = [r.to_dict() for r in results]
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(payload if len(payload) > 1 else payload[0], indent=1))
+    if args.json:
+        print(json.dumps(payload if len(payload) > 1 else payload[0], indent=1))
+        return 0
+    print(f"{len(results[0].cases)} cases ({args.cases}), plant {args.plant}, pivot "
+          f"{args.pivot}")
+    print(format_table(results))
+    return 0
+
+
+def format_table(results: list) -> str:
+    """A Markdown table of mean ± std per controller."""
+    from gustctrl.controllers.spec import describe_spec as describe
+
+    rows = ["| controller | sum r_t | ||C_L||_2 | ||alpha_ddot||_2 | peak |C_L| | saturated "
+            "| cut | simulated |", "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        m, s = r.mean, r.std
+        rows.append(f"| {describe(r.controller)} | {m['reward']:.2f} ± {s['reward']:.2f} | "
+                    f"{m['cl_norm']:.4f} | {m['action_norm']:.3f} | {m['peak_cl']:.3f} | "
+                    f"{100 * m['saturated_fraction']:.1f}% | {100 * m['cut']:.0f}% | "
+                    f"{r.n_simulated} |")
+    return "\n".join(rows)

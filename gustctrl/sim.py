@@ -1,0 +1,358 @@
+"""Closed-loop simulation of a controller on a plant, the `Trajectory` it records, and its metrics.
+
+One run: reset the plant with a gust sequence, then for each control step ask the
+controller for alpha_ddot given the latest measurement and step the plant. The run stops
+after ``n_steps`` or at the step that takes |alpha| past the pitch limit ("cut").
+
+Indexing: measurement 0 is the one `Plant.reset` returns (t = 0); action k is computed
+from measurement k and held over step k; measurement k+1 is taken at the end of step k,
+and the reward of step k uses its C_L (gustctrl/reward.py).
+
+Metrics (`metrics`) use the samples the reward sees: C_L at measurements 1..n and the
+applied actions 0..n-1. The paper's norms ||C_L||_2 and ||alpha_ddot||_2 are computed
+as discrete approximations of the L2 norm of the time history,
+
+    ||x||_2 = sqrt( sum_k x_k^2 * dt_control ),
+
+so they do not depend on the sampling rate and equal the RMS value times sqrt(duration).
+(The plain vector norm sqrt(sum x_k^2) is ``||x||_2 / sqrt(dt_control)``, 5.77 times
+larger at dt = 0.03.) The lift norm is taken of the tracking error C_L - C_Lref, which is
+C_L itself for the paper's C_Lref = 0.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gustctrl.controllers.base import Controller, Reference
+from gustctrl.gusts import Gust, GustSequence
+from gustctrl.plant.base import Measurement, Plant
+from gustctrl.reward import RewardConfig, episode_rewards
+
+__all__ = ["Trajectory", "episode_duration", "metrics", "resolve_steps", "simulate"]
+
+_FORMAT = "gustctrl-trajectory-1"
+_SERIES = ("t", "cl", "cd", "alpha", "alpha_dot", "cl_ref")
+_STEP_SERIES = ("commanded", "applied", "rewards")
+
+
+def episode_duration(n_gusts: int) -> float:
+    """The paper's episode length for ``n_gusts`` gusts: 3 time units up to three gusts,
+    6 for eight; in general max(3, 0.75 n), so that the last gust (t0 ~ 0.5 n) has passed."""
+    return max(3.0, 0.75 * int(n_gusts))
+
+
+def resolve_steps(dt_control: float, n_gusts: int = 0, duration: float | None = None,
+                  n_steps: int | None = None) -> int:
+    """Number of control steps from ``n_steps``, or ``duration``, or the gust count."""
+    if n_steps is not None and duration is not None:
+        raise ValueError("give duration or n_steps, not both")
+    if n_steps is not None:
+        if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 1:
+            raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
+        return int(n_steps)
+    if duration is None:
+        duration = episode_duration(n_gusts)
+    duration = float(duration)
+    if not math.isfinite(duration) or duration <= 0:
+        raise ValueError(f"duration must be a positive number of time units, got {duration!r}")
+    n = round(duration / dt_control)
+    if n < 1 or abs(n * dt_control - duration) > 1e-9 * max(1.0, duration):
+        raise ValueError(f"duration = {duration} must be a whole number of control steps "
+                         f"dt_control = {dt_control}")
+    return n
+
+
+@dataclass
+class Trajectory:
+    """Everything a closed-loop run recorded.
+
+    Attributes
+    ----------
+    t, cl, cd, alpha, alpha_dot, cl_ref : numpy.ndarray, shape (n + 1,)
+        Measurement series; index 0 is the measurement at reset.
+    cdp : numpy.ndarray, shape (n + 1, n_sensors)
+        Pressure-jump coefficients.
+    commanded, applied : numpy.ndarray, shape (n,)
+        Controller output and the action the plant applied after saturation, per step.
+    rewards : numpy.ndarray, shape (n,)
+        Per-step reward (gustctrl/reward.py); the cut penalty is on the last step.
+    cut : bool
+        Whether the run ended at the pitch limit.
+    dt_control : float
+    action_limits : (float, float)
+    meta : dict
+        Plant config, controller spec, gusts and reward config (JSON-serialisable).
+    """
+
+    t: np.ndarray
+    cdp: np.ndarray
+    cl: np.ndarray
+    cd: np.ndarray
+    alpha: np.ndarray
+    alpha_dot: np.ndarray
+    cl_ref: np.ndarray
+    commanded: np.ndarray
+    applied: np.ndarray
+    rewards: np.ndarray
+    cut: bool
+    dt_control: float
+    action_limits: tuple[float, float]
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        n = len(self.applied)
+        for name in _SERIES:
+            if len(getattr(self, name)) != n + 1:
+                raise ValueError(f"Trajectory.{name} must have n_steps + 1 = {n + 1} samples")
+        for name in _STEP_SERIES:
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"Trajectory.{name} must have n_steps = {n} samples")
+        self.cdp = np.asarray(self.cdp, dtype=float).reshape(n + 1, -1)
+        self.action_limits = (float(self.action_limits[0]), float(self.action_limits[1]))
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.applied)
+
+    def metrics(self) -> dict[str, float | int | bool]:
+        """Summary metrics, see `metrics`."""
+        return metrics(self)
+
+    def measurements(self) -> Iterator[Measurement]:
+        """The recorded measurements, rebuilt as `Measurement` objects (replay a controller)."""
+        for k in range(self.n_steps + 1):
+            yield Measurement(
+                t=float(self.t[k]), cdp=self.cdp[k].copy(), cl=float(self.cl[k]),
+                cd=float(self.cd[k]), alpha=float(self.alpha[k]),
+                alpha_dot=float(self.alpha_dot[k]),
+                action=float(self.applied[k - 1]) if k > 0 else 0.0,
+            )
+
+    # -- storage -----------------------------------------------------------------------
+    def _header(self) -> dict[str, Any]:
+        return {"format": _FORMAT, "cut": bool(self.cut), "dt_control": float(self.dt_control),
+                "action_limits": list(self.action_limits), "meta": self.meta}
+
+    def save(self, path: str | Path) -> Path:
+        """Write to ``.npz`` (exact) or ``.csv`` (one row per measurement), by suffix."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            arrays = {name: getattr(self, name) for name in (*_SERIES, *_STEP_SERIES, "cdp")}
+            np.savez(path, header=np.array(json.dumps(self._header())), **arrays)
+        elif path.suffix == ".csv":
+            path.write_text(self.to_csv())
+        else:
+            raise ValueError(f"trajectory file must end in .npz or .csv, got {str(path)!r}")
+        return path
+
+    def to_csv(self) -> str:
+        """CSV text: ``#`` header lines with the metadata, then row k = measurement k and
+        the step that starts there (its commanded and applied action and its reward;
+        empty on the last row)."""
+        buf = io.StringIO()
+        buf.write(f"# {json.dumps(self._header())}\n")
+        cdp_cols = [f"cdp_{i + 1}" for i in range(self.cdp.shape[1])]
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(["k", *_SERIES, *cdp_cols, "commanded", "applied", "reward"])
+        for k in range(self.n_steps + 1):
+            row = [k] + [repr(float(getattr(self, s)[k])) for s in _SERIES]
+            row += [repr(float(v)) for v in self.cdp[k]]
+            if k < self.n_steps:
+                row += [repr(float(self.commanded[k])), repr(float(self.applied[k])),
+                        repr(float(self.rewards[k]))]
+            else:
+                row += ["", "", ""]
+            writer.writerow(row)
+        return buf.getvalue()
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectory:
+        """Read a file written by `save` (``.npz`` or ``.csv``)."""
+        path = Path(path)
+        if path.suffix == ".npz":
+            with np.load(path, allow_pickle=False) as data:
+                header = json.loads(str(data["header"]))
+                arrays = {name: np.array(data[name]) for name in (*_SERIES, *_STEP_SERIES, "cdp")}
+        elif path.suffix == ".csv":
+            header, arrays = _parse_csv(path.read_text())
+        else:
+            raise ValueError(f"trajectory file must end in .npz or .csv, got {str(path)!r}")
+        if header.get("format") != _FORMAT:
+            raise ValueError(f"{str(path)!r} is not a gustctrl trajectory "
+                             f"({header.get('format')!r})")
+        return cls(cut=bool(header["cut"]), dt_control=float(header["dt_control"]),
+                   action_limits=tuple(header["action_limits"]), meta=header.get("meta", {}),
+                   **arrays)
+
+
+def _parse_csv(text: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    lines = text.splitlines()
+    if not lines or not lines[0].startswith("# "):
+        raise ValueError("trajectory CSV must start with a '# {...}' header line")
+    header = json.loads(lines[0][2:])
+    rows = list(csv.reader(lines[1:]))
+    names, body = rows[0], rows[1:]
+    cols = {name: [r[i] for r in body] for i, name in enumerate(names)}
+    arrays = {s: np.array(cols[s], dtype=float) for s in _SERIES}
+    cdp_names = [c for c in names if c.startswith("cdp_")]
+    arrays["cdp"] = np.array([[float(r[names.index(c)]) for c in cdp_names] for r in body])
+    for s, col in (("commanded", "commanded"), ("applied", "applied"), ("rewards", "reward")):
+        arrays[s] = np.array(cols[col][:-1], dtype=float)
+    return header, arrays
+
+
+def metrics(traj: Trajectory) -> dict[str, float | int | bool]:
+    """Summary metrics of a run (see the module docstring for the conventions).
+
+    Returns
+    -------
+    dict
+        ``reward`` (episode sum, the paper's figure of merit), ``cl_norm`` (||C_L -
+        C_Lref||_2), ``action_norm`` (||alpha_ddot||_2 of the applied actions), ``iae`` and
+        ``ise`` (integrals of |e| and e^2 dt), ``peak_cl`` (max |C_L|), ``max_alpha``
+        (max |alpha|), ``saturated_fraction`` (share of steps whose applied action sits at
+        a saturation limit),
+        ``n_steps``, ``duration`` and ``cut``.
+    """
+    dt = float(traj.dt_control)
+    err = traj.cl[1:] - traj.cl_ref[1:]
+    a = traj.applied
+    n = traj.n_steps
+    return {
+        "reward": float(np.sum(traj.rewards)),
+        "cl_norm": float(math.sqrt(np.sum(err**2) * dt)),
+        "action_norm": float(math.sqrt(np.sum(a**2) * dt)),
+        "iae": float(np.sum(np.abs(err)) * dt),
+        "ise": float(np.sum(err**2) * dt),
+        "peak_cl": float(np.max(np.abs(traj.cl[1:]))) if n else 0.0,
+        "max_alpha": float(np.max(np.abs(traj.alpha))),
+        "saturated_fraction": _saturated_fraction(a, traj.action_limits),
+        "n_steps": int(n),
+        "duration": float(n * dt),
+        "cut": bool(traj.cut),
+    }
+
+
+def _saturated_fraction(applied: np.ndarray, limits: tuple[float, float]) -> float:
+    # Counted on the applied action sitting at a limit, not on commanded != applied:
+    # a PID clips its own output, so its commands never exceed the limits.
+    if applied.size == 0:
+        return 0.0
+    lo, hi = limits
+    tol = 1e-9 * (hi - lo)
+    return float(np.mean((applied <= lo + tol) | (applied >= hi - tol)))
+
+
+def _controller_meta(controller: Controller) -> dict[str, Any]:
+    try:
+        return json.loads(json.dumps(controller.spec()))
+    except (TypeError, AttributeError, ValueError):
+        return {"type": type(controller).__name__, "unserialisable": repr(controller)}
+
+
+def _as_gusts(gusts: GustSequence | list[Gust] | tuple[Gust, ...] | None) -> GustSequence:
+    if gusts is None:
+        return GustSequence()
+    if isinstance(gusts, GustSequence):
+        return gusts
+    if isinstance(gusts, Gust):
+        return GustSequence((gusts,))
+    return GustSequence(tuple(gusts))
+
+
+def simulate(plant: Plant, controller: Controller,
+             gusts: GustSequence | list[Gust] | None = None, duration: float | None = None, *,
+             n_steps: int | None = None, reward: RewardConfig | None = None,
+             cl_ref: Any = None, progress: bool = False) -> Trajectory:
+    """Run ``controller`` in closed loop on ``plant`` through ``gusts``.
+
+    Parameters
+    ----------
+    plant : Plant
+        Reset at the start of the run.
+    controller : Controller
+        Bound to the plant (`Controller.bind`: checks the control step, adopts the
+        saturation limits) and reset.
+    gusts : GustSequence or list of Gust, optional
+        The disturbance (none by default).
+    duration : float, optional
+        Length in convective time units, a whole number of control steps. Default
+        `episode_duration(len(gusts))`: 3 (100 steps) up to three gusts, 6 for eight.
+    n_steps : int, optional
+        Number of control steps, instead of ``duration``.
+    reward : RewardConfig, optional
+        Reward weights and the default C_Lref (default: the paper's, `RewardConfig()`).
+    cl_ref : float, callable or array_like, optional
+        Reference for the reward and the error metrics. Default: the controller's
+        ``reference`` if it has one, else ``reward.cl_ref``.
+    progress : bool
+        Show a tqdm progress bar over the steps.
+
+    Returns
+    -------
+    Trajectory
+        Shorter than ``n_steps`` if the run was cut at the pitch limit.
+    """
+    gusts = _as_gusts(gusts)
+    reward = RewardConfig() if reward is None else reward
+    dt = float(plant.dt_control)
+    n = resolve_steps(dt, len(gusts), duration, n_steps)
+    if cl_ref is None:
+        own = getattr(controller, "reference", None)
+        ref = own if isinstance(own, Reference) else Reference(reward.cl_ref)
+    else:
+        ref = Reference(cl_ref)
+
+    bind = getattr(controller, "bind", None) or controller.check_plant
+    bind(plant)
+    controller.reset()
+    m = plant.reset(gusts)
+    history = [m]
+    commanded, applied = [], []
+    cut = False
+
+    from tqdm.auto import tqdm
+
+    with tqdm(total=n, disable=not progress, desc="simulate", leave=False) as bar:
+        for k in range(n):
+            a = controller(m)
+            try:
+                a = float(a)
+            except (TypeError, ValueError):
+                raise TypeError(f"controller returned {a!r} at step {k}; expected a real "
+                                "number") from None
+            if not math.isfinite(a):
+                raise ValueError(f"controller {type(controller).__name__} returned {a} at step "
+                                 f"{k} (t = {m.t:.4g}) from a measurement with C_L = {m.cl!r}")
+            m, cut = plant.step(a)
+            history.append(m)
+            commanded.append(a)
+            applied.append(float(m.action))
+            bar.update()
+            if cut:
+                break
+
+    series = {name: np.array([getattr(h, name) for h in history], dtype=float)
+              for name in ("t", "cl", "cd", "alpha", "alpha_dot")}
+    ref_samples = ref.samples(series["t"])
+    applied_arr = np.array(applied)
+    rewards = episode_rewards(series["cl"][1:], applied_arr, cut, reward, cl_ref=ref_samples[1:])
+    return Trajectory(
+        cdp=np.array([np.asarray(h.cdp, dtype=float) for h in history]),
+        cl_ref=ref_samples, commanded=np.array(commanded), applied=applied_arr,
+        rewards=rewards, cut=bool(cut), dt_control=dt,
+        action_limits=tuple(plant.action_limits),
+        meta={"plant": plant.config(), "controller": _controller_meta(controller),
+              "gusts": gusts.to_list(), "reward": reward.to_dict()},
+        **series,
+    )

@@ -1,0 +1,108 @@
+"""The evaluate, sweep and compare commands and the figures they write (on the toy plant)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from test_sim_plants import ToyPlant
+
+from gustctrl.cli import main
+from gustctrl.cli.compare import split_pivot
+from gustctrl.cli.sweep import parse_values
+from gustctrl.controllers import P
+from gustctrl.evaluation import case_set, sweep_kp
+from gustctrl.plots import describe, plot_histories, plot_sweep
+from gustctrl.sim import Trajectory, simulate
+
+TOY = ["--plant", "test_sim_plants:toy_factory", "--no-progress", "--workers", "1"]
+
+
+def _is_png(path):
+    return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_evaluate_json(tmp_path, capsys):
+    rc = main(["evaluate", "-c", "p:kp=5", "-c", "none", "--cases", "single-3", "--json",
+               "--cache", str(tmp_path), *TOY])
+    assert rc == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [d["controller"]["type"] for d in data] == ["p", "none"]
+    assert len(data[0]["per_case"]) == 3
+    assert data[0]["mean"]["reward"] == pytest.approx(
+        np.mean([c["reward"] for c in data[0]["per_case"]]))
+    # the second run comes from the cache
+    main(["evaluate", "-c", "p:kp=5", "--cases", "single-3", "--json", "--cache",
+          str(tmp_path), *TOY])
+    assert json.loads(capsys.readouterr().out)["n_simulated"] == 0
+
+
+def test_evaluate_reports_bad_input(capsys):
+    assert main(["evaluate", "-c", "p:gain=1", "--cases", "single-3", "--no-cache", *TOY]) == 2
+    assert "bad parameters" in capsys.readouterr().err
+    assert main(["evaluate", "-c", "p:kp=1", "--cases", "dozen-3", "--no-cache", *TOY]) == 2
+
+
+def test_sweep_kp_writes_tables_and_figure(tmp_path, capsys):
+    rc = main(["sweep", "kp", "--pivot", "both", "--values", "0:2:1,4", "--cases", "single-2",
+               "--out", str(tmp_path), "--no-cache", *TOY])
+    assert rc == 0
+    assert "best Kp" in capsys.readouterr().out
+    data = json.loads((tmp_path / "sweep_quarter.json").read_text())
+    assert data["values"] == [0, 1, 2, 4] and len(data["mean"]) == 4
+    assert (tmp_path / "sweep_mid.csv").read_text().count("\n") == 5
+    assert _is_png(tmp_path / "sweep.png")
+
+
+def test_sweep_pid_tunes_and_reports_cost(tmp_path, capsys):
+    rc = main(["sweep", "pid", "--cases", "train:single-2", "--eval-cases", "single-2",
+               "--budget", "17", "--compare-kp", "0:10:5", "--out", str(tmp_path),
+               "--no-cache", *TOY])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "evaluations" in out and "on single-2" in out
+    report = json.loads((tmp_path / "tune.json").read_text())
+    assert report["tuned"]["n_evaluations"] <= 17
+    assert report["eval"]["pid"]["controller"]["type"] == "pid"
+
+
+def test_compare_writes_figure_table_and_trajectories(tmp_path, capsys):
+    rc = main(["compare", "none", "p:kp=5", "p:kp=1@quarter", "--case", "single-15:3",
+               "--out", str(tmp_path), *TOY])
+    assert rc == 0
+    assert _is_png(tmp_path / "compare.png")
+    assert (tmp_path / "compare.md").read_text().count("\n") == 5
+    traj = Trajectory.load(tmp_path / "2_p.npz")
+    assert traj.meta["plant"]["pivot"] == -0.25
+    direct = simulate(ToyPlant("quarter"), P(1.0), case_set("single-15")[3].gusts)
+    assert np.array_equal(traj.cl, direct.cl)
+    assert main(["compare", "none", "--case", "single-15", "--out", str(tmp_path), *TOY]) == 2
+
+
+def test_helpers():
+    assert parse_values("0:10:5,12") == [0.0, 5.0, 10.0, 12.0]
+    assert parse_values("0:20:10,5:15:5") == [0.0, 5.0, 10.0, 15.0, 20.0]
+    with pytest.raises(ValueError, match="start:stop:step"):
+        parse_values("0:1")
+    assert split_pivot("p:kp=2@quarter") == ("p:kp=2", "quarter")
+    assert split_pivot("@ctrl.json") == ("@ctrl.json", None)
+    assert split_pivot("p:kp=2@-0.1") == ("p:kp=2", -0.1)
+    assert describe({"type": "p", "kp": 60.0}) == "P (Kp=60)"
+
+
+def test_plot_functions_return_figures(tmp_path):
+    gusts = case_set("single-2")[1].gusts
+    runs = [simulate(ToyPlant(), P(k), gusts) for k in (0.0, 5.0)]
+    fig = plot_histories(runs, path=tmp_path / "h.png")
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert legend[1].startswith("P (Kp=5)") and f"{runs[1].metrics()['reward']:.2f}" in legend[1]
+    assert _is_png(tmp_path / "h.png")
+    res = sweep_kp([0, 50, 60, 70], "single-2", "test_sim_plants:toy_factory", n_workers=1,
+                   progress=False)
+    fig = plot_sweep({"P": res}, inset=(55, 75), path=tmp_path / "s.png")
+    assert len(fig.axes[0].child_axes) == 1 and _is_png(tmp_path / "s.png")
+    with pytest.raises(ValueError, match="yscale"):
+        plot_sweep(res, yscale="log")
+    with pytest.raises(ValueError, match="at least one"):
+        plot_histories([])
