@@ -1,0 +1,149 @@
+"""``gustctrl train``, ``gustctrl pretrain`` and ``gustctrl curves``: the RL training commands.
+
+    gustctrl train CONFIG [--resume] [--from CHECKPOINT] [--iterations N] [--out DIR]
+    gustctrl pretrain CONFIG [--expert SPEC] [--episodes N] [--out DIR]
+    gustctrl curves CSV [CSV ...] --out PNG [--label NAME ...]
+
+CONFIG is a JSON or TOML `TrainConfig` (the paper's are in ``configs/``). The output
+directory defaults to ``runs/<config name>-seed<seed>``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _out_dir(args: argparse.Namespace, cfg) -> Path:
+    return Path(args.out) if args.out else Path("runs") / f"{cfg.name}-seed{cfg.seed}"
+
+
+def _load(args: argparse.Namespace):
+    from gustctrl.rl.config import load_config
+
+    overrides = {}
+    if getattr(args, "seed", None) is not None:
+        overrides["seed"] = args.seed
+    if getattr(args, "expert", None):
+        overrides["pretrain.expert"] = args.expert
+    if getattr(args, "episodes", None):
+        overrides["pretrain.episodes"] = args.episodes
+    return load_config(args.config, **overrides)
+
+
+def run_train(args: argparse.Namespace) -> int:
+    from gustctrl.rl.checkpoint import CheckpointError
+    from gustctrl.rl.training import train
+
+    try:
+        if args.resume and args.config is None:
+            if not args.out:
+                print("gustctrl train: --resume without CONFIG needs --out DIR", file=sys.stderr)
+                return 2
+            cfg, out = None, Path(args.out)
+        else:
+            if args.config is None:
+                print("gustctrl train: CONFIG is required (or --resume --out DIR)", file=sys.stderr)
+                return 2
+            cfg = _load(args)
+            out = _out_dir(args, cfg)
+        if args.resume:
+            trainer = train(cfg, out, resume=True, iterations=args.iterations,
+                            progress=not args.quiet)
+        else:
+            trainer = train(cfg, out, from_checkpoint=args.from_checkpoint,
+                            iterations=args.iterations, progress=not args.quiet)
+    except (ValueError, FileNotFoundError, FileExistsError, CheckpointError) as exc:
+        print(f"gustctrl train: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("gustctrl train: interrupted; the last finished iteration is checkpointed, "
+              "continue with --resume", file=sys.stderr)
+        return 130
+    last = trainer.curve[-1] if trainer.curve else {}
+    print(json.dumps({"out": str(out), "iteration": trainer.iteration,
+                      "mean_reward": last.get("mean_reward")}))
+    return 0
+
+
+def run_pretrain(args: argparse.Namespace) -> int:
+    from gustctrl.rl.training import pretrain
+
+    try:
+        cfg = _load(args)
+        if cfg.pretrain is None:
+            from dataclasses import replace
+
+            from gustctrl.rl.config import PretrainConfig
+
+            cfg = replace(cfg, pretrain=PretrainConfig()).validate()
+        out = _out_dir(args, cfg)
+        out.mkdir(parents=True, exist_ok=True)
+        _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"gustctrl pretrain: {exc}", file=sys.stderr)
+        return 2
+    print(json.dumps({"out": str(out / "pretrained.pt"), **report.to_dict()}, indent=2))
+    return 0
+
+
+def run_curves(args: argparse.Namespace) -> int:
+    from gustctrl.rl.curves import plot_learning_curves
+
+    labels = args.label or [Path(c).parent.name or Path(c).stem for c in args.csv]
+    if len(labels) != len(args.csv):
+        print("gustctrl curves: give one --label per CSV (equal labels are averaged as seeds)",
+              file=sys.stderr)
+        return 2
+    groups: dict[str, list[str]] = {}
+    for label, path in zip(labels, args.csv, strict=True):
+        groups.setdefault(label, []).append(path)
+    try:
+        path = plot_learning_curves(groups, args.out, window=args.window, title=args.title)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"gustctrl curves: {exc}", file=sys.stderr)
+        return 2
+    print(path)
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a PPO policy (optionally pretrained or transferred)",
+                       description="Train the transformer PPO agent of the paper from a "
+                       "configuration file; checkpoints after every iteration.")
+    p.add_argument("config", nargs="?", default=None, help="JSON or TOML training config")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out (or the config's default directory)")
+    p.add_argument("--from", dest="from_checkpoint", default=None, metavar="CHECKPOINT",
+                   help="start from this checkpoint's policy (transfer; see the config's init)")
+    p.add_argument("--iterations", type=int, default=None, metavar="N",
+                   help="stop when the run has done N iterations in all (default: the "
+                   "config's ppo.iterations; the run's config is not changed)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output directory")
+    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_train)
+
+    p = sub.add_parser("pretrain", help="imitate an expert controller (paper eq. pretraining)",
+                       description="Collect expert episodes on the training environment, fit "
+                       "the policy to them and report the imitation error; writes "
+                       "pretrained.pt for `gustctrl train --from`.")
+    p.add_argument("config", help="JSON or TOML training config")
+    p.add_argument("--expert", default=None, metavar="SPEC", help="expert controller, e.g. p:kp=80")
+    p.add_argument("--episodes", type=int, default=None, help="expert episodes to collect")
+    p.add_argument("--eval-episodes", type=int, default=16,
+                   help="episodes to compare the imitation with the expert on (default 16)")
+    p.add_argument("--out", default=None, metavar="DIR", help="output directory")
+    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.set_defaults(func=run_pretrain)
+
+    p = sub.add_parser("curves", help="plot learning curves (mean/std over seeds, moving average)")
+    p.add_argument("csv", nargs="+", help="learning_curve.csv files")
+    p.add_argument("--out", required=True, metavar="PNG")
+    p.add_argument("--label", action="append", default=None,
+                   help="label per CSV, in order; equal labels are averaged as seeds")
+    p.add_argument("--window", type=int, default=50, help="moving-average window (default 50)")
+    p.add_argument("--title", default=None)
+    p.set_defaults(func=run_curves)

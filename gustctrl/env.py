@@ -1,0 +1,316 @@
+"""The gust lift-regulation task as a gymnasium environment (paper Sec. II.B).
+
+`GustLiftEnv` wraps any `gustctrl.plant.base.Plant`: each episode starts the plate at
+alpha = 0 in the undisturbed flow with ``n_gusts`` gusts drawn from Table I, and the agent
+commands the pitch acceleration once per control step.
+
+Observation
+    A float32 array of shape ``(window, n_sensors + 2)``: the last ``window`` observation
+    vectors [C_dp(1..n), C_L, alpha], oldest first, newest last. At reset the window is
+    filled by repeating the first observation.
+Action
+    A float32 array of shape ``(1,)`` in the *normalised* range [-1, 1], mapped linearly
+    onto the plant's input limits (alpha_ddot in [-10, 10] for the paper's plants). Actions
+    outside [-1, 1] (a Gaussian policy samples them) are clipped, exactly as the plant's
+    saturation would; NaN or infinite actions are refused without touching the state.
+Reward
+    `gustctrl.reward.step_reward` of the lift in the measurement that the step returns and
+    of the *applied* pitch accelerations of this and the previous step (a_{-1} = 0).
+Termination and truncation
+    ``terminated`` when |alpha| exceeds the plant's pitch limit (that step's reward carries
+    the -100); ``truncated`` when the episode reaches ``episode_steps`` control steps.
+Info
+    The full measurement (`Measurement.to_dict`, C_dp as an array), the step index, the
+    commanded and applied physical actions; at reset also the episode's gusts.
+
+Importing this module registers the environment as ``"gustctrl/GustLift-v0"``, so
+``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` works after ``import
+gustctrl.env`` (or, without the import, ``gymnasium.make("gustctrl.env:gustctrl/GustLift-v0")``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import fields
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+
+from gustctrl.controllers.base import DT_CONTROL
+from gustctrl.gusts import GustSequence, sample_gusts
+from gustctrl.plant.base import Measurement, Plant, pivot_offset
+from gustctrl.reward import RewardConfig, step_reward
+from gustctrl.sim import resolve_steps
+
+__all__ = [
+    "ENV_ID",
+    "GustLiftEnv",
+    "ObservationWindow",
+    "default_episode_steps",
+    "make_plant",
+]
+
+ENV_ID = "gustctrl/GustLift-v0"
+
+PlantFactory = Callable[..., Plant]
+
+
+def default_episode_steps(n_gusts: int, dt_control: float = DT_CONTROL) -> int:
+    """Control steps of the paper's episode length (`gustctrl.sim.episode_duration`):
+    100 steps (3 time units) up to three gusts, 200 (6 time units) for eight."""
+    return resolve_steps(dt_control, int(n_gusts))
+
+
+def make_plant(plant: str | PlantFactory = "linear", pivot: str | float = "mid",
+               sensor_positions: Sequence[float] | None = None,
+               plant_kwargs: Mapping[str, Any] | None = None) -> Plant:
+    """Build a plant from a kind (``"linear"``, ``"ibpm"``, ``"module:factory"``, see
+    `gustctrl.evaluation.make_plant`) or a factory callable.
+
+    The plant is built as ``factory(pivot=..., [sensor_positions=...,] **plant_kwargs)``
+    and must be a `Plant` with the pivot asked for.
+    """
+    kwargs = dict(plant_kwargs or {})
+    if sensor_positions is not None:
+        kwargs["sensor_positions"] = np.asarray(sensor_positions, dtype=float)
+    if callable(plant):
+        made = plant(pivot=pivot, **kwargs)
+    elif isinstance(plant, str):
+        from gustctrl.evaluation import make_plant as make_by_kind
+
+        made = make_by_kind(plant, pivot, **kwargs)
+    else:
+        raise TypeError(f"plant must be a kind string or a callable, got {plant!r}")
+    if not isinstance(made, Plant):
+        raise TypeError(f"plant {plant!r} built a {type(made).__name__}, not a Plant")
+    if not math.isclose(made.pivot, pivot_offset(pivot), abs_tol=1e-12):
+        raise ValueError(f"plant {plant!r} built pivot {made.pivot}, asked for {pivot!r}")
+    return made
+
+
+class ObservationWindow:
+    """The last ``length`` observation vectors, oldest first; padded by repetition at reset.
+
+    Shared by `GustLiftEnv` and the deployed `PolicyController`, so that a policy sees at
+    evaluation exactly the window layout it was trained on.
+    """
+
+    def __init__(self, length: int, size: int) -> None:
+        if not isinstance(length, int | np.integer) or length < 1:
+            raise ValueError(f"window length must be a positive integer, got {length!r}")
+        self._buf = np.zeros((int(length), int(size)), dtype=np.float32)
+        self._filled = False
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self._buf.shape
+
+    def reset(self, obs: np.ndarray) -> np.ndarray:
+        """Fill the whole window with the first observation; return a copy."""
+        self._buf[:] = self._checked(obs)
+        self._filled = True
+        return self._buf.copy()
+
+    def push(self, obs: np.ndarray) -> np.ndarray:
+        """Append the newest observation (dropping the oldest); return a copy."""
+        if not self._filled:
+            return self.reset(obs)
+        row = self._checked(obs)
+        self._buf[:-1] = self._buf[1:]
+        self._buf[-1] = row
+        return self._buf.copy()
+
+    def clear(self) -> None:
+        self._filled = False
+
+    def _checked(self, obs: np.ndarray) -> np.ndarray:
+        row = np.asarray(obs, dtype=np.float32).reshape(-1)
+        if row.shape[0] != self._buf.shape[1]:
+            raise ValueError(
+                f"observation has {row.shape[0]} entries, the window expects {self._buf.shape[1]}"
+            )
+        return row
+
+
+def _reward_config(reward: RewardConfig | Mapping[str, float] | None,
+                   cl_ref: float | None) -> RewardConfig:
+    if reward is None:
+        reward = RewardConfig()
+    elif isinstance(reward, Mapping):
+        known = {f.name for f in fields(RewardConfig)}
+        unknown = set(reward) - known
+        if unknown:
+            raise ValueError(
+                f"reward: unknown key(s) {sorted(unknown)}; valid keys: {sorted(known)}")
+        reward = RewardConfig(**{k: float(v) for k, v in reward.items()})
+    elif not isinstance(reward, RewardConfig):
+        raise TypeError(f"reward must be a RewardConfig or a mapping, got {type(reward).__name__}")
+    if cl_ref is not None:
+        reward = RewardConfig(**{**reward.to_dict(), "cl_ref": float(cl_ref)})
+    for name in ("cl_scale", "action_scale"):
+        value = getattr(reward, name)
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"reward.{name} must be a finite number > 0, got {value!r}")
+    for name in ("cl_ref", "truncation_penalty"):
+        if not math.isfinite(getattr(reward, name)):
+            raise ValueError(f"reward.{name} must be finite, got {getattr(reward, name)!r}")
+    return reward
+
+
+class GustLiftEnv(gym.Env):
+    """Lift regulation of a pitching plate in random vortex gusts (see the module docstring).
+
+    Parameters
+    ----------
+    pivot : {"mid", "quarter"} or float
+        Pitch axis (offset from mid-chord, positive downstream).
+    n_gusts : int
+        Gusts per episode, drawn with `gustctrl.gusts.sample_gusts` from ``self.np_random``.
+    episode_steps : int, optional
+        Control steps before truncation; default `default_episode_steps` (100 up to three
+        gusts, 200 for eight).
+    plant : str or callable
+        ``"linear"``, ``"ibpm"``, ``"module:factory"``, or a factory (see `make_plant`).
+    plant_kwargs : dict, optional
+        Extra constructor arguments for the plant.
+    window : int
+        Observation window length N (the paper uses 20).
+    sensor_positions : sequence of float, optional
+        Pressure-sensor chord positions passed to the plant (its default otherwise).
+    reward : RewardConfig or dict, optional
+        Reward scales; default the paper's.
+    cl_ref : float, optional
+        Reference lift (overrides ``reward.cl_ref``).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(self, pivot: str | float = "mid", n_gusts: int = 1,
+                 episode_steps: int | None = None, plant: str | PlantFactory = "linear",
+                 plant_kwargs: Mapping[str, Any] | None = None, window: int = 20,
+                 sensor_positions: Sequence[float] | None = None,
+                 reward: RewardConfig | Mapping[str, float] | None = None,
+                 cl_ref: float | None = None, render_mode: str | None = None) -> None:
+        if not isinstance(n_gusts, int | np.integer) or n_gusts < 0:
+            raise ValueError(f"n_gusts must be a non-negative integer, got {n_gusts!r}")
+        if episode_steps is not None and (
+                not isinstance(episode_steps, int | np.integer) or episode_steps < 1):
+            raise ValueError(f"episode_steps must be a positive integer, got {episode_steps!r}")
+        if not isinstance(window, int | np.integer) or window < 1:
+            raise ValueError(f"window must be a positive integer, got {window!r}")
+        if render_mode is not None:
+            raise ValueError(
+                f"render_mode must be None (this environment does not render), got {render_mode!r}")
+        pivot_offset(pivot)  # validates before a possibly expensive plant is built
+        self.pivot = pivot
+        self.n_gusts = int(n_gusts)
+        self.reward_config = _reward_config(reward, cl_ref)
+        self.render_mode = render_mode
+        self.plant = make_plant(plant, pivot, sensor_positions, plant_kwargs)
+        self.episode_steps = int(episode_steps or default_episode_steps(self.n_gusts,
+                                                                        self.plant.dt_control))
+
+        lo, hi = (float(v) for v in self.plant.action_limits)
+        self._action_mid, self._action_half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        self._window = ObservationWindow(int(window), self.plant.observation_size)
+        self.observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=self._window.shape, dtype=np.float32
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self._measurement: Measurement | None = None
+        self._gusts: GustSequence | None = None
+        self._steps = 0
+        self._prev_applied = 0.0
+        self._done = True
+
+    # -- conversions --------------------------------------------------------------------
+    def to_physical(self, action: float | np.ndarray) -> float:
+        """Physical pitch acceleration of a normalised action (clipped to [-1, 1] first)."""
+        a = float(np.clip(np.asarray(action, dtype=float).reshape(-1)[0], -1.0, 1.0))
+        return self._action_mid + self._action_half * a
+
+    def to_normalised(self, alpha_ddot: float) -> float:
+        """Normalised action of a physical pitch acceleration (not clipped)."""
+        return (float(alpha_ddot) - self._action_mid) / self._action_half
+
+    # -- introspection --------------------------------------------------------------------
+    @property
+    def measurement(self) -> Measurement | None:
+        """The latest measurement (what a classical controller would be given)."""
+        return self._measurement
+
+    @property
+    def gusts(self) -> GustSequence | None:
+        return self._gusts
+
+    @property
+    def plant_meta(self) -> dict[str, Any]:
+        """What a trained policy must know about the plant to be deployed on another one."""
+        p = self.plant
+        return {
+            "dt_control": float(p.dt_control),
+            "action_limits": [float(v) for v in p.action_limits],
+            "pivot": float(p.pivot),
+            "sensor_positions": [float(v) for v in p.sensor_positions],
+            "observation_size": int(p.observation_size),
+            "window": int(self._window.shape[0]),
+            "alpha_limit": float(p.alpha_limit),
+        }
+
+    # -- gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None,
+              options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode; ``options={"gusts": GustSequence | list of dicts}`` fixes the gusts."""
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"gusts"}
+        if unknown:
+            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)}; valid: ['gusts']")
+        gusts = options.get("gusts")
+        if gusts is None:
+            gusts = sample_gusts(self.n_gusts, self.np_random)
+        elif not isinstance(gusts, GustSequence):
+            gusts = GustSequence.from_list(gusts)
+        m = self.plant.reset(gusts)
+        self._gusts = gusts
+        self._measurement = m
+        self._steps = 0
+        self._prev_applied = 0.0
+        self._done = False
+        obs = self._window.reset(m.observation())
+        info = self._info(m, commanded=0.0)
+        info["gusts"] = gusts.to_list()
+        return obs, info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self._done:
+            raise RuntimeError("the episode is over (terminated or truncated); call reset() first")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (1,):
+            raise ValueError(f"action must hold exactly one value, got shape {np.shape(action)}")
+        if not math.isfinite(a[0]):
+            raise ValueError(f"action must be finite, got {a[0]!r}; the environment is unchanged")
+        commanded = self.to_physical(a)
+        m, cut = self.plant.step(commanded)
+        self._steps += 1
+        reward = step_reward(m.cl, m.action, self._prev_applied, bool(cut), self.reward_config)
+        self._prev_applied = float(m.action)
+        self._measurement = m
+        terminated = bool(cut)
+        truncated = not terminated and self._steps >= self.episode_steps
+        self._done = terminated or truncated
+        obs = self._window.push(m.observation())
+        return obs, float(reward), terminated, truncated, self._info(m, commanded)
+
+    def _info(self, m: Measurement, commanded: float) -> dict[str, Any]:
+        info = m.to_dict()
+        info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
+        info["step"] = self._steps
+        info["commanded_action"] = float(commanded)
+        return info
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="gustctrl.env:GustLiftEnv")

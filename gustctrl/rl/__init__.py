@@ -1,0 +1,47 @@
+"""Reinforcement learning for the gust task: networks, PPO, pretraining, transfer, deployment.
+
+Modules, bottom up: `config` (dataclass run configurations, JSON/TOML), `normalization`
+(observation statistics owned by the policy), `networks` (transformer / LSTM / MLP
+actor-critics), `checkpoint` (atomic, verified files), `seeding` (the run's seed streams),
+`ppo` (CleanRL-style PPO and the resumable `Trainer`), `pretrain` (imitation of an expert
+controller), `training` (pretrain -> PPO, resume, transfer: what ``gustctrl train`` runs),
+`curves` (learning-curve CSV and plots) and `policy_controller` (a trained policy as a
+`Controller`, registered as spec type ``"policy"``).
+"""
+
+from gustctrl.controllers import register_controller, registered_types
+from gustctrl.rl.checkpoint import CheckpointError, load_checkpoint, load_policy
+from gustctrl.rl.config import (
+    EnvConfig,
+    InitConfig,
+    NetworkConfig,
+    PPOConfig,
+    PretrainConfig,
+    TrainConfig,
+    load_config,
+)
+from gustctrl.rl.networks import ActorCritic
+from gustctrl.rl.policy_controller import PolicyController
+from gustctrl.rl.ppo import Trainer
+from gustctrl.rl.training import pretrain, train
+
+if "policy" not in registered_types():
+    register_controller("policy", "gustctrl.rl.policy_controller:PolicyController.from_checkpoint")
+
+__all__ = [
+    "ActorCritic",
+    "CheckpointError",
+    "EnvConfig",
+    "InitConfig",
+    "NetworkConfig",
+    "PPOConfig",
+    "PolicyController",
+    "PretrainConfig",
+    "TrainConfig",
+    "Trainer",
+    "load_checkpoint",
+    "load_config",
+    "load_policy",
+    "pretrain",
+    "train",
+]

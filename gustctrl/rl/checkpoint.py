@@ -1,0 +1,99 @@
+"""Atomic, verified checkpoints of a training run, and loading a trained policy from one.
+
+File layout: one header line ``gustctrl-checkpoint <format> <sha256 of payload>\\n``
+followed by the payload, a ``torch.save`` of a dict of plain types and tensors (loaded
+with ``weights_only=True``, so a checkpoint cannot run code). A checkpoint is written to a
+temporary file in the same directory, flushed to disk and moved into place with
+`os.replace`, so a run killed at any moment leaves either the previous checkpoint or the
+new one, never a partial file. A truncated or altered file fails the hash check and raises
+`CheckpointError` naming the file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from gustctrl.rl.networks import ActorCritic
+
+__all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "load_policy", "save_checkpoint"]
+
+FORMAT = 1
+_MAGIC = b"gustctrl-checkpoint"
+_REQUIRED = ("format", "policy_spec", "policy_state")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint file is missing, truncated, corrupt or of an unknown format."""
+
+
+def save_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
+    """Write ``state`` (plain Python types and tensors) to ``path`` atomically."""
+    path = Path(path)
+    missing = [k for k in _REQUIRED if k not in state]
+    if missing:
+        raise ValueError(f"checkpoint state lacks required key(s) {missing}")
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    payload = buf.getvalue()
+    header = b"%s %d %s\n" % (_MAGIC, FORMAT, hashlib.sha256(payload).hexdigest().encode())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(header)
+            f.write(payload)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read and verify a checkpoint written by `save_checkpoint`."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    data = path.read_bytes()
+    header, sep, payload = data.partition(b"\n")
+    parts = header.split(b" ")
+    if not sep or len(parts) != 3 or parts[0] != _MAGIC:
+        raise CheckpointError(f"{path} is not a gustctrl checkpoint (bad or missing header)")
+    if parts[1] != str(FORMAT).encode():
+        raise CheckpointError(
+            f"{path} has checkpoint format {parts[1].decode(errors='replace')}; this gustctrl "
+            f"reads format {FORMAT}"
+        )
+    if hashlib.sha256(payload).hexdigest().encode() != parts[2]:
+        raise CheckpointError(
+            f"checkpoint {path} is truncated or corrupt ({len(payload)} payload bytes fail the "
+            "sha256 check); use an earlier copy or start the run again"
+        )
+    try:
+        state = torch.load(io.BytesIO(payload), weights_only=True, map_location="cpu")
+    except Exception as exc:  # a hash-valid payload that torch cannot read
+        raise CheckpointError(f"checkpoint {path} cannot be read: {exc}") from exc
+    missing = [k for k in _REQUIRED if k not in state]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} lacks required key(s) {missing}")
+    return state
+
+
+def load_policy(path_or_state: str | Path | dict[str, Any]) -> ActorCritic:
+    """The trained `ActorCritic` of a checkpoint, in eval mode with frozen statistics."""
+    state = path_or_state if isinstance(path_or_state, dict) else load_checkpoint(path_or_state)
+    policy = ActorCritic.from_spec(state["policy_spec"])
+    policy.load_state_dict(state["policy_state"])
+    policy.eval()
+    for p in policy.parameters():
+        p.requires_grad_(False)
+    return policy

@@ -1,0 +1,321 @@
+"""Training configurations: plain dataclasses, loaded from JSON or TOML and validated.
+
+A `TrainConfig` holds everything that defines a run: the environment (`EnvConfig`), the
+network (`NetworkConfig`), PPO (`PPOConfig`), optional expert pretraining
+(`PretrainConfig`) and the initial policy for transfer (`InitConfig`). The shipped
+configurations of the paper's Table II are in ``configs/``. Unknown keys and out-of-range
+values are refused with a message that names the key and its valid range.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Any
+
+from gustctrl.env import GustLiftEnv
+from gustctrl.plant.base import pivot_offset
+from gustctrl.reward import RewardConfig
+
+__all__ = [
+    "EnvConfig",
+    "InitConfig",
+    "NetworkConfig",
+    "PPOConfig",
+    "PretrainConfig",
+    "TrainConfig",
+    "load_config",
+]
+
+
+def _require(ok: bool, message: str) -> None:
+    if not ok:
+        raise ValueError(message)
+
+
+def _positive_int(section: str, name: str, value: Any) -> None:
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
+             f"{section}.{name} must be an integer >= 1, got {value!r}")
+
+
+def _in_range(section: str, name: str, value: Any, lo: float, hi: float,
+              lo_open: bool = False) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    ok = ok and (lo < value if lo_open else lo <= value) and value <= hi
+    bracket = "(" if lo_open else "["
+    _require(ok, f"{section}.{name} must lie in {bracket}{lo}, {hi}], got {value!r}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Arguments of `gustctrl.env.GustLiftEnv` (see there)."""
+
+    pivot: str | float = "mid"
+    n_gusts: int = 1
+    episode_steps: int | None = None
+    plant: str = "linear"
+    plant_kwargs: dict[str, Any] = field(default_factory=dict)
+    window: int = 20
+    sensor_positions: list[float] | None = None
+    reward: RewardConfig = field(default_factory=RewardConfig)
+
+    def validate(self) -> None:
+        pivot_offset(self.pivot)
+        _require(isinstance(self.n_gusts, int) and self.n_gusts >= 0,
+                 f"env.n_gusts must be an integer >= 0, got {self.n_gusts!r}")
+        if self.episode_steps is not None:
+            _positive_int("env", "episode_steps", self.episode_steps)
+        _positive_int("env", "window", self.window)
+        _require(isinstance(self.plant, str), f"env.plant must be a string, got {self.plant!r}")
+
+    def env_kwargs(self) -> dict[str, Any]:
+        return {
+            "pivot": self.pivot, "n_gusts": self.n_gusts, "episode_steps": self.episode_steps,
+            "plant": self.plant, "plant_kwargs": dict(self.plant_kwargs), "window": self.window,
+            "sensor_positions": self.sensor_positions, "reward": self.reward,
+        }
+
+    def make(self) -> GustLiftEnv:
+        return GustLiftEnv(**self.env_kwargs())
+
+
+@dataclass(frozen=True)
+class NetworkConfig:
+    """Actor-critic architecture (defaults: the paper's transformer).
+
+    ``encoder`` is ``"transformer"`` (linear embedding to ``d_model``, positional encoding,
+    ``n_layers`` post-norm encoder layers with ``n_heads`` heads; the last token is the
+    belief), ``"lstm"`` (``lstm_layers`` of ``lstm_hidden`` units; the last output) or
+    ``"mlp"`` (the flattened window through ``mlp_hidden``). Policy and value heads have
+    ``head_hidden`` ReLU layers; the policy is Gaussian with a state-independent log-std
+    whose initial standard deviation is ``init_action_std`` in physical units of
+    alpha_ddot (the paper's 1, i.e. 0.1 of the half-range [-10, 10] in the normalised
+    action space the policy acts in).
+    """
+
+    encoder: str = "transformer"
+    d_model: int = 32
+    n_layers: int = 2
+    n_heads: int = 2
+    dim_feedforward: int = 64
+    positional: str = "sinusoidal"
+    lstm_hidden: int = 32
+    lstm_layers: int = 1
+    mlp_hidden: tuple[int, ...] = (64, 32)
+    head_hidden: tuple[int, ...] = (32, 32)
+    shared_encoder: bool = True
+    init_action_std: float = 1.0
+    normalize_obs: bool = True
+    obs_clip: float = 10.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mlp_hidden", tuple(self.mlp_hidden))
+        object.__setattr__(self, "head_hidden", tuple(self.head_hidden))
+
+    def validate(self) -> None:
+        encoders = ("transformer", "lstm", "mlp")
+        _require(self.encoder in encoders,
+                 f"network.encoder must be one of {list(encoders)}, got {self.encoder!r}")
+        for name in ("d_model", "n_layers", "n_heads", "dim_feedforward", "lstm_hidden",
+                     "lstm_layers"):
+            _positive_int("network", name, getattr(self, name))
+        _require(self.d_model % self.n_heads == 0,
+                 f"network.d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})")
+        _require(self.positional in ("sinusoidal", "learned"),
+                 f"network.positional must be 'sinusoidal' or 'learned', got {self.positional!r}")
+        for name in ("mlp_hidden", "head_hidden"):
+            sizes = getattr(self, name)
+            _require(len(sizes) >= 1 and all(isinstance(s, int) and s >= 1 for s in sizes),
+                     f"network.{name} must be a non-empty list of integers >= 1, got {sizes!r}")
+        _in_range("network", "init_action_std", self.init_action_std, 0.0, 1e3, lo_open=True)
+        _in_range("network", "obs_clip", self.obs_clip, 0.0, 1e6, lo_open=True)
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PPO hyper-parameters (defaults: Table II, pretrained single gust).
+
+    One iteration runs every one of ``num_envs`` environments for ``num_steps`` control
+    steps (default: one episode) from a fresh reset, then makes ``update_epochs`` passes
+    over the batch in ``num_minibatches`` minibatches (the paper does not state the
+    minibatch size).
+    """
+
+    iterations: int = 200
+    num_envs: int = 24
+    num_steps: int | None = None
+    learning_rate: float = 1e-4
+    anneal_lr: bool = False
+    update_epochs: int = 8
+    num_minibatches: int = 8
+    clip_coef: float = 0.1
+    clip_vloss: bool = True
+    vf_coef: float = 0.5
+    ent_coef: float = 0.005
+    max_grad_norm: float = 0.5
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    norm_adv: bool = True
+    target_kl: float | None = None
+    vector: str = "sync"
+    update_obs_norm: bool = True
+
+    def validate(self) -> None:
+        for name in ("iterations", "num_envs", "update_epochs", "num_minibatches"):
+            _positive_int("ppo", name, getattr(self, name))
+        if self.num_steps is not None:
+            _positive_int("ppo", "num_steps", self.num_steps)
+        _in_range("ppo", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
+        _in_range("ppo", "clip_coef", self.clip_coef, 0.0, 1.0, lo_open=True)
+        for name in ("vf_coef", "ent_coef"):
+            _in_range("ppo", name, getattr(self, name), 0.0, 1e3)
+        _in_range("ppo", "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        for name in ("gamma", "gae_lambda"):
+            _in_range("ppo", name, getattr(self, name), 0.0, 1.0)
+        if self.target_kl is not None:
+            _in_range("ppo", "target_kl", self.target_kl, 0.0, 1e3, lo_open=True)
+        _require(self.vector in ("sync", "async"),
+                 f"ppo.vector must be 'sync' or 'async', got {self.vector!r}")
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    """Expert pretraining: regress the policy mean onto an expert's actions (MSE).
+
+    ``expert`` is a controller spec (``"p:kp=80"``); ``episodes`` expert episodes are
+    collected on the training environment, then ``epochs`` passes of Adam minimise the MSE
+    between the policy mean and the expert's (normalised, saturated) action, and, when
+    ``fit_value`` is set, the MSE between the value head and the expert's discounted
+    returns.
+    """
+
+    expert: str = "p:kp=80"
+    episodes: int = 48
+    epochs: int = 100
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    fit_value: bool = True
+    gamma: float = 0.99
+
+    def validate(self) -> None:
+        _require(isinstance(self.expert, str) and self.expert != "",
+                 f"pretrain.expert must be a controller spec string, got {self.expert!r}")
+        for name in ("episodes", "epochs", "batch_size"):
+            _positive_int("pretrain", name, getattr(self, name))
+        _in_range("pretrain", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
+        _in_range("pretrain", "gamma", self.gamma, 0.0, 1.0)
+
+
+@dataclass(frozen=True)
+class InitConfig:
+    """Where a run's policy starts (transfer learning): a checkpoint, and what to keep of it."""
+
+    checkpoint: str | None = None
+    keep_value_head: bool = True
+    keep_optimizer: bool = False
+    keep_obs_norm: bool = True
+    keep_log_std: bool = True
+
+    def validate(self) -> None:
+        if self.checkpoint is not None:
+            _require(isinstance(self.checkpoint, str) and self.checkpoint != "",
+                     f"init.checkpoint must be a path string, got {self.checkpoint!r}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A complete training run."""
+
+    name: str = "run"
+    seed: int = 1
+    env: EnvConfig = field(default_factory=EnvConfig)
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    pretrain: PretrainConfig | None = None
+    init: InitConfig = field(default_factory=InitConfig)
+    torch_threads: int = 1
+    tensorboard: bool = False
+
+    def validate(self) -> TrainConfig:
+        _require(isinstance(self.seed, int) and 0 <= self.seed < 2**32,
+                 f"seed must be an integer in [0, 2**32), got {self.seed!r}")
+        _positive_int("config", "torch_threads", self.torch_threads)
+        for part in (self.env, self.network, self.ppo, self.pretrain, self.init):
+            if part is not None:
+                part.validate()
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=False)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
+        return _build(cls, data, "config").validate()
+
+    def override(self, **changes: Any) -> TrainConfig:
+        """A copy with top-level or dotted fields changed.
+
+        Example: ``cfg.override(**{"ppo.iterations": 3, "env.n_gusts": 3})``.
+        """
+        data = self.to_dict()
+        for key, value in changes.items():
+            section, _, name = key.rpartition(".")
+            target = data
+            for part in filter(None, section.split(".")):
+                if target.get(part) is None:
+                    target[part] = {}
+                target = target[part]
+            target[name] = value
+        return TrainConfig.from_dict(data)
+
+
+_SECTIONS = {
+    "env": EnvConfig, "network": NetworkConfig, "ppo": PPOConfig,
+    "pretrain": PretrainConfig, "init": InitConfig,
+}
+
+
+def _build(cls: type, data: Any, where: str) -> Any:
+    if is_dataclass(data):
+        return data
+    if not isinstance(data, dict):
+        raise ValueError(f"{where} must be a table/object, got {type(data).__name__}")
+    names = {f.name for f in fields(cls)}
+    unknown = set(data) - names
+    if unknown:
+        raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(names)}")
+    kwargs = dict(data)
+    if cls is TrainConfig:
+        for key, sub in _SECTIONS.items():
+            if key in kwargs and kwargs[key] is not None:
+                kwargs[key] = _build(sub, kwargs[key], key)
+    if cls is EnvConfig and "reward" in kwargs:
+        kwargs["reward"] = _build(RewardConfig, kwargs["reward"], "env.reward")
+    return cls(**kwargs)
+
+
+def load_config(path: str | Path, **overrides: Any) -> TrainConfig:
+    """Read a `TrainConfig` from a ``.json`` or ``.toml`` file (dotted ``overrides`` applied)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"config file {path} does not exist")
+    text = path.read_text()
+    try:
+        if path.suffix == ".toml":
+            data = tomllib.loads(text)
+        elif path.suffix == ".json":
+            data = json.loads(text)
+        else:
+            raise ValueError(f"config file must end in .json or .toml, got {path.name}")
+    except (json.JSONDecodeError, tomllib.TOMLDecodeError) as exc:
+        kind = path.suffix[1:].upper()
+        raise ValueError(f"config file {path} is not valid {kind}: {exc}") from exc
+    cfg = TrainConfig.from_dict(data)
+    return cfg.override(**overrides) if overrides else cfg
+

@@ -1,0 +1,106 @@
+"""Learning curves: the per-iteration CSV a run writes, and the paper-style plot of several runs.
+
+The plot follows the paper's Figs. learning_mid_single / learning_mid_three /
+learning_quarter_single: episode reward against episode (one episode of every parallel
+environment per iteration), the mean over seeds as a solid line with a +-1 std band,
+and a dashed moving average (window 50) of the mean.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["moving_average", "plot_learning_curves", "read_curve_csv", "write_curve_csv"]
+
+
+def write_curve_csv(path: str | Path, rows: Sequence[Mapping[str, float]]) -> Path:
+    """Write the curve (one row per iteration) atomically; columns from the first row."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        if rows:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    os.replace(tmp, path)
+    return path
+
+
+def read_curve_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a curve CSV as float arrays."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"learning curve {path} does not exist")
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        raise ValueError(f"learning curve {path} has no rows")
+    if "mean_reward" not in rows[0]:
+        raise ValueError(f"learning curve {path} has no 'mean_reward' column")
+    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+
+
+def moving_average(x: np.ndarray, window: int = 50) -> np.ndarray:
+    """Trailing moving average, over the available samples at the start (same length as x)."""
+    if window < 1:
+        raise ValueError(f"moving-average window must be >= 1, got {window}")
+    x = np.asarray(x, dtype=float)
+    c = np.cumsum(np.insert(x, 0, 0.0))
+    idx = np.arange(1, x.size + 1)
+    lo = np.maximum(idx - window, 0)
+    return (c[idx] - c[lo]) / (idx - lo)
+
+
+def plot_learning_curves(runs: Mapping[str, Sequence[str | Path]], path: str | Path,
+                         window: int = 50, title: str | None = None,
+                         ylim: tuple[float, float] | None = None) -> Path:
+    """Plot mean/std over seeds and the moving average for each labelled group of runs.
+
+    Parameters
+    ----------
+    runs : mapping label -> list of CSV paths
+        Each label's runs (seeds) are cut to the shortest and averaged per iteration.
+    path : str or Path
+        Output PNG.
+    window : int
+        Moving-average window in episodes (the paper's 50).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    for k, (label, files) in enumerate(runs.items()):
+        if not files:
+            raise ValueError(f"run group {label!r} has no curve files")
+        curves = [read_curve_csv(f)["mean_reward"] for f in files]
+        n = min(len(c) for c in curves)
+        data = np.vstack([c[:n] for c in curves])
+        mean, std = np.nanmean(data, 0), np.nanstd(data, 0)
+        ep = np.arange(1, n + 1)
+        color = f"C{k}"
+        seeds = f" ({len(files)} runs)" if len(files) > 1 else ""
+        ax.plot(ep, mean, color=color, lw=1.2, label=f"{label}{seeds}")
+        if len(files) > 1:
+            ax.fill_between(ep, mean - std, mean + std, color=color, alpha=0.25, lw=0)
+        ax.plot(ep, moving_average(mean, window), color=color, lw=1.2, ls="--")
+    ax.set_xlabel("Episodes")
+    ax.set_ylabel("Episode rewards")
+    if ylim is not None:
+        ax.set_ylim(*ylim)
+    ax.set_title(title or f"learning curves (dashed: moving average of {window})")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+

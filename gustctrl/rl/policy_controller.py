@@ -1,0 +1,96 @@
+"""A trained policy as a `gustctrl.controllers.Controller`.
+
+`PolicyController` keeps its own observation window (the same `ObservationWindow` the
+environment uses, padded by repetition at the first measurement after `reset`) and returns
+the policy's deterministic action: the mean, clipped to the limits, in physical units. Its
+observation statistics are those saved with the policy and never change. It is registered
+as controller type ``"policy"``, so ``controller_from_spec("policy:checkpoint=run/checkpoint.pt")``
+builds one, and `simulate`/`evaluate` run it like any P or PID controller.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from gustctrl.env import ObservationWindow
+from gustctrl.plant.base import Measurement, Plant
+from gustctrl.rl.checkpoint import load_checkpoint, load_policy
+from gustctrl.rl.networks import ActorCritic
+
+__all__ = ["PolicyController"]
+
+
+class PolicyController:
+    """Deterministic controller from a trained `ActorCritic`.
+
+    Parameters
+    ----------
+    policy : ActorCritic
+        The trained network (put in eval mode, gradients off).
+    plant_meta : dict, optional
+        What the policy was trained on (`GustLiftEnv.plant_meta`): control step, pivot,
+        sensor positions, action limits. `check_plant` compares a plant with it.
+    checkpoint : str or Path, optional
+        Where the policy came from (for `spec`).
+    """
+
+    type_name = "policy"
+
+    def __init__(self, policy: ActorCritic, plant_meta: dict[str, Any] | None = None,
+                 checkpoint: str | Path | None = None) -> None:
+        self.policy = policy.eval()
+        for p in self.policy.parameters():
+            p.requires_grad_(False)
+        self.plant_meta = dict(plant_meta or {})
+        self.dt_control: float | None = self.plant_meta.get("dt_control")
+        self.checkpoint = None if checkpoint is None else str(checkpoint)
+        self._window = ObservationWindow(policy.window, policy.obs_size)
+
+    @classmethod
+    def from_checkpoint(cls, checkpoint: str | Path) -> PolicyController:
+        """Load the policy of a training checkpoint or a policy-only file."""
+        state = load_checkpoint(checkpoint)
+        return cls(load_policy(state), state.get("plant_meta"), checkpoint)
+
+    def reset(self) -> None:
+        self._window.clear()
+
+    @torch.no_grad()
+    def __call__(self, measurement: Measurement) -> float:
+        window = self._window.push(measurement.observation())
+        return float(self.policy(torch.from_numpy(window)[None])[0, 0])
+
+    def check_plant(self, plant: Plant) -> None:
+        """Refuse a plant whose observation, control step, pivot or limits differ from training."""
+        if plant.observation_size != self.policy.obs_size:
+            raise ValueError(f"the policy reads {self.policy.obs_size} observation entries, the "
+                             f"plant gives {plant.observation_size}")
+        meta = self.plant_meta
+        if not meta:
+            return
+        checks = [
+            ("dt_control", float(plant.dt_control), meta.get("dt_control")),
+            ("pivot", float(plant.pivot), meta.get("pivot")),
+        ]
+        for name, have, want in checks:
+            if want is not None and not math.isclose(have, want, rel_tol=1e-9, abs_tol=1e-12):
+                raise ValueError(f"the policy was trained with {name} = {want}, the plant has "
+                                 f"{name} = {have}")
+        for name, have in (("sensor_positions", plant.sensor_positions),
+                           ("action_limits", plant.action_limits)):
+            want = meta.get(name)
+            if want is not None and (len(want) != len(have) or not np.allclose(have, want)):
+                raise ValueError(f"the policy was trained with {name} = {list(want)}, the plant "
+                                 f"has {[float(v) for v in have]}")
+
+    def bind(self, plant: Plant) -> None:
+        self.check_plant(plant)
+
+    def spec(self) -> dict[str, Any]:
+        return {"type": self.type_name, "checkpoint": self.checkpoint}
+

@@ -1,0 +1,469 @@
+"""Proximal policy optimisation for the gust task, in the style of CleanRL's ppo_continuous_action.
+
+Read top to bottom: `make_vector_env` builds the parallel environments, `collect_rollout`
+runs them for one iteration, `compute_gae` turns the rewards into advantages and returns,
+`ppo_update` makes the clipped-surrogate passes, and `Trainer` strings these together with
+checkpointing, resume, transfer and the learning curve.
+
+Conventions (paper Sec. II.B, Table II; CleanRL):
+
+- Every iteration starts all ``num_envs`` environments from a fresh reset, with gusts
+  seeded by (seed, iteration, env), and runs them ``num_steps`` control steps (default:
+  one episode). The learning curve's "episode reward" of an iteration is the mean total
+  reward of the first episode of every environment, as in the paper.
+- gymnasium 1.x vector environments reset a finished sub-environment on the *next* call
+  to ``step`` (NEXT_STEP autoreset): that call ignores the action and returns the first
+  observation of the new episode with reward 0. Such steps are marked invalid and
+  dropped from the loss; the value of the observation they were given (the last
+  observation of the finished episode) is exactly the bootstrap value the preceding
+  step needs when the episode ended at the time limit.
+- The value is bootstrapped at time-limit truncation and at the end of the rollout, not at
+  a pitch-limit termination. GAE never chains across episodes.
+- Advantages are normalised per minibatch; the value loss is clipped; the global gradient
+  norm is clipped; Adam with eps = 1e-5; orthogonal initialisation (`networks`).
+- Actions are sampled in the normalised space; the environment clips them to [-1, 1], and
+  the log-probability is that of the unclipped sample.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import random
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from gustctrl import __version__
+from gustctrl.env import GustLiftEnv
+from gustctrl.rl import curves
+from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_checkpoint
+from gustctrl.rl.config import EnvConfig, PPOConfig, TrainConfig
+from gustctrl.rl.networks import ActorCritic
+from gustctrl.rl.seeding import env_seeds, stream_seed
+
+__all__ = [
+    "Rollout",
+    "Trainer",
+    "collect_rollout",
+    "compute_gae",
+    "make_vector_env",
+    "ppo_update",
+]
+
+CHECKPOINT_NAME = "checkpoint.pt"
+CURVE_NAME = "learning_curve.csv"
+
+
+def make_vector_env(env_config: EnvConfig, num_envs: int,
+                    mode: str = "sync") -> gym.vector.VectorEnv:
+    """``num_envs`` copies of the environment, in this process or one process each."""
+    fns = [functools.partial(GustLiftEnv, **env_config.env_kwargs()) for _ in range(num_envs)]
+    autoreset = gym.vector.AutoresetMode.NEXT_STEP
+    if mode == "sync":
+        return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset)
+    if mode == "async":
+        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset)
+    raise ValueError(f"vector mode must be 'sync' or 'async', got {mode!r}")
+
+
+@dataclass
+class Rollout:
+    """One iteration of experience, arrays shaped ``(num_steps, num_envs, ...)``.
+
+    ``valid`` is False for autoreset steps (see the module docstring). ``next_value`` is
+    the value of the observation after the last step. ``episode_returns`` and
+    ``episode_cut`` describe the first episode of every environment (NaN / False if it
+    did not finish within the rollout).
+    """
+
+    obs: torch.Tensor
+    actions: torch.Tensor
+    logprobs: torch.Tensor
+    values: torch.Tensor
+    rewards: torch.Tensor
+    terminated: torch.Tensor
+    truncated: torch.Tensor
+    valid: torch.Tensor
+    next_value: torch.Tensor
+    episode_returns: np.ndarray
+    episode_lengths: np.ndarray
+    episode_cut: np.ndarray
+
+    @property
+    def n_valid(self) -> int:
+        return int(self.valid.sum())
+
+
+@torch.no_grad()
+def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: int,
+                    seeds: list[int], generator: torch.Generator | None = None) -> Rollout:
+    """Reset ``envs`` with ``seeds`` and run ``policy`` (sampling) for ``num_steps`` steps."""
+    n = envs.num_envs
+    next_obs = torch.as_tensor(envs.reset(seed=seeds)[0])
+    obs = torch.zeros((num_steps, *next_obs.shape))
+    actions = torch.zeros((num_steps, n, 1))
+    logprobs, values, rewards = (torch.zeros((num_steps, n)) for _ in range(3))
+    terminated, truncated, valid = (torch.zeros((num_steps, n), dtype=torch.bool) for _ in range(3))
+    autoreset = np.zeros(n, dtype=bool)
+    running = np.zeros(n)
+    lengths = np.zeros(n, dtype=int)
+    first_return = np.full(n, np.nan)
+    first_length = np.zeros(n, dtype=int)
+    first_cut = np.zeros(n, dtype=bool)
+
+    for t in range(num_steps):
+        obs[t] = next_obs
+        valid[t] = torch.as_tensor(~autoreset)
+        action, logprob, _, value = policy.get_action_and_value(next_obs, generator=generator)
+        actions[t], logprobs[t], values[t] = action, logprob, value
+        o, r, term, trunc, _ = envs.step(action.numpy())
+        rewards[t] = torch.as_tensor(r, dtype=torch.float32)
+        terminated[t], truncated[t] = torch.as_tensor(term), torch.as_tensor(trunc)
+        running += np.where(autoreset, 0.0, r)
+        lengths += ~autoreset
+        done = term | trunc
+        first = done & np.isnan(first_return)
+        first_return[first], first_length[first], first_cut[first] = (
+            running[first], lengths[first], term[first])
+        running[done], lengths[done] = 0.0, 0
+        autoreset = done
+        next_obs = torch.as_tensor(o)
+
+    next_value = policy.get_value(next_obs)
+    return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
+                   next_value, first_return, first_length, first_cut)
+
+
+def compute_gae(rewards: torch.Tensor, values: torch.Tensor, terminated: torch.Tensor,
+                truncated: torch.Tensor, valid: torch.Tensor, next_value: torch.Tensor,
+                gamma: float, gae_lambda: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generalised advantage estimates and value targets for a NEXT_STEP-autoreset rollout.
+
+    ``delta_t = r_t + gamma (1 - terminated_t) V_{t+1} - V_t`` and
+    ``A_t = delta_t + gamma lambda (1 - done_t) A_{t+1}``, where V_{t+1} is the value of
+    the observation returned by step t: ``values[t + 1]`` (for an autoreset step, the value
+    of the finished episode's last observation) or ``next_value`` after the last step.
+    Invalid (autoreset) steps get zero advantage and never enter another step's estimate.
+    """
+    num_steps = rewards.shape[0]
+    advantages = torch.zeros_like(rewards)
+    last = torch.zeros_like(next_value)
+    for t in reversed(range(num_steps)):
+        v_next = next_value if t == num_steps - 1 else values[t + 1]
+        not_terminated = 1.0 - terminated[t].float()
+        not_done = 1.0 - (terminated[t] | truncated[t]).float()
+        delta = rewards[t] + gamma * not_terminated * v_next - values[t]
+        last = (delta + gamma * gae_lambda * not_done * last) * valid[t].float()
+        advantages[t] = last
+    return advantages, advantages + values
+
+
+def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: Rollout,
+               advantages: torch.Tensor, returns: torch.Tensor, cfg: PPOConfig,
+               rng: np.random.Generator) -> dict[str, float]:
+    """``cfg.update_epochs`` passes of clipped-surrogate PPO over the valid samples."""
+    keep = rollout.valid.reshape(-1)
+    b_obs = rollout.obs.reshape(-1, *rollout.obs.shape[2:])[keep]
+    b_actions = rollout.actions.reshape(-1, 1)[keep]
+    b_logprobs = rollout.logprobs.reshape(-1)[keep]
+    b_values = rollout.values.reshape(-1)[keep]
+    b_adv = advantages.reshape(-1)[keep]
+    b_returns = returns.reshape(-1)[keep]
+    batch = b_obs.shape[0]
+    n_mb = min(cfg.num_minibatches, batch)
+
+    clipfracs, approx_kl = [], torch.tensor(0.0)
+    pg_loss = v_loss = entropy_loss = torch.tensor(0.0)
+    for _ in range(cfg.update_epochs):
+        for mb in np.array_split(rng.permutation(batch), n_mb):
+            mb = torch.as_tensor(mb)
+            _, newlogprob, entropy, newvalue = policy.get_action_and_value(b_obs[mb], b_actions[mb])
+            logratio = newlogprob - b_logprobs[mb]
+            ratio = logratio.exp()
+            with torch.no_grad():
+                approx_kl = ((ratio - 1) - logratio).mean()
+                clipfracs.append(((ratio - 1.0).abs() > cfg.clip_coef).float().mean().item())
+
+            mb_adv = b_adv[mb]
+            if cfg.norm_adv and len(mb) > 1:
+                mb_adv = (mb_adv - mb_adv.mean()) / (mb_adv.std() + 1e-8)
+            pg_loss = torch.max(
+                -mb_adv * ratio, -mb_adv * torch.clamp(ratio, 1 - cfg.clip_coef, 1 + cfg.clip_coef)
+            ).mean()
+
+            if cfg.clip_vloss:
+                v_unclipped = (newvalue - b_returns[mb]) ** 2
+                v_clipped = b_values[mb] + torch.clamp(newvalue - b_values[mb],
+                                                       -cfg.clip_coef, cfg.clip_coef)
+                v_loss = 0.5 * torch.max(v_unclipped, (v_clipped - b_returns[mb]) ** 2).mean()
+            else:
+                v_loss = 0.5 * ((newvalue - b_returns[mb]) ** 2).mean()
+
+            entropy_loss = entropy.mean()
+            loss = pg_loss - cfg.ent_coef * entropy_loss + cfg.vf_coef * v_loss
+            optimizer.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
+            optimizer.step()
+        if cfg.target_kl is not None and approx_kl > cfg.target_kl:
+            break
+
+    y_pred, y_true = b_values.numpy(), b_returns.numpy()
+    var_y = np.var(y_true)
+    explained = float("nan") if var_y == 0 else float(1 - np.var(y_true - y_pred) / var_y)
+    return {
+        "policy_loss": pg_loss.item(), "value_loss": v_loss.item(),
+        "entropy": entropy_loss.item(), "approx_kl": approx_kl.item(),
+        "clipfrac": float(np.mean(clipfracs)) if clipfracs else 0.0,
+        "explained_variance": explained, "batch": batch,
+    }
+
+
+class Trainer:
+    """A resumable PPO run writing to ``out_dir``.
+
+    Build a fresh run with ``Trainer(config, out_dir)`` (optionally with an initial policy
+    from pretraining or transfer, see `Trainer.initial_policy`), or continue one with
+    `Trainer.resume`. `train` runs iterations until ``config.ppo.iterations``; after every
+    iteration it writes ``checkpoint.pt`` (atomically), ``learning_curve.csv`` and the
+    policy of that iteration under ``policies/`` (the last ``keep_policies`` are kept).
+    """
+
+    keep_policies = 5
+
+    def __init__(self, config: TrainConfig, out_dir: str | Path,
+                 policy: ActorCritic | None = None,
+                 optimizer_state: dict[str, Any] | None = None,
+                 extra: dict[str, Any] | None = None) -> None:
+        self.config = config.validate()
+        self.out_dir = Path(out_dir)
+        torch.set_num_threads(config.torch_threads)
+        seed = config.seed
+        random.seed(seed)
+        torch.manual_seed(seed)
+
+        self.envs = make_vector_env(config.env, config.ppo.num_envs, config.ppo.vector)
+        self.plant_meta = dict(self.envs.get_attr("plant_meta")[0])
+        self.num_steps = config.ppo.num_steps or int(self.envs.get_attr("episode_steps")[0])
+        lo, hi = self.plant_meta["action_limits"]
+        if policy is None:
+            policy = ActorCritic(self.plant_meta["window"], self.plant_meta["observation_size"],
+                                 config.network, lo, hi)
+        check_policy_fits(policy, self.plant_meta)
+        self.policy = policy.train()
+        for p in self.policy.parameters():
+            p.requires_grad_(True)
+        self.optimizer = torch.optim.Adam(self.policy.parameters(),
+                                          lr=config.ppo.learning_rate, eps=1e-5)
+        if optimizer_state is not None:
+            self.optimizer.load_state_dict(optimizer_state)
+            for group in self.optimizer.param_groups:
+                group["lr"] = config.ppo.learning_rate
+        self.rng = np.random.default_rng(stream_seed(seed, "update"))
+        self.generator = torch.Generator().manual_seed(stream_seed(seed, "torch"))
+        self.iteration = 0
+        self.global_step = 0
+        self.curve: list[dict[str, float]] = []
+        self.extra = dict(extra or {})
+        self._writer = None
+
+    # -- construction -------------------------------------------------------------------
+    @classmethod
+    def resume(cls, out_dir: str | Path) -> Trainer:
+        """Continue the run saved in ``out_dir`` exactly where it stopped."""
+        state = load_checkpoint(Path(out_dir) / CHECKPOINT_NAME)
+        config = TrainConfig.from_dict(state["config"])
+        trainer = cls(config, out_dir, policy=load_policy(state),
+                      optimizer_state=state["optimizer_state"], extra=state.get("extra"))
+        trainer.iteration = int(state["iteration"])
+        trainer.global_step = int(state["global_step"])
+        trainer.curve = [dict(row) for row in state["curve"]]
+        rng = state["rng"]
+        version, internal, gauss = rng["python"]
+        random.setstate((version, tuple(internal), gauss))
+        torch.set_rng_state(rng["torch"])
+        trainer.rng.bit_generator.state = rng["update"]
+        trainer.generator.set_state(rng["generator"])
+        return trainer
+
+    @staticmethod
+    def initial_policy(config: TrainConfig, checkpoint: str | Path,
+                       plant_meta: dict[str, Any] | None = None
+                       ) -> tuple[ActorCritic, dict[str, Any] | None]:
+        """Policy (and optimiser state) to start a new run from ``checkpoint`` (transfer).
+
+        What is kept follows ``config.init``: the value head, the observation statistics,
+        the log-std and the optimiser state can each be reset.
+        """
+        state = load_checkpoint(checkpoint)
+        policy = load_policy(state)
+        init = config.init
+        if plant_meta is not None:
+            check_policy_fits(policy, plant_meta)
+        if not init.keep_value_head:
+            policy.reset_value_head()
+        if not init.keep_obs_norm:
+            policy.normalizer.reset_statistics()
+        if not init.keep_log_std:
+            with torch.no_grad():
+                policy.actor_logstd.fill_(policy.initial_log_std())
+        opt = state.get("optimizer_state") if init.keep_optimizer else None
+        if init.keep_optimizer and opt is None:
+            raise ValueError(f"init.keep_optimizer is set, but {checkpoint} holds no optimiser "
+                             "state (a pretrained policy); set keep_optimizer = false")
+        if init.keep_optimizer and not init.keep_value_head:
+            raise ValueError("init.keep_optimizer needs keep_value_head: the optimiser's moments "
+                             "belong to the old value head")
+        return policy, opt
+
+    # -- one iteration ------------------------------------------------------------------
+    def run_iteration(self) -> dict[str, float]:
+        cfg = self.config.ppo
+        start = time.perf_counter()
+        if cfg.anneal_lr:
+            frac = 1.0 - self.iteration / cfg.iterations
+            for group in self.optimizer.param_groups:
+                group["lr"] = frac * cfg.learning_rate
+        seeds = env_seeds(self.config.seed, "rollout", self.iteration, cfg.num_envs)
+        rollout = collect_rollout(self.envs, self.policy, self.num_steps, seeds, self.generator)
+        t_rollout = time.perf_counter() - start
+        advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.terminated,
+                                          rollout.truncated, rollout.valid, rollout.next_value,
+                                          cfg.gamma, cfg.gae_lambda)
+        stats = ppo_update(self.policy, self.optimizer, rollout, advantages, returns, cfg,
+                           self.rng)
+        if cfg.update_obs_norm:
+            # After the update, so the stored log-probs belong to the policy that acted.
+            self.policy.normalizer.update(rollout.obs[rollout.valid][:, -1])
+
+        self.iteration += 1
+        self.global_step += rollout.n_valid
+        finished = ~np.isnan(rollout.episode_returns)
+        ep = rollout.episode_returns[finished]
+        row = {
+            "iteration": self.iteration,
+            "episodes": self.iteration,
+            "env_steps": self.global_step,
+            "mean_reward": float(ep.mean()) if ep.size else float("nan"),
+            "std_reward": float(ep.std()) if ep.size else float("nan"),
+            "min_reward": float(ep.min()) if ep.size else float("nan"),
+            "max_reward": float(ep.max()) if ep.size else float("nan"),
+            "finished": int(finished.sum()),
+            "cut_fraction": float(rollout.episode_cut[finished].mean()) if ep.size else 0.0,
+            "mean_length": float(rollout.episode_lengths[finished].mean()) if ep.size else 0.0,
+            **{k: float(v) for k, v in stats.items()},
+            "action_std": float(torch.exp(self.policy.actor_logstd.detach()).mean()),
+            "learning_rate": float(self.optimizer.param_groups[0]["lr"]),
+            "rollout_s": t_rollout,
+            "update_s": time.perf_counter() - start - t_rollout,
+        }
+        self.curve.append(row)
+        self.save()
+        self._log_tensorboard(row)
+        return row
+
+    def train(self, iterations: int | None = None, progress: bool = False,
+              callback: Any = None) -> list[dict[str, float]]:
+        """Run until ``iterations`` (default ``config.ppo.iterations``) have been done."""
+        target = self.config.ppo.iterations if iterations is None else int(iterations)
+        from tqdm.auto import tqdm
+
+        with tqdm(total=target, initial=self.iteration, disable=not progress,
+                  desc=self.config.name, unit="it") as bar:
+            while self.iteration < target:
+                row = self.run_iteration()
+                bar.set_postfix(reward=f"{row['mean_reward']:.2f}",
+                                cut=f"{row['cut_fraction']:.2f}", refresh=False)
+                bar.update()
+                if callback is not None:
+                    callback(self, row)
+        return self.curve
+
+    # -- persistence -------------------------------------------------------------------
+    def state(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "gustctrl_version": __version__,
+            "config": self.config.to_dict(),
+            "iteration": self.iteration,
+            "global_step": self.global_step,
+            "policy_spec": self.policy.spec(),
+            "policy_state": self.policy.state_dict(),
+            "optimizer_state": self.optimizer.state_dict(),
+            "plant_meta": self.plant_meta,
+            "rng": {
+                "python": random.getstate(),
+                "torch": torch.get_rng_state(),
+                "update": self.rng.bit_generator.state,
+                "generator": self.generator.get_state(),
+                "env_seed_base": self.config.seed,
+            },
+            "curve": self.curve,
+            "extra": self.extra,
+        }
+
+    def save(self) -> None:
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        state = self.state()
+        save_checkpoint(self.out_dir / CHECKPOINT_NAME, state)
+        policies = self.out_dir / "policies"
+        save_checkpoint(policies / f"iter_{self.iteration:05d}.pt", policy_state(
+            self.policy, self.plant_meta, self.config, iteration=self.iteration))
+        for old in sorted(policies.glob("iter_*.pt"))[: -self.keep_policies]:
+            old.unlink()
+        curves.write_curve_csv(self.out_dir / CURVE_NAME, self.curve)
+        (self.out_dir / "config.json").write_text(self.config.to_json())
+
+    def plot(self, path: str | Path | None = None) -> Path:
+        path = Path(path or self.out_dir / "learning_curve.png")
+        return curves.plot_learning_curves({self.config.name: [self.out_dir / CURVE_NAME]}, path)
+
+    def close(self) -> None:
+        self.envs.close()
+        if self._writer is not None:
+            self._writer.close()
+
+    def _log_tensorboard(self, row: dict[str, float]) -> None:
+        if not self.config.tensorboard:
+            return
+        if self._writer is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:
+                self.config = replace(self.config, tensorboard=False)
+                return
+            self._writer = SummaryWriter(str(self.out_dir / "tensorboard"))
+        for key, value in row.items():
+            if isinstance(value, float) and math.isfinite(value):
+                self._writer.add_scalar(f"train/{key}", value, int(row["iteration"]))
+
+
+def policy_state(policy: ActorCritic, plant_meta: dict[str, Any], config: TrainConfig | None,
+                 **extra: Any) -> dict[str, Any]:
+    """A policy-only checkpoint (what `PolicyController` and the exporter need)."""
+    return {
+        "format": FORMAT, "gustctrl_version": __version__,
+        "policy_spec": policy.spec(), "policy_state": policy.state_dict(),
+        "plant_meta": dict(plant_meta),
+        "config": None if config is None else config.to_dict(), **extra,
+    }
+
+
+def check_policy_fits(policy: ActorCritic, plant_meta: dict[str, Any]) -> None:
+    """Refuse a policy whose input shape or action limits differ from the environment's."""
+    want = (plant_meta["window"], plant_meta["observation_size"])
+    if (policy.window, policy.obs_size) != want:
+        raise ValueError(f"the policy reads windows of shape {(policy.window, policy.obs_size)}, "
+                         f"the environment produces {want}")
+    limits = [policy.action_low, policy.action_high]
+    if not np.allclose(limits, plant_meta["action_limits"]):
+        raise ValueError(f"the policy's action limits {limits} differ from the plant's "
+                         f"{plant_meta['action_limits']}")
+

@@ -1,0 +1,142 @@
+"""What ``gustctrl pretrain`` and ``gustctrl train`` run: pretraining, transfer, PPO, resume.
+
+A new run starts its policy from, in this order of precedence: a checkpoint given with
+``from_checkpoint`` or ``config.init.checkpoint`` (transfer; ``config.init`` says what to
+keep), expert pretraining when ``config.pretrain`` is set, or a fresh initialisation. A
+resumed run continues from ``out_dir/checkpoint.pt`` with the configuration saved there.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from gustctrl.rl.checkpoint import save_checkpoint
+from gustctrl.rl.config import InitConfig, TrainConfig
+from gustctrl.rl.networks import ActorCritic
+from gustctrl.rl.ppo import CHECKPOINT_NAME, Trainer, policy_state
+from gustctrl.rl.pretrain import (
+    PretrainReport,
+    collect_expert_data,
+    evaluate_controller,
+    evaluate_policy,
+    make_expert,
+    pretrain_policy,
+)
+from gustctrl.rl.seeding import env_seeds, stream_seed
+
+__all__ = ["PRETRAINED_NAME", "pretrain", "train"]
+
+PRETRAINED_NAME = "pretrained.pt"
+
+
+def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
+             eval_episodes: int = 16) -> tuple[ActorCritic, PretrainReport]:
+    """Imitate ``config.pretrain.expert`` on the training environment.
+
+    The expert data come from the "pretrain" seed stream, round 0; the report compares the
+    deterministic policy with the expert on ``eval_episodes`` other episodes (round 1).
+    With ``out_dir`` the policy is saved as ``pretrained.pt`` with ``pretrain_report.json``.
+    """
+    cfg = config.validate().pretrain
+    if cfg is None:
+        raise ValueError("the configuration has no 'pretrain' section")
+    torch.set_num_threads(config.torch_threads)
+    env = config.env.make()
+    expert = make_expert(cfg.expert)
+    data = collect_expert_data(env, expert, env_seeds(config.seed, "pretrain", 0, cfg.episodes),
+                               cfg.gamma)
+    torch.manual_seed(config.seed)
+    lo, hi = env.plant.action_limits
+    policy = ActorCritic(env.plant_meta["window"], env.plant.observation_size, config.network,
+                         lo, hi)
+    fit_seed = stream_seed(config.seed, "pretrain", 2)
+    report = pretrain_policy(policy, data, cfg, seed=fit_seed)
+    if eval_episodes > 0:
+        seeds = env_seeds(config.seed, "pretrain", 1, eval_episodes)
+        policy_rewards = evaluate_policy(policy, env, seeds)
+        expert_rewards = evaluate_controller(expert, env, seeds)
+        report.expert_mean_reward = float(np.mean(expert_rewards))
+        report.policy_mean_reward = float(np.mean(policy_rewards))
+        report.reward_ratio = report.policy_mean_reward / report.expert_mean_reward
+    if out_dir is not None:
+        out = Path(out_dir)
+        save_checkpoint(out / PRETRAINED_NAME, policy_state(
+            policy, env.plant_meta, config, pretrain_report=report.to_dict()))
+        (out / "pretrain_report.json").write_text(json.dumps(report.to_dict(), indent=2))
+    env.close()
+    return policy, report
+
+
+def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = False,
+          from_checkpoint: str | Path | None = None, iterations: int | None = None,
+          progress: bool = False,
+          callback: Callable[[Trainer, dict[str, float]], Any] | None = None) -> Trainer:
+    """Run (or continue) a training run in ``out_dir``; returns the closed `Trainer`.
+
+    ``iterations`` is where to stop, counted from the start of the run (default the
+    configured ``ppo.iterations``); it does not change the run's configuration, so a
+    later resume continues towards ``ppo.iterations``. When resuming, ``config`` may be
+    None (the run's own is used); a given one must equal the run's, apart from
+    ``ppo.iterations``.
+    """
+    out = Path(out_dir)
+    if resume:
+        if from_checkpoint is not None:
+            raise ValueError("give either resume or from_checkpoint, not both")
+        if not (out / CHECKPOINT_NAME).is_file():
+            raise FileNotFoundError(f"nothing to resume: {out / CHECKPOINT_NAME} does not exist")
+        trainer = Trainer.resume(out)
+        if config is not None:
+            _check_same_run(config, trainer.config)
+    else:
+        if config is None:
+            raise ValueError("a new run needs a configuration")
+        if (out / CHECKPOINT_NAME).exists():
+            raise FileExistsError(f"{out} already holds a run; resume it or choose another "
+                                  "output directory")
+        if from_checkpoint is not None:
+            config = replace(config, init=replace(config.init or InitConfig(),
+                                                  checkpoint=str(from_checkpoint)))
+        config = config.validate()
+        policy, optimizer_state, extra = None, None, {}
+        if config.init.checkpoint is not None:
+            policy, optimizer_state = Trainer.initial_policy(config, config.init.checkpoint)
+            extra["init"] = config.init.checkpoint
+        elif config.pretrain is not None:
+            out.mkdir(parents=True, exist_ok=True)
+            policy, report = pretrain(config, out)
+            extra["pretrain"] = report.to_dict()
+        trainer = Trainer(config, out, policy, optimizer_state, extra)
+    try:
+        trainer.train(iterations, progress=progress, callback=callback)
+        if trainer.curve:
+            trainer.plot()
+    finally:
+        trainer.close()
+    return trainer
+
+
+def _check_same_run(given: TrainConfig, saved: TrainConfig) -> None:
+    a, b = given.to_dict(), saved.to_dict()
+    a["ppo"].pop("iterations")
+    b["ppo"].pop("iterations")
+    if a != b:
+        diff = sorted(_diff(a, b))
+        raise ValueError(f"the configuration differs from the run being resumed in {diff}; "
+                         "resume without CONFIG, or start a new run in another directory")
+
+
+def _diff(a: Any, b: Any, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in set(a) | set(b):
+            out += _diff(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".")]

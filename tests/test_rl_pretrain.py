@@ -1,0 +1,106 @@
+"""Tests of expert pretraining and transfer on the linear plant."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gustctrl.controllers import P
+from gustctrl.env import GustLiftEnv
+from gustctrl.rl import TrainConfig, load_checkpoint, load_policy, pretrain, train
+from gustctrl.rl.ppo import Trainer
+from gustctrl.rl.pretrain import collect_expert_data, evaluate_controller
+
+torch.set_num_threads(1)
+
+# Kp = 20 is a well-damped gain on the classical linear mid-chord plant.
+PRETRAIN = {
+    "seed": 2,
+    "env": {"pivot": "mid", "n_gusts": 1},
+    "ppo": {"num_envs": 4, "iterations": 1, "update_epochs": 1},
+    "pretrain": {"expert": "p:kp=20", "episodes": 16, "epochs": 30, "learning_rate": 3e-3},
+}
+
+
+@pytest.fixture(scope="module")
+def pretrained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pretrain")
+    cfg = TrainConfig.from_dict(PRETRAIN)
+    policy, report = pretrain(cfg, out, eval_episodes=16)
+    return cfg, out, policy, report
+
+
+def test_pretraining_reproduces_the_p_controllers_reward(pretrained):
+    cfg, _, policy, report = pretrained
+    # The report compares both on 16 episodes the expert data did not contain.
+    assert report.policy_mean_reward == pytest.approx(report.expert_mean_reward, rel=0.05)
+    env = cfg.env.make()
+    seeds = list(range(900, 908))
+    p_rewards = evaluate_controller(P(20), env, seeds)
+    from gustctrl.rl.pretrain import evaluate_policy
+
+    assert evaluate_policy(policy, env, seeds).mean() == pytest.approx(p_rewards.mean(), rel=0.05)
+    assert report.imitation_mse < 1e-3 and report.samples == 16 * 100
+    assert report.value_mse is not None
+
+
+def test_pretrained_file_and_report(pretrained):
+    _, out, policy, report = pretrained
+    state = load_checkpoint(out / "pretrained.pt")
+    assert state["pretrain_report"]["imitation_mse"] == report.imitation_mse
+    assert state["plant_meta"]["window"] == 20
+    x = torch.randn(4, 20, 12)
+    torch.testing.assert_close(load_policy(state)(x), policy(x))
+    assert (out / "pretrain_report.json").is_file()
+
+
+def test_expert_data_are_saturated_normalised_actions():
+    env = GustLiftEnv(n_gusts=1, episode_steps=30)
+    data = collect_expert_data(env, P(200.0), [0, 1], gamma=1.0)
+    assert data.obs.shape == (60, 20, 12) and data.actions.shape == (60, 1)
+    assert np.abs(data.actions).max() == pytest.approx(1.0)       # saturated at +-10
+    cl = data.obs[:, -1, -2]
+    np.testing.assert_allclose(data.actions[:, 0], np.clip(20.0 * cl, -1, 1), rtol=1e-5,
+                               atol=1e-6)
+    # Returns are rewards-to-go within each episode (gamma = 1: the episode total at its start).
+    np.testing.assert_allclose(data.returns[[0, 30]], data.episode_rewards, rtol=1e-5)
+    assert np.all(-np.diff(data.returns[:30]) <= 1 + 1e-5)      # each step's reward is <= 1
+
+
+
+def test_ppo_continues_from_pretraining_and_transfer_keeps_what_is_asked(tmp_path, pretrained):
+    cfg, out, _, _ = pretrained
+    # PPO from the pretrained file: its first rollout acts with the pretrained policy.
+    run = train(cfg, tmp_path / "ppo", from_checkpoint=out / "pretrained.pt", iterations=1)
+    assert run.extra["init"].endswith("pretrained.pt")
+    source = load_checkpoint(tmp_path / "ppo" / "checkpoint.pt")
+
+    three = cfg.override(**{"env.n_gusts": 3, "init.keep_value_head": False,
+                            "init.keep_optimizer": False})
+    new_policy, opt = Trainer.initial_policy(three, tmp_path / "ppo" / "checkpoint.pt")
+    old = load_policy(source)
+    x = torch.randn(5, 20, 12)
+    torch.testing.assert_close(new_policy.action_mean(x), old.action_mean(x))
+    assert not torch.allclose(new_policy.get_value(x), old.get_value(x))
+    assert opt is None
+
+    keep = cfg.override(**{"init.keep_optimizer": True})
+    kept, opt = Trainer.initial_policy(keep, tmp_path / "ppo" / "checkpoint.pt")
+    torch.testing.assert_close(kept.get_value(x), old.get_value(x))
+    assert opt["state"]
+    with pytest.raises(ValueError, match="no optimiser state"):
+        Trainer.initial_policy(keep, out / "pretrained.pt")
+
+    transfer = train(three, tmp_path / "three", from_checkpoint=tmp_path / "ppo" / "checkpoint.pt",
+                     iterations=1)
+    assert transfer.config.env.n_gusts == 3 and len(transfer.curve) == 1
+    assert load_checkpoint(tmp_path / "three" / "checkpoint.pt")["extra"]["init"].endswith(
+        "checkpoint.pt")
+
+
+def test_transfer_refuses_an_incompatible_policy(tmp_path, pretrained):
+    cfg, out, _, _ = pretrained
+    other = cfg.override(**{"env.window": 10})
+    with pytest.raises(ValueError, match="windows of shape"):
+        train(other, tmp_path / "w", from_checkpoint=out / "pretrained.pt", iterations=1)
