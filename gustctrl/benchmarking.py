@@ -110,3 +110,47 @@ def profile_step(steps: int = 100) -> list[tuple[str, float]]:
     parts["other (axpys, sparse products, checks)"] = max(total - known, 0.0)
     ranked = sorted(((k, 1e3 * v / steps) for k, v in parts.items()), key=lambda kv: -kv[1])
     return [*ranked, ("total", 1e3 * total / steps)]
+
+
+def _one_episode(seed: int = 0) -> float:
+    """Wall time of reset + 100 uncontrolled steps of a single-gust episode (paper grid)."""
+    _pin_threads()
+    from gustctrl.gusts import sample_gusts
+    from gustctrl.plant.ibpm import IBPMPlant
+
+    plant = _plant_cache.get("mid") or _plant_cache.setdefault("mid", IBPMPlant())
+    gusts = sample_gusts(1, np.random.default_rng(seed))
+    start = time.perf_counter()
+    plant.reset(gusts)
+    for _ in range(100):
+        plant.step(0.0)
+    return time.perf_counter() - start
+
+
+_plant_cache: dict = {}
+
+
+def _timed_episode_in_worker(seed: int) -> float:
+    _one_episode(seed)  # first call builds the plant and warms the caches
+    return _one_episode(seed)
+
+
+def bench_plant(repeats: int = 5) -> dict:
+    """Median time of a 100-step single-gust episode including reset, one core; and the
+    wall time of two such episodes run at once in two processes."""
+    import multiprocessing as mp
+
+    _one_episode(0)  # plant set-up (and the developed-flow cache) outside the timing
+    times = [_one_episode(k) for k in range(repeats)]
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(2) as pool:
+        start = time.perf_counter()
+        pair = pool.map(_timed_episode_in_worker, [0, 1])
+        pair_wall = time.perf_counter() - start
+    return {
+        "episode_s_median": statistics.median(times),
+        "episode_s_all": times,
+        "two_processes_episode_s": pair,
+        "two_processes_wall_s_incl_setup": pair_wall,
+        "ratio_parallel_over_single": max(pair) / statistics.median(times),
+    }

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 __all__ = [
+    "PAPER_GUST_STRENGTH",
     "TABLE_I",
     "Gust",
     "GustSequence",
@@ -42,6 +43,10 @@ TABLE_I = {
 # Beyond this many spreads the Gaussian is below 1e-16 of its peak (exp(-6^2) ~ 2e-16).
 _CUTOFF_SPREADS = 6.0
 
+#: Factor on eq. 1 under which the Table I gusts reproduce the paper's uncontrolled
+#: episode rewards on the paper grid (calibration in docs/plant.md).
+PAPER_GUST_STRENGTH = 0.177
+
 
 @dataclass(frozen=True)
 class Gust:
@@ -59,6 +64,10 @@ class Gust:
         Temporal centre, in convective times.
     sigma_t : float
         Temporal spread (> 0).
+    strength : float
+        Factor on the whole force (>= 0): 1 is eq. 1 as printed, whose impulse is
+        exactly (Dx, Dy). The Table I sampler uses `PAPER_GUST_STRENGTH`, the factor that
+        reproduces the paper's uncontrolled rewards (see docs/plant.md).
     """
 
     Dx: float = 1.2
@@ -69,6 +78,7 @@ class Gust:
     sigma_y: float = 0.075
     t0: float = 0.5
     sigma_t: float = 0.2
+    strength: float = 1.0
 
     def __post_init__(self) -> None:
         for name, value in asdict(self).items():
@@ -77,11 +87,13 @@ class Gust:
         for name in ("sigma_x", "sigma_y", "sigma_t"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"Gust parameter {name} must be > 0, got {getattr(self, name)}")
+        if self.strength < 0:
+            raise ValueError(f"Gust parameter strength must be >= 0, got {self.strength}")
 
     # -- evaluation -------------------------------------------------------------------
     def amplitude(self, t: float) -> float:
         """Temporal factor times the normalisation, so that F = amplitude * D * g(x, y)."""
-        return math.exp(-(((t - self.t0) / self.sigma_t) ** 2)) / (
+        return self.strength * math.exp(-(((t - self.t0) / self.sigma_t) ** 2)) / (
             math.pi**1.5 * self.sigma_x * self.sigma_y * self.sigma_t
         )
 
@@ -175,15 +187,17 @@ class GustSequence:
         return cls.from_list(data)
 
 
-def sample_gusts(n: int, rng: np.random.Generator) -> GustSequence:
+def sample_gusts(n: int, rng: np.random.Generator, strength: float | None = None) -> GustSequence:
     """Draw ``n`` successive gusts exactly as in Table I of the paper.
 
     Gust k (1-based) has t0 = 0.5 for k = 1 and t0 = 0.5 k + offset for k >= 2, with the
     offset drawn from {-0.1, -0.05, 0, 0.05, 0.1}; Dy ~ U[-1, 1], y0 ~ U[-0.25, 0.25],
     sigma_x = sigma_y ~ U[0.05, 0.1]; Dx = 1.2, x0 = -1, sigma_t = 0.2 are fixed.
     The draws for each gust come in a fixed order (Dy, y0, sigma, t0 offset), so the
-    first k gusts of an n-gust draw do not depend on n.
+    first k gusts of an n-gust draw do not depend on n. ``strength`` defaults to
+    `PAPER_GUST_STRENGTH`.
     """
+    strength = PAPER_GUST_STRENGTH if strength is None else float(strength)
     if not isinstance(n, int | np.integer) or n < 0:
         raise ValueError(f"number of gusts n must be a non-negative integer, got {n!r}")
     p = TABLE_I
@@ -204,6 +218,7 @@ def sample_gusts(n: int, rng: np.random.Generator) -> GustSequence:
                 sigma_y=sigma,
                 t0=round(t0, 10),
                 sigma_t=p["sigma_t"],
+                strength=strength,
             )
         )
     return GustSequence(tuple(gusts))

@@ -80,3 +80,71 @@ def save_vorticity(solver, path, **kw) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+class FrameRecorder:
+    """Wraps an IBPM plant and keeps a copy of the flow every ``every`` control steps.
+
+    It forwards the whole `Plant` interface, so it can be handed to any closed-loop
+    runner; `animate` turns the frames into a GIF.
+    """
+
+    def __init__(self, plant, every: int = 2):
+        self.plant, self.every, self.frames = plant, max(1, int(every)), []
+
+    def __getattr__(self, name):
+        return getattr(self.plant, name)
+
+    def _grab(self) -> None:
+        s = self.plant.solver
+        self.frames.append((s.t, s.omega.copy(), s.motion(s.t)[0],
+                            s.pressure_jump(self.plant.sensor_positions)))
+
+    def reset(self, gusts=None):
+        self.frames = []
+        m = self.plant.reset(gusts)
+        self._grab()
+        return m
+
+    def step(self, alpha_ddot):
+        out = self.plant.step(alpha_ddot)
+        if self.plant._steps % self.every == 0 or out[1]:
+            self._grab()
+        return out
+
+
+def animate(recorder: FrameRecorder, path, fps: int = 12, vmax: float | None = None) -> None:
+    """Write the recorded frames as an animated GIF (vorticity, plate, sensors, arrows)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    solver = recorder.plant.solver
+    if not recorder.frames:
+        raise ValueError("no frames recorded; run an episode through the recorder first")
+    if vmax is None:
+        vmax = float(np.percentile(np.abs(recorder.frames[-1][1]), 99.5)) or 1.0
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    x, y = solver.grid.node_coords()
+    px, py = solver.body.points[:, 0], solver.body.points[:, 1]
+    taps = np.asarray(recorder.plant.sensor_positions)
+
+    def draw(k):
+        t, w, alpha, cdp = recorder.frames[k]
+        ax.clear()
+        xl, yl = solver.to_lab(x, y, alpha)
+        ax.pcolormesh(xl, yl, w, cmap="RdBu_r", vmin=-vmax, vmax=vmax, shading="gouraud")
+        bx, by = solver.to_lab(px, py, alpha)
+        ax.plot(bx, by, "k-", lw=2.5)
+        sx, sy = solver.to_lab(taps, np.zeros(len(taps)), alpha)
+        ax.plot(sx, sy, "o", color="red", ms=4)
+        nx, ny = -math.sin(alpha), math.cos(alpha)
+        ax.quiver(sx, sy, 0.05 * cdp * nx, 0.05 * cdp * ny, angles="xy", scale_units="xy",
+                  scale=1.0, color="k", width=0.004)
+        ax.set_aspect("equal")
+        ax.set_xlim(solver.grid.xlim)
+        ax.set_ylim(solver.grid.ylim)
+        ax.set_title(f"t = {t:.2f}, alpha = {math.degrees(alpha):.1f} deg")
+        return []
+
+    anim = FuncAnimation(fig, draw, frames=len(recorder.frames), blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)

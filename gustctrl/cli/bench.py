@@ -6,6 +6,7 @@ import argparse
 import json
 
 BAR_MS = 8.0
+PLANT_BAR_S = 5.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -23,6 +24,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--profile", action="store_true", help="also break a step down by component")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     s.set_defaults(func=run_solver)
+    pl = targets.add_parser("plant", help="seconds per 100-step IBPM episode (paper grid)",
+                            description="Median wall time of a 100-step single-gust episode "
+                            "including reset on the paper grid (one core; bar "
+                            f"{PLANT_BAR_S} s), and two episodes in two processes at once.")
+    pl.add_argument("--repeats", type=int, default=5)
+    pl.add_argument("--json", action="store_true", help="print the result as JSON")
+    pl.set_defaults(func=run_plant)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
@@ -51,4 +59,21 @@ def run_solver(args: argparse.Namespace) -> int:
     if args.profile:
         for k, v in res["profile_ms_per_step"].items():
             print(f"  {k:45s} {v:6.2f} ms")
+    return 0
+
+
+def run_plant(args: argparse.Namespace) -> int:
+    from gustctrl.benchmarking import bench_plant
+
+    res = bench_plant(repeats=args.repeats)
+    res["bar_s"] = PLANT_BAR_S
+    res["meets_bar"] = res["episode_s_median"] <= PLANT_BAR_S
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    print(f"100-step episode incl. reset: {res['episode_s_median']:.2f} s median of "
+          f"{args.repeats} (bar {PLANT_BAR_S} s: {'met' if res['meets_bar'] else 'NOT met'})")
+    print("two episodes in two processes: "
+          + ", ".join(f"{v:.2f} s" for v in res["two_processes_episode_s"])
+          + f" ({res['ratio_parallel_over_single']:.2f}x a single episode)")
     return 0

@@ -17,7 +17,15 @@ import numpy as np
 
 from gustctrl.gusts import GustSequence
 
-__all__ = ["PIVOTS", "Measurement", "PitchLimitReached", "Plant", "pivot_offset"]
+__all__ = ["DEFAULT_SENSORS", "PIVOTS", "Measurement", "PitchLimitReached", "Plant",
+           "pivot_offset"]
+
+#: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
+#: five on each half of the plate, at the centres of five equal segments between
+#: mid-chord and the edge. Centring keeps the outermost tap 0.05 c from the edge, where
+#: the pressure jump of a sharp edge is singular and the immersed-boundary traction is
+#: least reliable.
+DEFAULT_SENSORS = (-0.45, -0.35, -0.25, -0.15, -0.05, 0.05, 0.15, 0.25, 0.35, 0.45)
 
 #: Named pivots: distance d from mid-chord, positive downstream (NOTES.md section 2).
 PIVOTS = {"mid": 0.0, "quarter": -0.25}

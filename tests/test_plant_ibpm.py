@@ -1,0 +1,147 @@
+"""The IBPM gust plant on a coarse grid: timing, limits, refusals, determinism, sensors."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from plant_contract import assert_pitch_limit_ends_the_run
+
+from gustctrl.flow import Grid, SolverDivergedError
+from gustctrl.gusts import Gust, GustSequence, sample_gusts
+from gustctrl.plant.ibpm import IBPMPlant
+
+COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
+
+
+@pytest.fixture(scope="module")
+def plants():
+    return {p: IBPMPlant(pivot=p, grid=COARSE) for p in ("mid", "quarter")}
+
+
+def _gusts(seed=3, n=1):
+    return sample_gusts(n, np.random.default_rng(seed))
+
+
+def test_reset_starts_from_developed_symmetric_flow(plants):
+    plant = plants["mid"]
+    assert plant.dt_control == pytest.approx(0.03)
+    assert plant.warmup_report["cd_change_last_unit"] < 1e-4
+    m = plant.reset(_gusts())
+    assert m.t == 0.0 and m.alpha == 0.0 and m.alpha_dot == 0.0 and m.action == 0.0
+    assert abs(m.cl) < 1e-8 and m.cd > 0
+    assert m.observation().shape == (12,)
+    np.testing.assert_allclose(m.cdp, 0.0, atol=1e-8)
+    json.dumps(plant.config())
+
+
+def test_same_gusts_and_actions_give_bit_identical_measurements(plants):
+    plant = plants["quarter"]
+    actions = [0.0, 3.0, -10.0, 25.0, 1.5, -0.5, 0.0, 7.0]
+
+    def run():
+        plant.reset(_gusts(seed=5))
+        return np.array([plant.step(a)[0].observation() for a in actions])
+
+    np.testing.assert_array_equal(run(), run())
+
+
+def test_saturation_and_refusal_of_non_finite_commands(plants):
+    plant = plants["mid"]
+    plant.reset(_gusts())
+    m, cut = plant.step(50.0)
+    assert m.action == 10.0 and not cut
+    m, _ = plant.step(-1e9)
+    assert m.action == -10.0
+    before = plant.snapshot()
+    for bad in (float("nan"), float("inf"), -float("inf")):
+        with pytest.raises(ValueError, match="finite"):
+            plant.step(bad)
+    after = plant.snapshot()
+    np.testing.assert_array_equal(before.flow.omega, after.flow.omega)
+    assert before.motion == after.motion and after.steps == before.steps
+
+
+def test_pitch_limit_ends_the_run_until_reset(plants):
+    plant = plants["mid"]
+    plant.reset(GustSequence())
+    assert_pitch_limit_ends_the_run(plant, max_steps=60)
+    assert plant.reset().alpha == 0.0
+
+
+def test_zero_order_hold_kinematics_are_exact(plants):
+    plant = plants["quarter"]
+    plant.reset()
+    a = [2.0, -1.0, 4.0]
+    m = None
+    for x in a:
+        m, _ = plant.step(x)
+    dt = plant.dt_control
+    # exact integration of a piecewise-constant acceleration
+    alpha_dot = dt * sum(a)
+    alpha = sum(x * dt * dt * (len(a) - k - 0.5) for k, x in enumerate(a))
+    assert m.alpha_dot == pytest.approx(alpha_dot, rel=1e-12)
+    assert m.alpha == pytest.approx(alpha, rel=1e-12)
+
+
+def test_quarter_chord_added_mass_jump_and_none_at_mid_chord(plants):
+    jumps = {}
+    for pivot, plant in plants.items():
+        plant.reset()
+        m0, _ = plant.step(0.0)
+        m1, _ = plant.step(4.0)
+        # remove the pitch-rate added-mass lift -(pi/2) alpha_dot built up over the step
+        rate_part = -0.5 * math.pi * (m1.alpha_dot - m0.alpha_dot)
+        jumps[pivot] = (m1.cl - m0.cl - rate_part) / 4.0
+    # coarse grid: the regularised plate is ~2 dx longer than c, hence the looser bound
+    assert jumps["quarter"] == pytest.approx(-math.pi / 8, rel=0.25)
+    assert abs(jumps["mid"]) < 0.2 * math.pi / 8
+
+
+def test_snapshot_restore_branches_a_run(plants):
+    plant = plants["mid"]
+    plant.reset(_gusts(seed=11))
+    for _ in range(5):
+        plant.step(1.0)
+    snap = plant.snapshot()
+    ref = [plant.step(a)[0].cl for a in (2.0, -3.0, 0.0)]
+    plant.restore(snap)
+    assert [plant.step(a)[0].cl for a in (2.0, -3.0, 0.0)] == ref
+
+
+def test_out_of_box_gust_is_refused_naming_the_parameter(plants):
+    with pytest.raises(ValueError, match="x0"):
+        plants["mid"].reset(GustSequence((Gust(x0=-3.0),)))
+    with pytest.raises(ValueError, match="sigma_x"):
+        Gust(sigma_x=0.0)
+    with pytest.raises(ValueError, match="Dy"):
+        Gust(Dy=float("nan"))
+
+
+def test_diverged_solver_raises_and_leaves_the_plant_state_untouched(plants):
+    plant = plants["mid"]
+    monster = Gust(Dx=300.0, Dy=300.0, x0=-0.6, y0=0.0, sigma_x=0.05, sigma_y=0.05, t0=0.05,
+                   sigma_t=0.05)
+    plant.reset(GustSequence((monster,)))
+    with pytest.raises(SolverDivergedError):
+        for _ in range(40):
+            before = plant.snapshot()
+            plant.step(0.0)
+    after = plant.snapshot()
+    np.testing.assert_array_equal(before.flow.omega, after.flow.omega)
+    assert np.isfinite(after.flow.omega).all() and after.steps == before.steps
+
+
+def test_pressure_taps_are_smooth_in_space_and_time(plants):
+    plant = plants["mid"]
+    plant.reset(sample_gusts(1, np.random.default_rng(2), strength=0.2))
+    worst = np.zeros(plant.n_sensors)
+    for k in range(50):
+        plant.step(3.0 * math.sin(0.3 * k))
+        worst = np.maximum(worst, plant.tap_roughness())
+    # the taps 0.05 c from the edges sit on the (physical) edge singularity
+    assert worst[1:-1].max() < 0.04, worst
+    # in time, under a smooth command and no gust: no step-to-step jitter
+    plant.reset()
+    hist = np.array([plant.step(5.0 * math.sin(0.2 * k))[0].cdp for k in range(40)])
+    assert np.abs(np.diff(hist, 2, axis=0)).max() < 0.05 * np.ptp(hist)
