@@ -42,14 +42,7 @@ def no_control(cases, label):
 
 
 def added_mass_jump():
-    rows = {}
-    for pivot in ("quarter", "mid"):
-        plant = IBPMPlant(pivot=pivot)
-        plant.reset()
-        m0, _ = plant.step(0.0)
-        m1, _ = plant.step(4.0)
-        rate = -0.5 * math.pi * (m1.alpha_dot - m0.alpha_dot)
-        rows[pivot] = (m1.cl - m0.cl - rate) / 4.0
+    rows = {pivot: IBPMPlant(pivot=pivot).added_mass_jump() for pivot in ("quarter", "mid")}
     return {"quarter_jump_per_unit": rows["quarter"], "mid_jump_per_unit": rows["mid"],
             "expected_quarter": -math.pi / 8,
             "quarter_rel_error": abs(rows["quarter"] / (-math.pi / 8) - 1)}
@@ -60,7 +53,7 @@ def tap_smoothness():
     plant.reset(case_set("single-15")[1].gusts)
     worst = np.zeros(plant.n_sensors)
     for k in range(100):
-        plant.step(3.0 * math.sin(0.3 * k))
+        plant.step(3.0 * math.cos(0.3 * k))
         worst = np.maximum(worst, plant.tap_roughness())
     return {"max_neighbour_deviation_over_peak": [float(v) for v in worst]}
 

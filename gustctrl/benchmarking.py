@@ -94,20 +94,17 @@ def profile_step(steps: int = 100) -> list[tuple[str, float]]:
 
         return wrapper
 
-    solver.poisson.solve = timed("poisson (LGF FFT)", solver.poisson.solve)
+    solver.poisson.forward = timed("LGF transforms (forward)", solver.poisson.forward)
+    solver.poisson.inverse = timed("LGF transforms (inverse)", solver.poisson.inverse)
+    solver._psi_window = timed("slip at the body (partial inverse)", solver._psi_window)
+    solver._corr_forward = timed("correction transform (windowed)", solver._corr_forward)
     solver.half_if.apply = timed("integrating factor", solver.half_if.apply)
     solver._rates = timed("nonlinear term + forcing", solver._rates)
-    b2 = solver.b2
     start = time.perf_counter()
     solver.step(steps)
     total = time.perf_counter() - start
-    s = time.perf_counter()
-    x = np.zeros(b2.shape[1])
-    for _ in range(3 * steps):
-        b2 @ x
-    parts["constraint operator B2 (3 dense products)"] = time.perf_counter() - s
     known = sum(parts.values())
-    parts["other (axpys, sparse products, checks)"] = max(total - known, 0.0)
+    parts["other (axpys, Schur products, checks)"] = max(total - known, 0.0)
     ranked = sorted(((k, 1e3 * v / steps) for k, v in parts.items()), key=lambda kv: -kv[1])
     return [*ranked, ("total", 1e3 * total / steps)]
 

@@ -664,7 +664,8 @@ class SweepResult:
     def to_csv(self) -> str:
         lines = [f"{self.parameter},mean_{self.metric},std_{self.metric},cut_fraction"]
         for v, m, s, r in zip(self.values, self.mean, self.std, self.results, strict=True):
-            lines.append(f"{v!r},{m!r},{s!r},{r.mean['cut']!r}")
+            # repr of a plain float round-trips exactly (numpy scalars would print np.float64)
+            lines.append(f"{float(v)!r},{float(m)!r},{float(s)!r},{float(r.mean['cut'])!r}")
         return "\n".join(lines) + "\n"
 
 

@@ -151,12 +151,19 @@ class LGFPoisson:
         phase = np.exp(-2j * np.pi * np.arange(self.m0 // 2 + 1) * rows.start / self.m0)[:, None]
         width = cols.stop - cols.start
 
+        buf: dict[tuple, np.ndarray] = {}
+
         def apply(w: np.ndarray) -> np.ndarray:
-            f = sfft.rfft(w, n=self.m0, axis=-2, workers=1) * phase
-            full = np.zeros((*f.shape[:-1], self.m1), dtype=complex)
+            f = sfft.rfft(w, n=self.m0, axis=-2, workers=1)
+            f *= phase
+            # a zero array reused across calls: only the window's columns are ever written
+            shape = (*f.shape[:-1], self.m1)
+            full = buf.get(shape)
+            if full is None:
+                full = buf[shape] = np.zeros(shape, dtype=complex)
             full[..., cols.start : cols.start + width] = f
-            full = sfft.fft(full, axis=-1, workers=1, overwrite_x=True)
-            full *= self.kernel_hat
-            return full
+            out = sfft.fft(full, axis=-1, workers=1)
+            out *= self.kernel_hat
+            return out
 
         return apply

@@ -27,10 +27,11 @@ class IntegratingFactor:
     nu_tau : float
         Viscosity times the time interval, nu * tau (>= 0).
     tol : float
-        Relative cut-off of the 1-D kernel.
+        Relative cut-off of the 1-D kernel; 1e-14 of the centre weight is below the
+        round-off of the convolution itself.
     """
 
-    def __init__(self, grid: Grid, nu_tau: float, tol: float = 1e-16):
+    def __init__(self, grid: Grid, nu_tau: float, tol: float = 1e-14):
         if nu_tau < 0:
             raise ValueError(f"nu * tau must be >= 0, got {nu_tau}")
         self.grid = grid

@@ -255,6 +255,21 @@ class IBPMPlant(Plant):
             action=float(applied),
         )
 
+    def added_mass_jump(self, alpha_ddot: float = 4.0) -> float:
+        """Lift jump per unit alpha_ddot when a step in alpha_ddot starts from rest.
+
+        Resets the plant (no gusts), holds alpha_ddot = 0 for one step, then steps to
+        ``alpha_ddot`` for two; the lift just after the switch is extrapolated linearly
+        from those two samples back to the switching instant, which removes the part
+        that grows with alpha_dot. Potential flow gives (pi d / 2) per unit alpha_ddot.
+        """
+        self.reset()
+        before, _ = self.step(0.0)
+        c1 = self.step(alpha_ddot)[0].cl
+        c2 = self.step(alpha_ddot)[0].cl
+        self.reset()
+        return ((2 * c1 - c2) - before.cl) / alpha_ddot
+
     def tap_roughness(self) -> np.ndarray:
         """Per tap: |C_dp(tap) - mean of C_dp one surface-point spacing either side|, over
         the peak |C_dp| on the plate. A grid-scale (point-to-point) oscillation of the
