@@ -155,3 +155,27 @@ def test_pressure_jump_is_smooth_and_integrates_to_normal_force():
     assert normal < 0  # nose-down plate: negative lift
     with pytest.raises(ValueError, match="on the plate"):
         s.pressure_jump([0.7])
+
+
+def test_user_force_field_and_user_point_body():
+    """Any object with force(x, y, t) and active(t) forces the flow; a user point set that
+    equals the plate's points behaves exactly like the plate."""
+    from gustctrl.flow import plate, point_body
+
+    class Uniform:
+        def active(self, t):
+            return t < 0.1
+
+        def force(self, x, y, t):
+            return np.zeros_like(x), np.where(np.abs(x + 0.8) < 0.1, 1.0, 0.0)
+
+    ref = plate(dx=COARSE.dx)
+    a = FlowSolver(COARSE, dt=0.012, forcing=[Uniform()])
+    b = FlowSolver(COARSE, dt=0.012, body=point_body(ref.points, ref.ds), forcing=[Uniform()])
+    a.step(10)
+    b.step(10)
+    assert np.abs(a.omega).max() > 0
+    np.testing.assert_allclose(a.omega, b.omega, atol=1e-12)
+    assert a.output().cl == pytest.approx(b.output().cl, abs=1e-12)
+    with pytest.raises(TypeError, match="force"):
+        FlowSolver(COARSE, dt=0.012, forcing=[object()])
