@@ -77,7 +77,22 @@ def test_compare_writes_figure_table_and_trajectories(tmp_path, capsys):
     assert traj.meta["plant"]["pivot"] == -0.25
     direct = simulate(ToyPlant("quarter"), P(1.0), case_set("single-15")[3].gusts)
     assert np.array_equal(traj.cl, direct.cl)
-    assert main(["compare", "none", "--case", "single-15", "--out", str(tmp_path), *TOY]) == 2
+    assert main(["compare", "none", "--case", "nonsense", "--out", str(tmp_path), *TOY]) == 2
+
+
+def test_compare_several_cases_and_the_builtin_comparison(tmp_path, capsys):
+    rc = main(["compare", "none", "p:kp=5", "--case", "single-15:1,4", "--out",
+               str(tmp_path / "two"), *TOY])
+    assert rc == 0
+    assert _is_png(tmp_path / "two" / "single-15_1" / "compare.png")
+    assert (tmp_path / "two" / "compare.md").read_text().count("\n") == 2 + 4
+    # no SPEC: the built-in comparison (baselines + shipped controllers), here on the
+    # linear plant to keep it fast
+    rc = main(["compare", "--plant", "linear", "--out", str(tmp_path / "builtin"),
+               "--no-progress"])
+    assert rc == 0
+    table = (tmp_path / "builtin" / "compare.md").read_text()
+    assert "no control" in table and "three-45:0" in table
 
 
 def test_helpers():

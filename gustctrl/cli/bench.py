@@ -31,6 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     pl.add_argument("--repeats", type=int, default=5)
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.set_defaults(func=run_plant)
+    from gustctrl.deploy.bench import register_bench
+
+    register_bench(targets)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 

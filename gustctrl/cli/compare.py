@@ -5,6 +5,11 @@ writes ``DIR/compare.png`` (the paper's lift and action histories), ``DIR/compar
 and ``DIR/compare.md`` (metrics per controller) and each run's trajectory
 (``DIR/<i>_<type>.npz``). A spec may end in ``@mid``, ``@quarter`` or ``@<d>`` to run it
 at another pivot than ``--pivot``, as in the paper's mid- versus quarter-chord figures.
+
+With no SPEC it runs the built-in comparison, the package's main job: no control, the
+best P and the tuned PID recorded in ``controllers/baselines.json`` and every shipped
+ONNX controller for the pivot (``controllers/registry.json``), on the IBPM plant, over
+``DEFAULT_CASES``; several cases give one figure each (``DIR/<case>/``) and one table.
 """
 
 from __future__ import annotations
@@ -16,7 +21,10 @@ from pathlib import Path
 
 from gustctrl.cli.evaluate import add_common_args, plant_from_args
 
-__all__ = ["register", "split_pivot"]
+__all__ = ["DEFAULT_CASES", "register", "split_pivot"]
+
+#: Cases of the built-in comparison: two single-gust and one three-gust evaluation case.
+DEFAULT_CASES = "single-15:1,4+three-45:0"
 
 
 def split_pivot(spec: str) -> tuple[str, str | float | None]:
@@ -37,36 +45,66 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "compare", help="compare controllers on one gust case (figure + table)",
         description="Simulate each controller on the same case and plot their lift and "
         "pitch-acceleration histories with their rewards and norms.")
-    p.add_argument("controllers", nargs="+", metavar="SPEC",
-                   help="controller specs, optionally SPEC@PIVOT")
-    p.add_argument("--case", default="single-15:0",
-                   help="one case: SET:INDEX such as single-15:3, or a gusts JSON file")
+    p.add_argument("controllers", nargs="*", metavar="SPEC",
+                   help="controller specs, optionally SPEC@PIVOT; none: the built-in "
+                   "comparison (baselines and shipped controllers on the IBPM plant)")
+    p.add_argument("--case", default=None,
+                   help="cases: SET:INDEX[,INDEX...] such as single-15:3, sets joined by '+', "
+                   f"or a gusts JSON file (default single-15:0; {DEFAULT_CASES} for the "
+                   "built-in comparison)")
     p.add_argument("--labels", default=None, help="comma-separated legend labels")
     p.add_argument("--out", type=Path, default=Path("gustctrl-out/compare"),
                    help="output folder (default gustctrl-out/compare)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     add_common_args(p)
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, plant=None)
+
+
+def _builtin_specs(pivot: str) -> tuple[list[str], list[str]]:
+    from gustctrl.deploy.registry import baseline_specs, default_comparison
+
+    pairs = baseline_specs(pivot) + default_comparison(pivot)
+    return [json.dumps(spec) for _, spec in pairs], [label for label, _ in pairs]
 
 
 def run(args: argparse.Namespace) -> int:
-    from gustctrl.controllers import controller_from_spec
     from gustctrl.evaluation import parse_cases
+
+    builtin = not args.controllers
+    if args.plant is None:
+        args.plant = "ibpm" if builtin else "linear"
+    if args.case is None:
+        args.case = DEFAULT_CASES if builtin else "single-15:0"
+    specs, labels = (_builtin_specs(args.pivot) if builtin else (args.controllers, None))
+    if args.labels:
+        labels = args.labels.split(",")
+    try:
+        cases = parse_cases(args.case)
+        if labels is not None and len(labels) != len(specs):
+            raise ValueError(f"--labels gives {len(labels)} labels for {len(specs)} controllers")
+    except (ValueError, RuntimeError, TypeError) as exc:
+        print(f"gustctrl compare: error: {exc}", file=sys.stderr)
+        return 2
+    rows = []
+    plants: dict[str, object] = {}
+    for case in cases:
+        out = args.out / case.name.replace(":", "_") if len(cases) > 1 else args.out
+        got = _compare_case(args, case, specs, labels, plants, out)
+        if got is None:
+            return 2
+        rows.extend({"case": case.name, **r} for r in got)
+    _write_tables(rows, args.out, args.json, args.plant)
+    return 0
+
+
+def _compare_case(args, case, specs, labels, plants, out: Path):
+    from gustctrl.controllers import controller_from_spec
     from gustctrl.plots import describe, plot_histories
     from gustctrl.sim import simulate
 
+    runs = {}
     try:
-        cases = parse_cases(args.case)
-        if len(cases) != 1:
-            raise ValueError(f"--case must name one case (e.g. single-15:3), got {len(cases)}")
-        case = cases[0]
-        labels = args.labels.split(",") if args.labels else None
-        if labels is not None and len(labels) != len(args.controllers):
-            raise ValueError(f"--labels gives {len(labels)} labels for "
-                             f"{len(args.controllers)} controllers")
-        runs = {}
-        plants: dict[str, object] = {}
-        for i, text in enumerate(args.controllers):
+        for i, text in enumerate(specs):
             spec, pivot = split_pivot(text)
             plant_spec = plant_from_args(args, pivot)
             key = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
@@ -81,32 +119,33 @@ def run(args: argparse.Namespace) -> int:
             runs[label] = traj
     except (ValueError, RuntimeError, TypeError) as exc:
         print(f"gustctrl compare: error: {exc}", file=sys.stderr)
-        return 2
-
-    out: Path = args.out
+        return None
     out.mkdir(parents=True, exist_ok=True)
     plot_histories(runs, title=f"{case.name}, plant {args.plant}", path=out / "compare.png")
     rows = []
     for i, (label, traj) in enumerate(runs.items()):
-        m = traj.metrics()
         traj.save(out / f"{i}_{traj.meta['controller']['type']}.npz")
-        rows.append({"label": label, **m, "controller": traj.meta["controller"]})
+        rows.append({"label": label, **traj.metrics(), "controller": traj.meta["controller"]})
+    print(f"case {case.name}: wrote {out}/compare.png", flush=True)
+    return rows
+
+
+def _write_tables(rows: list[dict], out: Path, as_json: bool, plant: str) -> None:
     keys = ["reward", "cl_norm", "action_norm", "iae", "peak_cl", "saturated_fraction", "cut"]
-    csv = ["label," + ",".join(keys)]
-    md = ["| controller | sum r_t | ||C_L||_2 | ||alpha_ddot||_2 | IAE | peak |C_L| | "
-          "saturated | cut |", "|---|---|---|---|---|---|---|---|"]
+    csv = ["case,label," + ",".join(keys)]
+    md = ["| case | controller | sum r_t | ||C_L||_2 | ||alpha_ddot||_2 | IAE | peak |C_L| | "
+          "saturated | cut |", "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        csv.append(f'"{r["label"]}",' + ",".join(repr(r[k]) for k in keys))
-        md.append(f"| {r['label']} | {r['reward']:.2f} | {r['cl_norm']:.4f} | "
+        csv.append(f'{r["case"]},"{r["label"]}",' + ",".join(repr(r[k]) for k in keys))
+        md.append(f"| {r['case']} | {r['label']} | {r['reward']:.2f} | {r['cl_norm']:.4f} | "
                   f"{r['action_norm']:.3f} | {r['iae']:.4f} | {r['peak_cl']:.3f} | "
                   f"{100 * r['saturated_fraction']:.0f}% | {'yes' if r['cut'] else 'no'} |")
+    out.mkdir(parents=True, exist_ok=True)
     (out / "compare.csv").write_text("\n".join(csv) + "\n")
     (out / "compare.md").write_text("\n".join(md) + "\n")
-    if args.json:
-        print(json.dumps({"case": case.name, "gusts": case.gusts.to_list(), "runs": rows},
-                         indent=1))
+    if as_json:
+        print(json.dumps({"plant": plant, "runs": rows}, indent=1, default=float))
     else:
-        print(f"case {case.name}, plant {args.plant}")
+        print(f"plant {plant}")
         print("\n".join(md))
-        print(f"wrote {out}/compare.png, compare.csv, compare.md and the trajectories")
-    return 0
+        print(f"wrote {out}/compare.csv, compare.md, the figures and the trajectories")

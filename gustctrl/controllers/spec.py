@@ -179,6 +179,9 @@ def describe_spec(spec: Mapping[str, Any]) -> str:
         return f"linear ({n} states, inputs {','.join(spec.get('inputs', ['error']))})"
     if kind == "openloop":
         return "open loop"
+    if kind in ("onnx", "policy"):
+        source = spec.get("path") or spec.get("checkpoint") or ""
+        return f"RL ({Path(str(source)).stem or kind})"
     return str(kind)
 
 
@@ -272,6 +275,8 @@ def _ensure_builtin() -> None:
         ("linear", "gustctrl.controllers.linear:LinearController.from_params", ("ss", "lti")),
         # Trained policies: imported (torch included) only when a spec names one.
         ("policy", "gustctrl.rl.policy_controller:PolicyController.from_checkpoint", ()),
+        # Exported policies: onnxruntime only, no torch.
+        ("onnx", "gustctrl.deploy.runtime:OnnxController", ()),
     ):
         if name not in _REGISTRY:
             register_controller(name, factory, aliases=aliases)

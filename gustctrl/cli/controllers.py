@@ -1,0 +1,116 @@
+"""``gustctrl controllers``: the shipped controllers (``controllers/registry.json``).
+
+    gustctrl controllers list [--pivot P] [--plant K] [--json]
+    gustctrl controllers verify
+    gustctrl controllers ship NAME CHECKPOINT [--description TEXT] [--file ROLE=PATH ...]
+
+``list`` names each shipped controller with what it was trained on; ``verify`` checks
+every file against its recorded sha256 and the ONNX metadata against the entry; ``ship``
+exports a checkpoint to ``exported/NAME.onnx`` and records it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("controllers", help="list, verify or ship the shipped controllers",
+                              description="The trained controllers shipped with gustctrl.")
+    sub = p.add_subparsers(dest="action", metavar="ACTION")
+    ls = sub.add_parser("list", help="name the shipped controllers and their training task")
+    ls.add_argument("--pivot", default=None, help="only those trained for this pivot")
+    ls.add_argument("--plant", default=None, help="only those trained on this plant kind")
+    ls.add_argument("--json", action="store_true", help="print the entries as JSON")
+    ls.set_defaults(func=run_list)
+    ve = sub.add_parser("verify", help="check the shipped files against their hashes")
+    ve.set_defaults(func=run_verify)
+    sh = sub.add_parser("ship", help="export a checkpoint and add it to the registry")
+    sh.add_argument("name", help="registry name (letters, digits, - and _)")
+    sh.add_argument("checkpoint", type=Path, help="checkpoint file or run directory")
+    sh.add_argument("--description", default="", help="one line on what it is")
+    sh.add_argument("--file", action="append", default=[], metavar="ROLE=PATH",
+                    help="another artifact: config=..., learning_curve=..., evaluation=...")
+    sh.add_argument("--summary", default=None, metavar="JSON",
+                    help="headline results as a JSON object")
+    sh.add_argument("--replace", action="store_true", help="replace an entry of that name")
+    sh.set_defaults(func=run_ship)
+    for q in (ls, ve, sh):
+        q.add_argument("--registry", type=Path, default=None,
+                       help="registry file (default controllers/registry.json)")
+    p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
+
+
+def run_list(args: argparse.Namespace) -> int:
+    from gustctrl.deploy.registry import RegistryError, default_registry_path, shipped_controllers
+
+    try:
+        entries = shipped_controllers(args.pivot, args.plant, registry=args.registry)
+    except (RegistryError, ValueError) as exc:
+        print(f"gustctrl controllers: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps([{"name": e.name, "label": e.label, "description": e.description,
+                           "encoder": e.encoder, "trained_on": e.trained_on,
+                           "spec": e.spec(), "files": {k: str(v) for k, v in e.files.items()},
+                           "summary": e.summary} for e in entries], indent=2))
+        return 0
+    if not entries:
+        print(f"no shipped controllers match (registry {args.registry or default_registry_path()})")
+        return 0
+    rows = [("name", "plant", "pivot", "gusts", "encoder", "onnx", "summary")]
+    for e in entries:
+        t = e.trained_on
+        s = e.summary
+        headline = (f"{s['mean_reward']:.2f} on {s.get('plant', '?')} {s.get('cases', '')}"
+                    if "mean_reward" in s else "")
+        rows.append((e.name, str(t["plant"]), f"{t['pivot']} (d={e.pivot_offset:g})",
+                     str(t["n_gusts"]), e.encoder, e.onnx.name, headline))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    for r in rows:
+        print("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip())
+    return 0
+
+
+def run_verify(args: argparse.Namespace) -> int:
+    from gustctrl.deploy.registry import RegistryError, load_registry
+
+    try:
+        entries = load_registry(args.registry)
+    except RegistryError as exc:
+        print(f"gustctrl controllers: {exc}", file=sys.stderr)
+        return 2
+    bad = 0
+    for e in entries:
+        problems = e.verify(deep=True)
+        bad += bool(problems)
+        print(f"{e.name}: " + ("ok" if not problems else "; ".join(problems)))
+    return 1 if bad else 0
+
+
+def run_ship(args: argparse.Namespace) -> int:
+    from gustctrl.deploy.registry import RegistryError, ship
+    from gustctrl.rl.checkpoint import CheckpointError
+
+    try:
+        files = dict(_role(item) for item in args.file)
+        summary = json.loads(args.summary) if args.summary else None
+        entry = ship(args.name, args.checkpoint, description=args.description, files=files,
+                     summary=summary, registry=args.registry, replace=args.replace)
+    except (RegistryError, ValueError, CheckpointError, OSError) as exc:
+        print(f"gustctrl controllers ship: {exc}", file=sys.stderr)
+        return 2
+    print(f"shipped {entry.name}: {entry.onnx} ({entry.label})")
+    return 0
+
+
+def _role(item: str) -> tuple[str, Path]:
+    role, eq, path = item.partition("=")
+    if not eq or not role or not path:
+        raise ValueError(f"--file expects ROLE=PATH, got {item!r}")
+    return role, Path(path)

@@ -1,0 +1,52 @@
+"""Deployable controllers: ONNX export, the onnxruntime controller and the shipped set.
+
+Modules:
+
+- `metadata`: the keys an exported model carries (window, features, pivot, control step,
+  limits, training config and hash, version) and their parser.
+- `export`: torch -> one self-contained, verified ``.onnx`` file (imports torch).
+- `runtime`: `OnnxController`, onnxruntime only (no torch anywhere on this path),
+  registered as controller type ``"onnx"``.
+- `registry`: the shipped controllers listed in ``controllers/registry.json``.
+- `bench`: per-decision latency of the ONNX controller, the torch policy, PID and P.
+
+Importing this package is cheap and never imports torch or onnxruntime; the names below
+load their module on first use.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from gustctrl.controllers import register_controller, registered_types
+
+_LAZY = {
+    "OnnxController": "gustctrl.deploy.runtime",
+    "OnnxModelError": "gustctrl.deploy.runtime",
+    "MetadataError": "gustctrl.deploy.metadata",
+    "ModelInfo": "gustctrl.deploy.metadata",
+    "export_checkpoint": "gustctrl.deploy.export",
+    "export_policy": "gustctrl.deploy.export",
+    "ExportError": "gustctrl.deploy.export",
+    "ShippedController": "gustctrl.deploy.registry",
+    "load_registry": "gustctrl.deploy.registry",
+    "shipped_controllers": "gustctrl.deploy.registry",
+    "default_comparison": "gustctrl.deploy.registry",
+    "default_comparison_specs": "gustctrl.deploy.registry",
+    "bench_controllers": "gustctrl.deploy.bench",
+}
+
+# Registered by import path, so a spec can name "onnx" without loading onnxruntime until
+# one is built; the factory is pickled by reference into spawned evaluation workers.
+if "onnx" not in registered_types():
+    register_controller("onnx", "gustctrl.deploy.runtime:OnnxController")
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+__all__ = sorted(_LAZY)

@@ -1,0 +1,223 @@
+"""Per-decision latency of the deployable controllers (``gustctrl bench controller``).
+
+A decision is one ``controller(measurement)`` call, the whole work a controller does per
+control step: for the learned controllers that is the window update and one batch-1
+inference. The ONNX controller (onnxruntime, one thread), the same policy in torch (one
+thread), PID and P are timed on the measurements of a recorded closed-loop gust episode
+on the linear plant, in interleaved blocks so that machine noise affects all alike. The
+bar is an ONNX median of at most `BAR_US` microseconds; the result also gives the control
+period of a real plate, dt_control * c / U, for c = 0.1 m at U = 10 m/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["BAR_US", "bench_controllers", "control_period_s", "register_bench"]
+
+BAR_US = 100.0
+#: The dimensional example of the issue: a 0.1 m plate in a 10 m/s stream.
+CHORD_M, SPEED_M_S = 0.1, 10.0
+
+
+def control_period_s(dt_control: float = 0.03, chord_m: float = CHORD_M,
+                     speed_m_s: float = SPEED_M_S) -> float:
+    """Seconds per control step of a real plate: the convective time c/U times dt_control."""
+    return float(dt_control) * float(chord_m) / float(speed_m_s)
+
+
+def bench_controllers(onnx_path: str | Path | None = None,
+                      checkpoint: str | Path | None = None, *, decisions: int = 5000,
+                      blocks: int = 5, warmup: int = 200, threads: int = 1) -> dict[str, Any]:
+    """Median and p99 latency per decision (microseconds) of ONNX, torch policy, PID and P.
+
+    Parameters
+    ----------
+    onnx_path, checkpoint : path, optional
+        The exported controller and the checkpoint it came from. Default: the first
+        shipped controller that has a checkpoint; if there is none, a freshly initialised
+        paper transformer exported to a temporary file.
+    decisions : int
+        Timed decisions per controller, split into ``blocks`` interleaved blocks.
+    warmup : int
+        Untimed decisions per controller first.
+    threads : int
+        Threads of the onnxruntime session and of torch.
+    """
+    for name, value in (("decisions", decisions), ("blocks", blocks)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
+        raise ValueError(f"warmup must be an integer >= 0, got {warmup!r}")
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, str(threads))
+    import torch
+
+    from gustctrl.controllers import PID, P
+    from gustctrl.deploy.runtime import OnnxController
+    from gustctrl.rl.policy_controller import PolicyController
+
+    torch.set_num_threads(threads)
+    with tempfile.TemporaryDirectory() as tmp:
+        onnx_path, checkpoint, source = _models(onnx_path, checkpoint, Path(tmp))
+        onnx = OnnxController(onnx_path, threads=threads)
+        controllers = {
+            "onnx": onnx,
+            "torch": PolicyController.from_checkpoint(checkpoint),
+            "pid": PID(kp=20.0, ki=5.0, kd=0.5),
+            "p": P(kp=20.0),
+        }
+        episode = _episode(onnx.pivot)
+        controllers["onnx_session_run"] = _SessionOnly(onnx, episode)
+        per = {name: [] for name in controllers}
+        for block in range(-1, blocks):
+            for name, ctrl in controllers.items():
+                n = warmup if block < 0 else decisions // blocks
+                times = _time_calls(ctrl, episode, n)
+                if block >= 0:
+                    per[name].append(times)
+    results: dict[str, Any] = {}
+    for name, chunks in per.items():
+        t = np.concatenate(chunks) * 1e6
+        results[name] = {"median_us": float(np.median(t)), "p99_us": float(np.percentile(t, 99)),
+                         "mean_us": float(np.mean(t)), "n": int(t.size)}
+    period = control_period_s(onnx.dt_control)
+    return {
+        "model": source, "encoder": onnx.info.encoder, "window": onnx.window,
+        "threads": threads, "decisions_per_controller": results["onnx"]["n"],
+        "latency": results, "bar_us": BAR_US,
+        "meets_bar": results["onnx"]["median_us"] <= BAR_US,
+        "control_period": {"dt_control": onnx.dt_control, "chord_m": CHORD_M,
+                           "speed_m_s": SPEED_M_S, "seconds": period},
+        "onnx_median_fraction_of_period": results["onnx"]["median_us"] * 1e-6 / period,
+        "onnx_p99_fraction_of_period": results["onnx"]["p99_us"] * 1e-6 / period,
+    }
+
+
+def register_bench(targets: argparse._SubParsersAction) -> None:
+    """Add the ``controller`` target to ``gustctrl bench``'s sub-parsers."""
+    c = targets.add_parser(
+        "controller", help="microseconds per decision: ONNX vs torch policy vs PID vs P",
+        description="Median and p99 wall time per controller decision (batch 1, one core) "
+        "of the ONNX controller, the same policy in torch, PID and P, against the bar of "
+        f"{BAR_US:g} microseconds for ONNX and the control period of a {CHORD_M} m plate at "
+        f"{SPEED_M_S:g} m/s.")
+    c.add_argument("--onnx", type=Path, default=None, help="exported controller (default: the "
+                   "first shipped one)")
+    c.add_argument("--checkpoint", type=Path, default=None,
+                   help="the checkpoint the ONNX file came from (for the torch timing)")
+    c.add_argument("--decisions", type=int, default=5000, help="timed decisions per controller")
+    c.add_argument("--threads", type=int, default=1)
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
+    c.set_defaults(func=run_bench)
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    import sys
+
+    try:
+        res = bench_controllers(args.onnx, args.checkpoint, decisions=args.decisions,
+                                threads=args.threads)
+    except (ValueError, OSError) as exc:
+        print(f"gustctrl bench controller: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    lat, per = res["latency"], res["control_period"]
+    print(f"model {res['model']} ({res['encoder']}, window {res['window']}), {res['threads']} "
+          f"thread(s), {res['decisions_per_controller']} decisions each")
+    for name, label in (("onnx", "ONNX (onnxruntime)"), ("onnx_session_run", "  session.run only"),
+                        ("torch", "torch policy"), ("pid", "PID"), ("p", "P")):
+        print(f"{label:22s} median {lat[name]['median_us']:8.1f} us   p99 "
+              f"{lat[name]['p99_us']:8.1f} us")
+    print(f"bar: ONNX median <= {res['bar_us']:g} us: {'met' if res['meets_bar'] else 'NOT met'}")
+    print(f"control period of a {per['chord_m']} m plate at {per['speed_m_s']:g} m/s: "
+          f"{per['seconds'] * 1e6:.0f} us (dt_control {per['dt_control']:g} x c/U); ONNX median "
+          f"is {100 * res['onnx_median_fraction_of_period']:.1f}% of it, p99 "
+          f"{100 * res['onnx_p99_fraction_of_period']:.1f}%")
+    return 0
+
+
+# -- internals -------------------------------------------------------------------------
+def _models(onnx_path, checkpoint, tmp: Path) -> tuple[Path, Path, str]:
+    if onnx_path is not None and checkpoint is not None:
+        return Path(onnx_path), Path(checkpoint), str(onnx_path)
+    if onnx_path is not None or checkpoint is not None:
+        raise ValueError("give both --onnx and --checkpoint (the torch timing needs the "
+                         "checkpoint the ONNX file was exported from), or neither")
+    from gustctrl.deploy.registry import load_registry
+
+    for entry in load_registry():
+        if "checkpoint" in entry.files and not entry.verify(deep=False):
+            return entry.onnx, entry.files["checkpoint"], f"shipped:{entry.name}"
+    import torch
+
+    from gustctrl.deploy.export import export_policy
+    from gustctrl.env import GustLiftEnv
+    from gustctrl.rl.checkpoint import save_checkpoint
+    from gustctrl.rl.networks import ActorCritic
+    from gustctrl.rl.ppo import policy_state
+
+    torch.manual_seed(0)
+    meta = GustLiftEnv().plant_meta
+    policy = ActorCritic(meta["window"], meta["observation_size"])
+    save_checkpoint(tmp / "policy.pt", policy_state(policy, meta, None))
+    export_policy(policy, tmp / "policy.onnx", meta)
+    return tmp / "policy.onnx", tmp / "policy.pt", "untrained paper transformer"
+
+
+def _episode(pivot: float) -> list:
+    """The measurements of a P-controlled single-gust episode on the linear plant."""
+    from gustctrl.controllers import P
+    from gustctrl.gusts import sample_gusts
+    from gustctrl.plant.linear import LinearPlant
+
+    plant = LinearPlant(pivot=pivot)
+    ctrl = P(kp=20.0)
+    m = plant.reset(sample_gusts(1, np.random.default_rng(0)))
+    out = [m]
+    for _ in range(99):
+        m, cut = plant.step(ctrl(m))
+        out.append(m)
+        if cut:
+            break
+    return out
+
+
+def _time_calls(ctrl, episode: list, n: int) -> np.ndarray:
+    times = np.empty(n)
+    clock = time.perf_counter
+    for i in range(n):
+        m = episode[i % len(episode)]
+        if i % len(episode) == 0:
+            ctrl.reset()
+        t0 = clock()
+        ctrl(m)
+        times[i] = clock() - t0
+    return times
+
+
+class _SessionOnly:
+    """The ONNX inference alone on a fixed window (no window update, no conversion), timed
+    like a controller to show where a decision's time goes."""
+
+    def __init__(self, onnx, episode: list) -> None:
+        self.session, self.feed = onnx.session, [onnx.output_name]
+        rows = [m.observation() for m in episode[: onnx.window]]
+        rows += [rows[-1]] * (onnx.window - len(rows))
+        self.inputs = {onnx.input_name: np.asarray([rows], dtype=np.float32)}
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, measurement) -> float:
+        return self.session.run(self.feed, self.inputs)[0][0, 0]

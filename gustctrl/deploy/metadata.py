@@ -1,0 +1,221 @@
+"""The metadata an exported controller carries, written by the exporter, read by the runtime.
+
+An exported ``.onnx`` file is the whole deployable controller, so everything a user needs
+to wire it to a plate lives in its ``metadata_props`` (string key/value pairs): the input
+layout (window length, feature order and units), the plant it was trained for (pivot,
+control step, action limits, sensor positions) and where it came from (the training
+configuration, its hash, the gustctrl version). This module is the single definition of
+those keys; it imports neither torch nor onnx, so the runtime can use it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "FORMAT",
+    "INPUT_NAME",
+    "OUTPUT_NAME",
+    "REQUIRED_KEYS",
+    "MetadataError",
+    "ModelInfo",
+    "build_metadata",
+    "config_hash",
+    "feature_table",
+]
+
+#: Value of the ``gustctrl.format`` key; bumped when the layout below changes.
+FORMAT = "gustctrl-onnx-1"
+INPUT_NAME = "observation_window"
+OUTPUT_NAME = "alpha_ddot"
+
+#: Keys every exported controller carries (all values are strings; JSON where structured).
+REQUIRED_KEYS = (
+    "gustctrl.format",
+    "gustctrl.version",
+    "window",
+    "n_features",
+    "features",
+    "sensor_positions",
+    "pivot",
+    "dt_control",
+    "action_limits",
+    "output",
+    "units",
+    "encoder",
+    "training_config",
+    "training_config_sha256",
+    "plant_meta",
+)
+
+_UNITS = ("nondimensional: chord c = free-stream speed U = density rho = 1; time in c/U; "
+          "angles in radians, alpha positive counter-clockwise with the flow along +x "
+          "(nose down)")
+_OUTPUT = ("alpha_ddot: pitch acceleration about the pivot (rad per (c/U)^2), shape "
+           "(batch, 1), already clipped to action_limits; hold it for one control step")
+
+
+class MetadataError(ValueError):
+    """An exported controller's metadata is missing a key or holds an invalid value."""
+
+
+def config_hash(config: Any) -> str:
+    """sha256 of the canonical JSON of a training configuration (sorted keys, no spaces)."""
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def feature_table(sensor_positions: Sequence[float]) -> list[dict[str, Any]]:
+    """The observation features in input order: C_dp at each sensor, then C_L, then alpha."""
+    rows: list[dict[str, Any]] = [
+        {"name": f"cdp_{i + 1}", "x": float(x),
+         "description": "pressure-jump coefficient (P_lower - P_upper) / (0.5 rho U^2) at "
+                        "chord position x from mid-chord (chords, positive downstream)"}
+        for i, x in enumerate(sensor_positions)
+    ]
+    rows.append({"name": "cl", "description": "lift coefficient (inertial frame)"})
+    rows.append({"name": "alpha", "description": "pitch angle (rad), positive = nose down"})
+    return rows
+
+
+def build_metadata(plant_meta: Mapping[str, Any], window: int, n_features: int,
+                   action_limits: Sequence[float], encoder: str,
+                   training_config: Mapping[str, Any] | None, version: str) -> dict[str, str]:
+    """The ``metadata_props`` of an exported controller, as strings.
+
+    Parameters
+    ----------
+    plant_meta : mapping
+        What the policy was trained on (`gustctrl.env.GustLiftEnv.plant_meta`); needs
+        ``pivot``, ``dt_control`` and ``sensor_positions``.
+    window, n_features : int
+        The input shape ``(N, F)`` of one observation window.
+    action_limits : (low, high)
+        The clip baked into the graph.
+    encoder : str
+        ``"transformer"``, ``"lstm"`` or ``"mlp"``.
+    training_config : mapping or None
+        The run's `TrainConfig` as a dict (None for a policy without one).
+    version : str
+        gustctrl version that exported the model.
+    """
+    missing = [k for k in ("pivot", "dt_control", "sensor_positions") if k not in plant_meta]
+    if missing:
+        raise MetadataError(f"plant_meta lacks {missing}; the exported controller must say "
+                            "which pivot, control step and sensors it was trained for")
+    sensors = [float(x) for x in plant_meta["sensor_positions"]]
+    if len(sensors) + 2 != int(n_features):
+        raise MetadataError(f"plant_meta has {len(sensors)} sensors, so {len(sensors) + 2} "
+                            f"features, but the policy reads {n_features}")
+    config = None if training_config is None else json.loads(json.dumps(training_config))
+    meta = {
+        "gustctrl.format": FORMAT,
+        "gustctrl.version": str(version),
+        "window": str(int(window)),
+        "n_features": str(int(n_features)),
+        "features": json.dumps(feature_table(sensors)),
+        "sensor_positions": json.dumps(sensors),
+        "pivot": repr(float(plant_meta["pivot"])),
+        "dt_control": repr(float(plant_meta["dt_control"])),
+        "action_limits": json.dumps([float(v) for v in action_limits]),
+        "output": _OUTPUT,
+        "units": _UNITS,
+        "encoder": str(encoder),
+        "training_config": json.dumps(config, sort_keys=True),
+        "training_config_sha256": config_hash(config),
+        "plant_meta": json.dumps(dict(plant_meta), sort_keys=True),
+    }
+    ModelInfo.from_metadata(meta)  # the exporter never writes what the runtime would refuse
+    return meta
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """The parsed metadata of an exported controller (see `REQUIRED_KEYS`)."""
+
+    format: str
+    version: str
+    window: int
+    n_features: int
+    features: list[dict[str, Any]]
+    sensor_positions: tuple[float, ...]
+    pivot: float
+    dt_control: float
+    action_limits: tuple[float, float]
+    encoder: str
+    training_config: dict[str, Any] | None
+    training_config_sha256: str
+    plant_meta: dict[str, Any]
+
+    @classmethod
+    def from_metadata(cls, meta: Mapping[str, str], source: str = "model") -> ModelInfo:
+        """Parse and validate ``metadata_props``; `MetadataError` names what is wrong."""
+        missing = [k for k in REQUIRED_KEYS if k not in meta]
+        if missing:
+            raise MetadataError(
+                f"{source} lacks metadata key(s) {missing}; it was not exported by "
+                "`gustctrl export` (or was edited). Re-export it from its checkpoint")
+        if meta["gustctrl.format"] != FORMAT:
+            raise MetadataError(f"{source} has gustctrl.format {meta['gustctrl.format']!r}; "
+                                f"this runtime reads {FORMAT!r}")
+
+        def parse(key: str, kind: type) -> Any:
+            try:
+                value = json.loads(meta[key]) if kind in (list, dict) else kind(meta[key])
+            except (TypeError, ValueError):
+                raise MetadataError(f"{source}: metadata {key!r} = {meta[key]!r} is not a valid "
+                                    f"{kind.__name__}") from None
+            if kind in (list, dict) and not isinstance(value, kind):
+                raise MetadataError(f"{source}: metadata {key!r} must be a JSON "
+                                    f"{kind.__name__}, got {meta[key]!r}")
+            return value
+
+        window, n_features = parse("window", int), parse("n_features", int)
+        sensors = parse("sensor_positions", list)
+        limits = parse("action_limits", list)
+        pivot, dt = parse("pivot", float), parse("dt_control", float)
+        features = parse("features", list)
+        try:
+            config = json.loads(meta["training_config"])
+        except ValueError:
+            raise MetadataError(f"{source}: metadata 'training_config' is not JSON") from None
+        checks = [
+            (window >= 1, f"window must be >= 1, got {window}"),
+            (n_features == len(sensors) + 2,
+             f"n_features ({n_features}) must be the sensor count + 2 ({len(sensors) + 2})"),
+            (len(features) == n_features,
+             f"features lists {len(features)} entries for n_features = {n_features}"),
+            (len(limits) == 2 and all(math.isfinite(float(v)) for v in limits)
+             and float(limits[0]) < float(limits[1]),
+             f"action_limits must be [low, high] with low < high, got {limits}"),
+            (math.isfinite(dt) and dt > 0, f"dt_control must be > 0, got {dt}"),
+            (math.isfinite(pivot) and -0.5 <= pivot <= 0.5,
+             f"pivot must lie in [-0.5, 0.5], got {pivot}"),
+            (config is None or isinstance(config, dict),
+             "training_config must be a JSON object or null"),
+            (config_hash(config) == meta["training_config_sha256"],
+             "training_config does not match training_config_sha256 (edited after export?)"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise MetadataError(f"{source}: {message}")
+        return cls(
+            format=meta["gustctrl.format"], version=meta["gustctrl.version"], window=window,
+            n_features=n_features, features=features,
+            sensor_positions=tuple(float(x) for x in sensors), pivot=pivot, dt_control=dt,
+            action_limits=(float(limits[0]), float(limits[1])), encoder=meta["encoder"],
+            training_config=config, training_config_sha256=meta["training_config_sha256"],
+            plant_meta=parse("plant_meta", dict),
+        )
+
+    def trained_on(self) -> dict[str, Any]:
+        """The task of the training run: plant kind, pivot, gust count (when recorded)."""
+        env = (self.training_config or {}).get("env") or {}
+        return {"plant": env.get("plant"), "pivot": env.get("pivot", self.pivot),
+                "pivot_offset": self.pivot, "n_gusts": env.get("n_gusts"),
+                "plant_kwargs": env.get("plant_kwargs") or {}}

@@ -1,0 +1,207 @@
+"""An exported controller run by onnxruntime alone: `OnnxController`.
+
+This is the deployment path, so nothing on it imports torch (a test checks): the model
+file holds the whole policy, its metadata say what plant it expects, and the controller
+keeps the observation window itself, padded exactly as in training
+(`gustctrl.env.ObservationWindow`: the first measurement after `reset` fills the window).
+
+`OnnxController` implements the `gustctrl.controllers.Controller` protocol and is
+registered as controller type ``"onnx"``, so ``controller_from_spec("onnx:path=m.onnx")``,
+`gustctrl.sim.simulate` and `gustctrl.evaluation.evaluate` run it like a P or PID law.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnxruntime as ort
+
+from gustctrl.deploy.metadata import MetadataError, ModelInfo
+from gustctrl.env import ObservationWindow
+from gustctrl.plant.base import Measurement, Plant
+
+__all__ = ["MetadataError", "OnnxController", "OnnxModelError", "open_session"]
+
+
+class OnnxModelError(ValueError):
+    """An ONNX file cannot be used as a controller: unreadable, truncated or wrong shape."""
+
+
+def open_session(path: str | Path, threads: int = 1) -> ort.InferenceSession:
+    """An onnxruntime CPU session on ``path`` with ``threads`` intra-op threads.
+
+    One thread is the default: a decision is a few small matrix products, and with more
+    threads the hand-over between them costs more than it saves (and competes with the
+    plant, or with the other controllers of an evaluation, for the cores).
+    """
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+    path = Path(path)
+    if not path.is_file():
+        raise OnnxModelError(f"ONNX model {str(path)!r} does not exist")
+    data = path.read_bytes()
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = threads
+    options.inter_op_num_threads = 1
+    options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+    options.log_severity_level = 3  # errors only; the exception below carries the message
+    try:
+        return ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own (pybind) exception types
+        raise OnnxModelError(
+            f"{path} is not a usable ONNX model ({len(data)} bytes; truncated or corrupt?): "
+            f"{str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}"
+        ) from None
+
+
+class OnnxController:
+    """Deterministic controller from an exported ``.onnx`` file (see `gustctrl.deploy.export`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The exported model.
+    threads : int
+        onnxruntime intra-op threads (default 1, for latency).
+
+    Raises
+    ------
+    OnnxModelError
+        The file is missing, unreadable or truncated, or its input is not
+        ``(batch, window, n_features)`` float32 / its output not ``(batch, 1)``.
+    MetadataError
+        A metadata key is missing or invalid.
+    """
+
+    type_name = "onnx"
+
+    def __init__(self, path: str | Path, threads: int = 1) -> None:
+        self.path = Path(path)
+        self.threads = threads
+        self._session = open_session(self.path, threads)
+        self.info = ModelInfo.from_metadata(self._session.get_modelmeta().custom_metadata_map,
+                                            source=str(self.path))
+        self._input, self._output = self._check_io()
+        self.dt_control: float | None = self.info.dt_control
+        self._window = ObservationWindow(self.info.window, self.info.n_features)
+
+    # -- what the model expects -------------------------------------------------------------
+    @property
+    def window(self) -> int:
+        return self.info.window
+
+    @property
+    def n_features(self) -> int:
+        return self.info.n_features
+
+    @property
+    def pivot(self) -> float:
+        return self.info.pivot
+
+    @property
+    def action_limits(self) -> tuple[float, float]:
+        return self.info.action_limits
+
+    @property
+    def sensor_positions(self) -> tuple[float, ...]:
+        return self.info.sensor_positions
+
+    @property
+    def session(self) -> ort.InferenceSession:
+        """The onnxruntime session (for batched use outside the controller loop)."""
+        return self._session
+
+    @property
+    def input_name(self) -> str:
+        return self._input
+
+    @property
+    def output_name(self) -> str:
+        return self._output[0]
+
+    @property
+    def metadata(self) -> dict[str, str]:
+        """The raw ``metadata_props`` of the model."""
+        return dict(self._session.get_modelmeta().custom_metadata_map)
+
+    # -- Controller protocol ----------------------------------------------------------------
+    def reset(self) -> None:
+        self._window.clear()
+
+    def __call__(self, measurement: Measurement) -> float:
+        obs = measurement.observation()
+        if not np.all(np.isfinite(obs)):
+            raise ValueError(f"the measurement at t = {measurement.t} holds NaN or inf "
+                             "(C_dp, C_L or alpha); the controller state is unchanged")
+        window = self._window.push(obs)
+        return float(self._session.run(self._output, {self._input: window[None]})[0][0, 0])
+
+    def predict(self, windows: np.ndarray) -> np.ndarray:
+        """alpha_ddot ``(batch, 1)`` for raw windows ``(batch, N, F)`` (or one ``(N, F)``)."""
+        x = np.asarray(windows, dtype=np.float32)
+        if x.ndim == 2:
+            x = x[None]
+        want = (self.window, self.n_features)
+        if x.ndim != 3 or x.shape[1:] != want or x.shape[0] < 1:
+            raise ValueError(f"windows must have shape (batch, {want[0]}, {want[1]}) or "
+                             f"{want}, got {np.shape(windows)}")
+        return self._session.run(self._output, {self._input: np.ascontiguousarray(x)})[0]
+
+    def check_plant(self, plant: Plant) -> None:
+        """Refuse a plant whose features, control step, pivot or limits differ from training."""
+        name = self.path.name
+        if plant.observation_size != self.n_features:
+            raise ValueError(f"{name} reads {self.n_features} observation features "
+                             f"({self.n_features - 2} sensors + C_L + alpha), the plant gives "
+                             f"{plant.observation_size}")
+        for what, have, want, close in (
+            ("dt_control", float(plant.dt_control), self.info.dt_control,
+             lambda a, b: math.isclose(a, b, rel_tol=1e-9, abs_tol=0.0)),
+            ("pivot offset", float(plant.pivot), self.pivot,
+             lambda a, b: math.isclose(a, b, rel_tol=0.0, abs_tol=1e-12)),
+        ):
+            if not close(have, want):
+                raise ValueError(f"{name} was trained with {what} = {want}, the plant has "
+                                 f"{what} = {have}; use a controller exported for this plant")
+        for what, have, want in (("sensor_positions", plant.sensor_positions,
+                                  self.sensor_positions),
+                                 ("action_limits", plant.action_limits, self.action_limits)):
+            have = [float(v) for v in have]
+            if len(have) != len(want) or not np.allclose(have, want, rtol=0.0, atol=1e-9):
+                raise ValueError(f"{name} was trained with {what} = {list(want)}, the plant "
+                                 f"has {have}")
+
+    def bind(self, plant: Plant) -> None:
+        """`check_plant`; the model's clip already matches the plant's limits."""
+        self.check_plant(plant)
+
+    def spec(self) -> dict[str, Any]:
+        return {"type": self.type_name, "path": str(self.path)}
+
+    def __repr__(self) -> str:
+        return (f"OnnxController({str(self.path)!r}, {self.info.encoder}, window={self.window}, "
+                f"pivot={self.pivot:g}, dt_control={self.dt_control:g})")
+
+    # -- internals --------------------------------------------------------------------------
+    def _check_io(self) -> tuple[str, list[str]]:
+        inputs, outputs = self._session.get_inputs(), self._session.get_outputs()
+        want = f"(batch, {self.window}, {self.n_features})"
+        if len(inputs) != 1 or len(outputs) != 1:
+            raise OnnxModelError(f"{self.path} has {len(inputs)} inputs and {len(outputs)} "
+                                 f"outputs; a controller has one input {want} and one output "
+                                 "(batch, 1)")
+        inp, out = inputs[0], outputs[0]
+        shape = list(inp.shape)
+        if (inp.type != "tensor(float)" or len(shape) != 3
+                or shape[1:] != [self.window, self.n_features] or isinstance(shape[0], int)):
+            raise OnnxModelError(f"{self.path}: input {inp.name!r} is {inp.type} of shape "
+                                 f"{shape}; expected float32 {want} with a symbolic batch axis "
+                                 "(as the metadata window and n_features say)")
+        oshape = list(out.shape)
+        if out.type != "tensor(float)" or len(oshape) != 2 or oshape[1] != 1:
+            raise OnnxModelError(f"{self.path}: output {out.name!r} is {out.type} of shape "
+                                 f"{oshape}; expected float32 (batch, 1)")
+        return inp.name, [out.name]
