@@ -23,7 +23,11 @@ def test_added_mass_feedthrough_quarter_and_mid():
     for model in PRESETS:
         q = plate_model("quarter", model)
         m = plate_model("mid", model)
-        assert q.D[0, 0] == pytest.approx(-math.pi / 8, abs=1e-14)
+        # the fitted preset scales the added mass (IBPM: 1.08, the regularised plate is
+        # effectively a little longer); the classical ones have exactly -pi/8
+        scale = PRESETS[model].added_mass_scale
+        assert scale == 1.0 or model == "fitted"
+        assert q.D[0, 0] == pytest.approx(-math.pi / 8 * scale, abs=1e-14)
         assert m.D[0, 0] == 0.0
         # no other output feels alpha_ddot at once except the pressure taps
         assert np.all(q.D[1:3, 0] == 0)

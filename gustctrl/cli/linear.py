@@ -1,5 +1,5 @@
-"""``gustctrl linear``: stability of the sampled P loop and linear controller design on the
-thin-airfoil models (gustctrl.linear)."""
+"""``gustctrl linear``: stability of the sampled P loop, linear controller design on the
+thin-airfoil models (gustctrl.linear), and the IBPM-versus-linear comparison."""
 
 from __future__ import annotations
 
@@ -72,6 +72,43 @@ def _design(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    from gustctrl.linear.compare import run_comparison, write_comparison
+
+    grid = None
+    if args.coarse:
+        from gustctrl.flow import Grid
+
+        grid = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
+    try:
+        results = run_comparison(args.case or ["single-15:0"], args.pivot, args.models, grid,
+                                 args.weak_strength, use_cache=not args.no_cache,
+                                 progress=args.progress)
+    except ValueError as exc:
+        print(f"gustctrl linear compare: {exc}", file=sys.stderr)
+        return 2
+    paths = write_comparison(results, args.out, stem=f"compare_{args.pivot}")
+    names = list(args.models)
+    print(f"{'input':<24}{'peak |C_L| IBPM':>16}" + "".join(f"{'err ' + m:>16}" for m in names))
+    for r in results:
+        row = r.row()
+        print(f"{row['input']:<24}{row['peak_cl_ibpm']:>16.3f}"
+              + "".join(f"{row['error_' + m]:>16.3f}" for m in names)
+              + (f"   IBPM vs scaled weak run {row['error_ibpm-scaled']:.3f}"
+                 if "error_ibpm-scaled" in row else ""))
+    print("written: " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _models(text: str) -> list[str]:
+    names = [v.strip() for v in text.split(",") if v.strip()]
+    bad = [n for n in names if n not in PRESETS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(
+            f"--models must be comma-separated names from {sorted(PRESETS)}, got {text!r}")
+    return names
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("linear", help="linear (Theodorsen/Wagner/Kussner) analysis and "
                               "controller design")
@@ -97,3 +134,21 @@ def register(subparsers) -> None:
     d.add_argument("--sensors", action="store_true", help="LQG: also measure the 10 taps")
     d.add_argument("--out", required=True, help="output JSON file")
     d.set_defaults(func=_design)
+
+    c = sub.add_parser("compare", help="IBPM against linear models: lift histories and error "
+                       "norms for a small manoeuvre, a weak gust and strong gust cases")
+    c.add_argument("--case", action="append", metavar="CASES",
+                   help="strong-gust case(s), e.g. single-15:0 (repeatable; default "
+                   "single-15:0); the first one's gusts also give the weak-gust input")
+    c.add_argument("--pivot", choices=["mid", "quarter"], default="mid")
+    c.add_argument("--models", type=_models,
+                   default=[m for m in ("classical", "fitted") if m in PRESETS],
+                   help="comma-separated linear models (default classical,fitted)")
+    c.add_argument("--weak-strength", type=float, default=0.03,
+                   help="gust strength of the weak input (eq. 1 = 1; default 0.03)")
+    c.add_argument("--coarse", action="store_true",
+                   help="IBPM on the coarse test grid (dx = 0.03) instead of the paper grid")
+    c.add_argument("--no-cache", action="store_true", help="do not reuse cached IBPM runs")
+    c.add_argument("--progress", action="store_true", help="show progress bars")
+    c.add_argument("--out", required=True, help="output folder")
+    c.set_defaults(func=_compare)

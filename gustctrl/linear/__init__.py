@@ -1,7 +1,9 @@
 """Linear unsteady aerodynamics of the pitching plate: Theodorsen's function and its
 rational approximations (`theodorsen`), state-space plate models (`models`), the gust
-upwash of the paper's body-force gusts (`gust_upwash`) and linear analysis and controller
-design (`analysis`). The plant wrapper is `gustctrl.plant.linear.LinearPlant`."""
+upwash of the paper's body-force gusts (`gust_upwash`), linear analysis and controller
+design (`analysis`), the empirical model fitted to the IBPM plant (`fit`, on recorded
+`responses`) and the IBPM-versus-linear comparison (`compare`). The plant wrapper is
+`gustctrl.plant.linear.LinearPlant`."""
 
 from gustctrl.linear.gust_upwash import gust_upwash
 from gustctrl.linear.models import PRESETS, AeroModel, discretize, plate_model

@@ -19,9 +19,11 @@ m pi d / 2 in C_L (-pi/8 at the quarter chord, none at mid-chord).
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 
 import control
 import numpy as np
@@ -38,6 +40,7 @@ from gustctrl.plant.base import DEFAULT_SENSORS, pivot_offset
 
 __all__ = [
     "DEFAULT_SENSORS",
+    "FITTED_PATH",
     "PRESETS",
     "AeroModel",
     "SampledModel",
@@ -66,6 +69,11 @@ class AeroModel:
     downwash_point : float
         l, the chord position (from mid-chord, downstream positive) whose pitch-rate
         downwash enters alpha_eff; 1/4 is the 3/4-chord point of thin-airfoil theory.
+    gust_point : float
+        Chord position (from mid-chord) of the gust upwash w that drives the Kussner lag;
+        -1/2, the leading edge, is where Kussner's frozen-gust theory references it. The
+        plant evaluates the gust field there (`gustctrl.plant.linear.LinearPlant`); it does
+        not enter the state-space matrices.
     name : str
         Label for configs and reports.
     """
@@ -75,6 +83,7 @@ class AeroModel:
     lift_slope: float = 2 * math.pi
     added_mass_scale: float = 1.0
     downwash_point: float = 0.25
+    gust_point: float = -0.5
     name: str = "classical"
     extra: dict = field(default_factory=dict, compare=False, hash=False)
 
@@ -82,7 +91,7 @@ class AeroModel:
         for attr in ("wagner", "kussner"):
             if not isinstance(getattr(self, attr), LagModel):
                 raise TypeError(f"AeroModel.{attr} must be a LagModel")
-        for attr in ("lift_slope", "added_mass_scale", "downwash_point"):
+        for attr in ("lift_slope", "added_mass_scale", "downwash_point", "gust_point"):
             v = getattr(self, attr)
             if not isinstance(v, int | float) or not math.isfinite(v):
                 raise ValueError(f"AeroModel.{attr} must be a finite number, got {v!r}")
@@ -91,7 +100,7 @@ class AeroModel:
         return {
             "name": self.name, "wagner": self.wagner.to_dict(), "kussner": self.kussner.to_dict(),
             "lift_slope": float(self.lift_slope), "added_mass_scale": float(self.added_mass_scale),
-            "downwash_point": float(self.downwash_point),
+            "downwash_point": float(self.downwash_point), "gust_point": float(self.gust_point),
         }
 
     @classmethod
@@ -99,16 +108,32 @@ class AeroModel:
         return cls(
             wagner=LagModel.from_dict(d["wagner"]), kussner=LagModel.from_dict(d["kussner"]),
             lift_slope=float(d["lift_slope"]), added_mass_scale=float(d["added_mass_scale"]),
-            downwash_point=float(d["downwash_point"]), name=str(d.get("name", "custom")),
+            downwash_point=float(d["downwash_point"]),
+            gust_point=float(d.get("gust_point", -0.5)), name=str(d.get("name", "custom")),
         )
 
 
-#: Named models: R.T. Jones' Wagner with two- or three-term Kussner, and the
-#: fourth-order (Brunton & Rowley-style) fit of C(k) with three-term Kussner.
+#: The parameter set fitted to IBPM responses at Re = 200 on the paper grid
+#: (gustctrl.linear.fit; written by benchmarks/fit_linear.py).
+FITTED_PATH = Path(__file__).with_name("fitted_re200.json")
+
+
+def _fitted() -> dict[str, AeroModel]:
+    try:
+        data = json.loads(FITTED_PATH.read_text())
+    except FileNotFoundError:
+        return {}
+    return {"fitted": replace(AeroModel.from_dict(data["model"]), name="fitted")}
+
+
+#: Named models: R.T. Jones' Wagner with two- or three-term Kussner, the fourth-order
+#: (Brunton & Rowley-style) fit of C(k) with three-term Kussner, and ``"fitted"``: the
+#: classical structure with coefficients fitted to the IBPM plant (docs/linear.md).
 PRESETS: dict[str, AeroModel] = {
     "classical": AeroModel(),
     "classical-k3": AeroModel(kussner=KUSSNER_THREE_TERM, name="classical-k3"),
     "br": AeroModel(wagner=BR_WAGNER, kussner=KUSSNER_THREE_TERM, name="br"),
+    **_fitted(),
 }
 
 
@@ -120,8 +145,10 @@ def resolve_model(model: str | AeroModel) -> AeroModel:
         try:
             return PRESETS[model]
         except KeyError:
+            hint = (f" ({FITTED_PATH.name} is missing: run benchmarks/fit_linear.py)"
+                    if model == "fitted" else "")
             raise ValueError(f"model must be one of {sorted(PRESETS)} or an AeroModel, "
-                             f"got {model!r}") from None
+                             f"got {model!r}{hint}") from None
     raise TypeError(f"model must be a preset name or an AeroModel, got {type(model).__name__}")
 
 

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from gustctrl.gusts import Gust, GustSequence
-from gustctrl.linear.gust_upwash import LEADING_EDGE, gust_upwash
+from gustctrl.linear.gust_upwash import gust_upwash
 from gustctrl.linear.models import (
     DEFAULT_SENSORS,
     AeroModel,
@@ -41,10 +41,12 @@ class _GustForcing:
     Values only ever get appended (deterministically), so snapshots may share this object.
     """
 
-    def __init__(self, gusts: GustSequence, model: SampledModel, nu: float) -> None:
+    def __init__(self, gusts: GustSequence, model: SampledModel, nu: float,
+                 point: tuple[float, float]) -> None:
         self.gusts = gusts
         self.model = model
         self.nu = nu
+        self.point = point
         self.w = np.zeros(0)                # upwash at t = i dt / substeps
         self.forcing = np.zeros((0, model.Ad.shape[0]))   # G @ w-window, per step
         self._extend(_CHUNK_STEPS)
@@ -55,7 +57,7 @@ class _GustForcing:
         i0 = len(self.w)
         i1 = (have + n_steps) * n + 1
         t = np.arange(i0, i1) * (m.dt / n)
-        self.w = np.concatenate([self.w, gust_upwash(self.gusts, t, LEADING_EDGE, nu=self.nu)])
+        self.w = np.concatenate([self.w, gust_upwash(self.gusts, t, self.point, nu=self.nu)])
         idx = (have + np.arange(n_steps))[:, None] * n + np.arange(n + 1)[None, :]
         self.forcing = np.concatenate([self.forcing, self.w[idx] @ m.G.T])
 
@@ -85,7 +87,9 @@ class LinearPlant(Plant):
         Pitch axis, as distance d from mid-chord (chords, positive downstream).
     model : preset name or AeroModel
         "classical" (Jones' Wagner, two-term Kussner), "classical-k3", "br" (fourth-order
-        fit of C(k), three-term Kussner) or a fitted `AeroModel`.
+        fit of C(k), three-term Kussner), "fitted" (coefficients fitted to the IBPM plant
+        at Re = 200, `gustctrl.linear.fit`) or any `AeroModel`. The gust upwash is taken
+        at the model's ``gust_point`` on the chord line.
     dt_control : float
         Control step; the pitch acceleration is held constant over it.
     action_limits : (low, high)
@@ -131,6 +135,8 @@ class LinearPlant(Plant):
         self.continuous_system = plate_model(self.pivot, self.model, positions)
         self.sensor_positions = np.asarray(positions, dtype=float).copy()
         self.sampled = discretize(self.continuous_system, self.dt_control, gust_substeps)
+        # the gust is evaluated on the chord line of the plate at alpha = 0 (linear theory)
+        self.upwash_point = (float(self.model.gust_point), 0.0)
         self._x: np.ndarray | None = None
         self._k = 0
         self._cut = False
@@ -154,7 +160,8 @@ class LinearPlant(Plant):
                 gusts = GustSequence(tuple(gusts))
             else:
                 raise TypeError(f"gusts must be a GustSequence or None, got {type(gusts).__name__}")
-        forcing = _GustForcing(gusts, self.sampled, self.nu) if gusts else None
+        forcing = (_GustForcing(gusts, self.sampled, self.nu, self.upwash_point)
+                   if gusts else None)
         self._gusts = forcing
         self._x = np.zeros(self.sampled.Ad.shape[0])
         self._k = 0
@@ -212,7 +219,7 @@ class LinearPlant(Plant):
             "alpha_limit": self.alpha_limit,
             "gust_substeps": self.sampled.substeps,
             "nu": self.nu,
-            "upwash_point": list(LEADING_EDGE),
+            "upwash_point": list(self.upwash_point),
         }
 
     # -- helpers ------------------------------------------------------------------------
