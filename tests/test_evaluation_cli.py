@@ -121,3 +121,11 @@ def test_plot_functions_return_figures(tmp_path):
         plot_sweep(res, yscale="log")
     with pytest.raises(ValueError, match="at least one"):
         plot_histories([])
+
+
+def test_pid_start_gains_keep_their_order():
+    from gustctrl.cli.sweep import _gains
+
+    assert _gains("33.7,2395,1.36") == [33.7, 2395.0, 1.36]
+    with pytest.raises(ValueError, match="KP,KI,KD"):
+        _gains("1,2")

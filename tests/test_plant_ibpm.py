@@ -140,3 +140,43 @@ def test_pressure_taps_are_smooth_in_space_and_time(plants):
     plant.reset()
     hist = np.array([plant.step(5.0 * math.sin(0.2 * k))[0].cdp for k in range(40)])
     assert np.abs(np.diff(hist, 2, axis=0)).max() < 0.05 * np.ptp(hist)
+
+
+def test_lift_decomposition_adds_up_and_matches_the_added_mass_formula(plants):
+    from gustctrl.plant.decomposition import added_mass_lift, decompose_lift
+
+    plant = plants["quarter"]
+    gusts = _gusts(seed=4)
+    plant.reset(gusts)
+    ref = [plant.step(0.0)[0].cl for _ in range(12)]
+    plant.reset(gusts)
+    actions = [3.0 * math.cos(0.5 * k) for k in range(12)]
+    ms = [plant.step(a)[0] for a in actions]
+    cl = np.array([m.cl for m in ms])
+    alpha = np.array([m.alpha for m in ms])
+    rate = np.array([m.alpha_dot for m in ms])
+    parts = decompose_lift(cl, alpha, rate, np.array(actions), np.array(ref), d=plant.pivot)
+    total = parts["added_mass"] + parts["gust"] + parts["circulatory"]
+    np.testing.assert_allclose(total, cl, atol=1e-14)
+    np.testing.assert_allclose(parts["added_mass_alpha_ddot"],
+                               -math.pi / 8 * np.array(actions) * np.cos(alpha))
+    accel, _ = added_mass_lift(alpha, rate, np.array(actions), -0.25, exact=True)
+    np.testing.assert_allclose(
+        accel, parts["added_mass_alpha_ddot"] + 0.125 * math.pi * rate**2 * np.sin(alpha))
+    with pytest.raises(ValueError, match="cl_uncontrolled"):
+        decompose_lift(cl, alpha, rate, np.array(actions), np.array(ref[:5]), d=-0.25)
+
+
+def test_render_and_animation_are_written(plants, tmp_path):
+    from gustctrl.viz import FrameRecorder, animate
+
+    plant = plants["mid"]
+    rec = FrameRecorder(plant, every=2)
+    rec.reset(_gusts())
+    for k in range(6):
+        rec.step(2.0 * math.sin(k))
+    assert len(rec.frames) == 4
+    plant.render(tmp_path / "w.png")
+    animate(rec, tmp_path / "a.gif", fps=4)
+    assert (tmp_path / "w.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert (tmp_path / "a.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")

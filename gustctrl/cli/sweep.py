@@ -121,12 +121,23 @@ def run_kp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _gains(text: str) -> list[float]:
+    """``"kp,ki,kd"`` in that order (not sorted, unlike `parse_values`)."""
+    try:
+        gains = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ValueError(f"--x0 must be three numbers KP,KI,KD, got {text!r}") from None
+    if len(gains) != 3:
+        raise ValueError(f"--x0 must be three numbers KP,KI,KD, got {text!r}")
+    return gains
+
+
 def run_pid(args: argparse.Namespace) -> int:
     from gustctrl.controllers.spec import describe_spec as describe
     from gustctrl.evaluation import Evaluator, sweep_kp, tune_pid
 
     try:
-        x0 = parse_values(args.x0) if args.x0 else None
+        x0 = _gains(args.x0) if args.x0 else None
         with Evaluator(plant_from_args(args), n_workers=args.workers,
                        cache_dir=cache_dir_from_args(args),
                        progress=not args.no_progress) as ev:
