@@ -37,7 +37,10 @@ class Check:
     seconds: float = 0.0
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        d = asdict(self)
+        d["passed"] = bool(self.passed)  # numpy comparisons give numpy booleans
+        d["computed"] = float(self.computed)
+        return d
 
 
 def _within(value: float, ref: float, rel: float) -> bool:
