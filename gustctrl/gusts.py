@@ -24,6 +24,7 @@ __all__ = [
     "TABLE_I",
     "Gust",
     "GustSequence",
+    "as_gust_sequence",
     "sample_gusts",
 ]
 
@@ -185,6 +186,17 @@ class GustSequence:
         if isinstance(data, dict):
             data = data.get("gusts", [data])
         return cls.from_list(data)
+
+
+def as_gust_sequence(gusts: GustSequence | Gust | Iterable[Gust] | None) -> GustSequence:
+    """A `GustSequence` from None (no gusts), one `Gust`, a sequence of them, or itself."""
+    if gusts is None:
+        return GustSequence()
+    if isinstance(gusts, GustSequence):
+        return gusts
+    if isinstance(gusts, Gust):
+        return GustSequence((gusts,))
+    return GustSequence(tuple(gusts))
 
 
 def sample_gusts(n: int, rng: np.random.Generator, strength: float | None = None) -> GustSequence:

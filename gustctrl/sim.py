@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from gustctrl.controllers.base import Controller, Reference
-from gustctrl.gusts import Gust, GustSequence
+from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import Measurement, Plant
 from gustctrl.reward import RewardConfig, episode_rewards
 
@@ -260,16 +260,6 @@ def _controller_meta(controller: Controller) -> dict[str, Any]:
         return {"type": type(controller).__name__, "unserialisable": repr(controller)}
 
 
-def _as_gusts(gusts: GustSequence | list[Gust] | tuple[Gust, ...] | None) -> GustSequence:
-    if gusts is None:
-        return GustSequence()
-    if isinstance(gusts, GustSequence):
-        return gusts
-    if isinstance(gusts, Gust):
-        return GustSequence((gusts,))
-    return GustSequence(tuple(gusts))
-
-
 def simulate(plant: Plant, controller: Controller,
              gusts: GustSequence | list[Gust] | None = None, duration: float | None = None, *,
              n_steps: int | None = None, reward: RewardConfig | None = None,
@@ -303,7 +293,7 @@ def simulate(plant: Plant, controller: Controller,
     Trajectory
         Shorter than ``n_steps`` if the run was cut at the pitch limit.
     """
-    gusts = _as_gusts(gusts)
+    gusts = as_gust_sequence(gusts)
     reward = RewardConfig() if reward is None else reward
     dt = float(plant.dt_control)
     n = resolve_steps(dt, len(gusts), duration, n_steps)

@@ -151,6 +151,13 @@ def case_lamb_oseen(level: str = "coarse") -> list[Check]:
     ]
 
 
+def _history(solver: FlowSolver, n: int) -> dict[str, np.ndarray]:
+    """Step ``n`` times and return the time series of `StepOutput`'s fields."""
+    rows = [solver.step() for _ in range(n)]
+    return {k: np.array([getattr(r, k) for r in rows], dtype=float)
+            for k in ("t", "cl", "cd", "circulation")}
+
+
 # -- cylinders ------------------------------------------------------------------------------
 def _cylinder_run(re: float, dx: float, xlim, ylim, t_end: float, perturb: bool):
     grid = Grid(xlim, ylim, dx)
@@ -161,14 +168,8 @@ def _cylinder_run(re: float, dx: float, xlim, ylim, t_end: float, perturb: bool)
         else None
     )
     solver = FlowSolver(grid, body=cylinder(0.5, dx=dx), Re=re, dt=dt, forcing=forcing)
-    n = round(t_end / dt)
-    t = np.empty(n)
-    cl = np.empty(n)
-    cd = np.empty(n)
-    for k in range(n):
-        out = solver.step()
-        t[k], cl[k], cd[k] = out.t, out.cl, out.cd
-    return t, cl, cd
+    h = _history(solver, round(t_end / dt))
+    return h["t"], h["cl"], h["cd"]
 
 
 def case_cylinder40(level: str = "coarse") -> list[Check]:
@@ -255,14 +256,8 @@ def _coarse_box(dx: float) -> Grid:
 def _plate_lift(dx: float, alpha: float, t_end: float, box: Grid | None = None):
     grid = box or Grid((-1.395, 2.175), (-0.885, 0.885), dx)
     solver = FlowSolver(grid, Re=200.0, dt=0.4 * dx, motion=FixedAngle(alpha))
-    n = round(t_end / solver.dt)
-    t = np.empty(n)
-    cl = np.empty(n)
-    gam = np.empty(n)
-    for k in range(n):
-        out = solver.step()
-        t[k], cl[k], gam[k] = out.t, out.cl, out.circulation
-    return t, cl, gam
+    h = _history(solver, round(t_end / solver.dt))
+    return h["t"], h["cl"], h["circulation"]
 
 
 def case_plate(level: str = "coarse") -> list[Check]:

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl.gusts import Gust, GustSequence
+from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import Plant
 
 __all__ = ["Response", "record", "relative_error"]
@@ -81,16 +81,6 @@ def relative_error(cl_model: np.ndarray, cl_ref: np.ndarray) -> float:
     return float(np.linalg.norm(a[1:] - b[1:]) / ref)
 
 
-def _as_gusts(gusts: GustSequence | Sequence[Gust] | Gust | None) -> GustSequence:
-    if gusts is None:
-        return GustSequence()
-    if isinstance(gusts, GustSequence):
-        return gusts
-    if isinstance(gusts, Gust):
-        return GustSequence((gusts,))
-    return GustSequence(tuple(gusts))
-
-
 def _cache_path(plant: Plant, actions: np.ndarray, gusts: GustSequence, n_steps: int) -> Path:
     from gustctrl.flow.lgf import cache_dir
 
@@ -135,7 +125,7 @@ def record(plant: Plant, actions: Sequence[float] | np.ndarray,
     n = a.size if n_steps is None else n_steps
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
         raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
-    seq = _as_gusts(gusts)
+    seq = as_gust_sequence(gusts)
     path = _cache_path(plant, a, seq, int(n)) if use_cache else None
     if path is not None and path.exists():
         try:

@@ -23,7 +23,7 @@ from gustctrl import __version__
 from gustctrl.flow import FlowSolver, FlowState, Grid, SolverDivergedError, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.flow.lgf import cache_dir
-from gustctrl.gusts import Gust, GustSequence
+from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import (
     DEFAULT_SENSORS,
     Measurement,
@@ -173,7 +173,7 @@ class IBPMPlant(Plant):
 
     # -- Plant interface ------------------------------------------------------------------
     def reset(self, gusts: GustSequence | Sequence[Gust] | None = None) -> Measurement:
-        seq = gusts if isinstance(gusts, GustSequence) else GustSequence(tuple(gusts or ()))
+        seq = as_gust_sequence(gusts)
         grid = self.solver.grid
         seq.validate_in_box(grid.xlim, grid.ylim)
         self.solver.forcing = list(seq.gusts)
