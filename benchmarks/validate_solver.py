@@ -2,7 +2,10 @@
 results table of docs/validation.md (between the RESULTS markers).
 
 Usage: python benchmarks/validate_solver.py [--cases lgf,poisson,...] [--level full]
-Takes tens of minutes on one core (the Re = 100 cylinder dominates).
+                                           [--cylinder100-history FILE]
+Takes about an hour on one core, most of it the Re = 100 cylinder; its history, written
+by benchmarks/cylinder_domain_study.py for the same settings, can be evaluated instead
+(``--cylinder100-history docs/results/cylinder100/<label>.npz``).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import time
 from pathlib import Path
 
 from gustctrl.cli.validate import format_table
-from gustctrl.flow.validation import CASES, run_cases
+from gustctrl.flow.validation import CASES, case_cylinder100, run_cases
 
 DOC = Path("docs/validation.md")
 
@@ -24,10 +27,17 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--level", default="full", choices=["coarse", "full"])
     ap.add_argument("--out", default="docs/validation_results.json")
+    ap.add_argument("--cylinder100-history", default=None,
+                    help="evaluate the cylinder100 checks on this saved history")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    rows = run_cases(args.cases.split(","), args.level,
+    names = args.cases.split(",")
+    reuse = args.cylinder100_history and "cylinder100" in names
+    rows = run_cases([n for n in names if not (reuse and n == "cylinder100")], args.level,
                      progress=lambda n: print(f"running {n} ...", flush=True))
+    if reuse:
+        print(f"cylinder100: evaluating the saved history {args.cylinder100_history}")
+        rows += case_cylinder100(args.level, history=args.cylinder100_history)
     table = format_table(rows)
     print(table)
     result = {"level": args.level, "machine": platform.processor() or platform.machine(),
@@ -43,7 +53,9 @@ def main() -> None:
         if start in text and end in text:
             from gustctrl.flow.validation import Check
 
-            body = format_table([Check(**{k: v for k, v in r.items()}) for r in result["rows"]])
+            fields = Check.__dataclass_fields__
+            body = format_table([Check(**{k: v for k, v in r.items() if k in fields})
+                                 for r in result["rows"]])
             head, rest = text.split(start, 1)
             _, tail = rest.split(end, 1)
             DOC.write_text(f"{head}{start}\n```\n{body}\n```\n{end}{tail}")

@@ -11,7 +11,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "validate",
         help="check the flow solver against exact solutions and published numbers",
-        description="Runs the validation cases on coarse grids (a minute or two) or, with "
+        description="Runs the validation cases on coarse grids (two to three minutes) or, with "
         "--full, at the resolution of the accuracy bars (tens of minutes). Exits non-zero "
         "when any check fails.",
     )

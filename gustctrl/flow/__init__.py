@@ -6,6 +6,7 @@ from gustctrl.flow.errors import SolverDivergedError, StabilityError
 from gustctrl.flow.grid import PAPER_GRID, Grid
 from gustctrl.flow.motion import FixedAngle, PitchRamp, PrescribedPitch, ZeroOrderHoldPitch
 from gustctrl.flow.solver import FlowSolver, StepOutput
+from gustctrl.flow.sponge import OutflowSponge
 from gustctrl.flow.state import FlowState
 
 __all__ = [
@@ -15,6 +16,7 @@ __all__ = [
     "FlowSolver",
     "FlowState",
     "Grid",
+    "OutflowSponge",
     "PitchRamp",
     "PrescribedPitch",
     "SolverDivergedError",

@@ -32,6 +32,7 @@ from gustctrl.flow.grid import PAPER_GRID, Grid
 from gustctrl.flow.lgf import LGFPoisson
 from gustctrl.flow.motion import FixedAngle, Motion
 from gustctrl.flow.regularize import interpolation_matrix
+from gustctrl.flow.sponge import OutflowSponge, SpongeApplier
 from gustctrl.flow.state import FlowState
 from gustctrl.flow.viscous import IntegratingFactor
 
@@ -92,6 +93,9 @@ class FlowSolver:
         or "yang3" (the smoothed 3-point kernel of ViscousFlow.jl).
     cfl_limit : float
         Override of the Courant-number limit (for experiments).
+    sponge : OutflowSponge, optional
+        Damping band along the downstream edge for long-running wakes (off by default;
+        the circulation it removes accumulates in ``removed_circulation``).
     """
 
     def __init__(
@@ -107,6 +111,7 @@ class FlowSolver:
         kernel: str = "roma3",
         cfl_limit: float = CFL_LIMIT,
         use_cache: bool = True,
+        sponge: OutflowSponge | None = None,
     ):
         if not (math.isfinite(Re) and Re > 0):
             raise ValueError(f"Re must be a positive number, got {Re!r}")
@@ -131,6 +136,13 @@ class FlowSolver:
         self.freestream = float(freestream)
         self.kernel = kernel
         self.forcing = _flatten_forcing(forcing)
+        if sponge is not None and not isinstance(sponge, OutflowSponge):
+            raise TypeError(f"sponge must be an OutflowSponge or None, got {sponge!r}")
+        self.sponge = sponge
+        self._sponge = (
+            None if sponge is None else SpongeApplier(sponge, grid, self.u_ref, self.dt)
+        )
+        self.removed_circulation = 0.0
         self._build_operators(use_cache)
         self.t = 0.0
         self.step_count = 0
@@ -318,6 +330,7 @@ class FlowSolver:
         k2[cw] += np.tensordot(z2, self._cr_win, axes=1) * (1.0 / (dt * _A22))
         y3 = h(p + (dt * _A31) * k1 + (dt * _A32) * k2)
         y3 += (dt * _A33) * n2
+        self._damp(y3)
         z3, _, psi3 = self._project(y3, t + dt, self.s_zero_inv, self._cr_win)
         f = z3 / (dt * _A33)
         if not (np.isfinite(f).all() and np.isfinite(y3.sum())):
@@ -325,6 +338,11 @@ class FlowSolver:
         self.omega, self.psi, self.f = y3, psi3, f
         self.t = t + dt
         self.step_count += 1
+
+    def _damp(self, y: np.ndarray) -> None:
+        # before the last projection, so the step still ends with exact no slip
+        if self._sponge is not None:
+            self.removed_circulation += self._sponge.apply(y)
 
     def _project(self, y: np.ndarray, t: float, s_inv: np.ndarray, corr_op: np.ndarray):
         """Enforce no slip on the candidate ``y`` (in place); return (z, correction, psi).
@@ -356,6 +374,7 @@ class FlowSolver:
         y2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
         n2 = self._rates(y2, self.poisson.solve(y2), t + dt)
         y3 = h(p + (dt * _A31) * k1 + (dt * _A32) * n1) + (dt * _A33) * n2
+        self._damp(y3)
         if not np.isfinite(y3.sum()):
             raise SolverDivergedError(self.step_count + 1, t + dt, "non-finite vorticity")
         self.omega, self.psi = y3, self.poisson.solve(y3)
@@ -496,6 +515,7 @@ class FlowSolver:
             "pivot": self.pivot,
             "freestream": self.freestream,
             "kernel": self.kernel,
+            "sponge": None if self.sponge is None else self.sponge.to_dict(),
         }
 
 

@@ -9,6 +9,7 @@ Coarse runs are held to the looser tolerances stated with them.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -21,9 +22,10 @@ from gustctrl.flow.grid import Grid
 from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature
 from gustctrl.flow.motion import FixedAngle, PitchRamp
 from gustctrl.flow.solver import FlowSolver
+from gustctrl.flow.sponge import OutflowSponge
 from gustctrl.gusts import Gust
 
-__all__ = ["CASES", "Check", "run_cases"]
+__all__ = ["CASES", "CYLINDER100", "Check", "WakeRun", "run_cases", "shedding_stats"]
 
 
 @dataclass
@@ -151,15 +153,23 @@ def case_lamb_oseen(level: str = "coarse") -> list[Check]:
     ]
 
 
-def _history(solver: FlowSolver, n: int) -> dict[str, np.ndarray]:
+def _history(solver: FlowSolver, n: int, progress: bool = False) -> dict[str, np.ndarray]:
     """Step ``n`` times and return the time series of `StepOutput`'s fields."""
-    rows = [solver.step() for _ in range(n)]
+    steps = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc="time steps", mininterval=5.0)
+    rows = [solver.step() for _ in steps]
     return {k: np.array([getattr(r, k) for r in rows], dtype=float)
             for k in ("t", "cl", "cd", "circulation")}
 
 
 # -- cylinders ------------------------------------------------------------------------------
-def _cylinder_run(re: float, dx: float, xlim, ylim, t_end: float, perturb: bool):
+def _cylinder_run(
+    re: float, dx: float, xlim, ylim, t_end: float, perturb: bool,
+    sponge: OutflowSponge | None = None, progress: bool = False,
+):
     grid = Grid(xlim, ylim, dx)
     dt = 0.4 * dx
     forcing = (
@@ -167,9 +177,41 @@ def _cylinder_run(re: float, dx: float, xlim, ylim, t_end: float, perturb: bool)
         if perturb
         else None
     )
-    solver = FlowSolver(grid, body=cylinder(0.5, dx=dx), Re=re, dt=dt, forcing=forcing)
-    h = _history(solver, round(t_end / dt))
+    solver = FlowSolver(
+        grid, body=cylinder(0.5, dx=dx), Re=re, dt=dt, forcing=forcing, sponge=sponge
+    )
+    h = _history(solver, round(t_end / dt), progress=progress)
     return h["t"], h["cl"], h["cd"]
+
+
+@dataclass(frozen=True)
+class Shedding:
+    """Statistics of a periodic wake over a window of a force history."""
+
+    strouhal: float
+    mean_cd: float
+    cl_amplitude: float
+    cl_amplitude_spread: float
+    cycles: int
+
+
+def shedding_stats(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float) -> Shedding:
+    """Strouhal number from the lift's upward zero crossings after ``t_from``, the mean
+    drag over those whole cycles, and the lift amplitude as the mean over cycles of half
+    the peak-to-peak (its spread, max - min over cycles, flags a modulated signal)."""
+    sel = t > t_from
+    ts, cls = t[sel], cl[sel] - cl[sel].mean()
+    ups = np.nonzero((cls[:-1] < 0) & (cls[1:] >= 0))[0]
+    if len(ups) < 3:
+        return Shedding(0.0, float(cd[sel].mean()), 0.0, 0.0, 0)
+    crossings = ts[ups] - cls[ups] * (ts[ups + 1] - ts[ups]) / (cls[ups + 1] - cls[ups])
+    st = float((len(crossings) - 1) / (crossings[-1] - crossings[0]))
+    cl_w, cd_w = cl[sel], cd[sel]
+    amps = np.array([0.5 * np.ptp(cl_w[a:b + 1]) for a, b in itertools.pairwise(ups)])
+    whole = slice(ups[0], ups[-1] + 1)
+    return Shedding(
+        st, float(cd_w[whole].mean()), float(amps.mean()), float(np.ptp(amps)), len(amps)
+    )
 
 
 def case_cylinder40(level: str = "coarse") -> list[Check]:
@@ -203,48 +245,73 @@ def case_cylinder40(level: str = "coarse") -> list[Check]:
     ]
 
 
-def case_cylinder100(level: str = "coarse") -> list[Check]:
+@dataclass(frozen=True)
+class WakeRun:
+    """A Re = 100 cylinder-wake run: grid, box, outflow sponge, duration, averaging window.
+
+    The box is x in [-2, edge], y in [-ylim, ylim] with the cylinder (D = 1) at the
+    origin; ``sponge`` is the `OutflowSponge` width (0: none). The domain study behind
+    the defaults is in docs/validation.md (benchmarks/cylinder_domain_study.py).
+    """
+
+    dx: float
+    edge: float
+    sponge: float
+    t_end: float
+    window: float
+    ylim: float = 3.0
+
+    @property
+    def label(self) -> str:
+        return f"dx{self.dx:g}_edge{self.edge:g}_sponge{self.sponge:g}"
+
+    def run(self, progress: bool = False):
+        sponge = OutflowSponge(width=self.sponge) if self.sponge > 0 else None
+        return _cylinder_run(100.0, self.dx, (-2.0, self.edge), (-self.ylim, self.ylim),
+                             self.t_end, perturb=True, sponge=sponge, progress=progress)
+
+    def load(self, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A history saved by the domain study, refused unless it is this run's."""
+        d = np.load(path)
+        saved = (float(d["dx"]), float(d["edge"]), float(d["sponge"]), float(d["ylim"]))
+        if saved != (self.dx, self.edge, self.sponge, self.ylim) or not math.isclose(
+            float(d["t"][-1]), self.t_end, rel_tol=1e-6
+        ):
+            raise ValueError(f"{path} holds (dx, edge, sponge, ylim) = {saved} up to "
+                             f"t = {float(d['t'][-1]):g}, not the run {self}")
+        return d["t"], d["cl"], d["cd"]
+
+
+# the full run is the finest grid of the domain study with the outflow edge 40 D
+# downstream and a 16 D sponge; the coarse one is the study's x = 22 box at 20 points per D
+CYLINDER100 = {
+    "coarse": WakeRun(dx=0.05, edge=22.0, sponge=10.0, t_end=80.0, window=40.0),
+    "full": WakeRun(dx=0.025, edge=40.0, sponge=16.0, t_end=100.0, window=40.0),
+}
+
+
+def case_cylinder100(level: str = "coarse", history=None) -> list[Check]:
+    """Strouhal number, mean drag and lift amplitude of the Re = 100 wake.
+
+    ``history``: an .npz written by benchmarks/cylinder_domain_study.py for exactly this
+    level's `WakeRun`, evaluated instead of running it again (the run is deterministic).
+    """
+    run = CYLINDER100[level]
     if level == "coarse":
-        dx, xlim, ylim, t_end, window = 0.05, (-2.0, 8.0), (-3.0, 3.0), 80.0, 25.0
-        # coarse-grid bands (20 points per diameter), wide enough for its discretisation
-        # error and narrow enough to catch a wrong sign, factor or frequency
-        st_rng, cd_rng, cl_rng = (0.15, 0.18), (1.25, 1.55), (0.25, 0.55)
+        # coarse-grid bands (20 points per diameter) around the converged coarse values
+        # (St 0.161, C_D 1.37-1.38, amplitude 0.32-0.35), wide enough for the remaining
+        # domain dependence and narrow enough to catch a wrong sign, factor or frequency
+        st_rng, cd_rng, cl_rng = (0.155, 0.170), (1.30, 1.45), (0.28, 0.40)
     else:
-        dx, xlim, ylim, t_end, window = 0.025, (-2.0, 10.0), (-3.0, 3.0), 150.0, 40.0
         st_rng, cd_rng, cl_rng = (0.164, 0.167), (1.33, 1.37), (0.32, 0.34)
-    t, cl, cd = _cylinder_run(100.0, dx, xlim, ylim, t_end, perturb=True)
-    sel = t > t_end - window
-    ts, cls = t[sel], cl[sel] - cl[sel].mean()
-    ups = np.nonzero((cls[:-1] < 0) & (cls[1:] >= 0))[0]
-    crossings = ts[ups] - cls[ups] * (ts[ups + 1] - ts[ups]) / (cls[ups + 1] - cls[ups])
-    st = float((len(crossings) - 1) / (crossings[-1] - crossings[0])) if len(crossings) > 2 else 0.0
-    mean_cd = float(cd[sel].mean())
-    amp = float(0.5 * (cl[sel].max() - cl[sel].min()))
+    t, cl, cd = run.run() if history is None else run.load(history)
+    sh = shedding_stats(t, cl, cd, run.t_end - run.window)
+    ranges = {"Strouhal number": (sh.strouhal, st_rng), "mean C_D": (sh.mean_cd, cd_rng),
+              "C_L amplitude": (sh.cl_amplitude, cl_rng)}
     return [
-        Check(
-            "cylinder Re=100",
-            f"Strouhal number (dx={dx})",
-            st,
-            f"{st_rng[0]}-{st_rng[1]}",
-            "in range",
-            st_rng[0] <= st <= st_rng[1],
-        ),
-        Check(
-            "cylinder Re=100",
-            "mean C_D",
-            mean_cd,
-            f"{cd_rng[0]}-{cd_rng[1]}",
-            "in range",
-            cd_rng[0] <= mean_cd <= cd_rng[1],
-        ),
-        Check(
-            "cylinder Re=100",
-            "C_L amplitude",
-            amp,
-            f"{cl_rng[0]}-{cl_rng[1]}",
-            "in range",
-            cl_rng[0] <= amp <= cl_rng[1],
-        ),
+        Check("cylinder Re=100", f"{name} ({run.label})" if name[0] == "S" else name,
+              value, f"{lo}-{hi}", "in range", lo <= value <= hi)
+        for name, (value, (lo, hi)) in ranges.items()
     ]
 
 
@@ -385,7 +452,7 @@ def run_cases(
 ) -> list[Check]:
     """Run validation cases by name (all by default) and return every check."""
     rows: list[Check] = []
-    for name in names or list(CASES):
+    for name in list(CASES) if names is None else names:
         if name not in CASES:
             raise ValueError(f"unknown validation case {name!r}; choose from {sorted(CASES)}")
         if progress:

@@ -1,0 +1,86 @@
+"""Domain study of the Re = 100 cylinder: where the outflow edge is, and the outflow sponge.
+
+Runs the cylinder of the ``cylinder100`` validation case (dx, dt = 0.4 dx, the same
+trigger gust) in boxes that end at different x, with and without an `OutflowSponge`,
+and prints the Strouhal number, mean drag and lift amplitude of each. Histories go to
+docs/results/cylinder100/<label>.npz and a lift-history figure to
+docs/figures/cylinder100_domain.png.
+
+Usage: python benchmarks/cylinder_domain_study.py [--runs 10:0,14:4 ...] [--workers 2]
+A run is EDGE:SPONGE_WIDTH (0 = no sponge). One run with the edge at x = 14 takes
+~15 min on one core at dx = 0.025.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from gustctrl.flow.validation import WakeRun, shedding_stats
+
+OUT = Path("docs/results/cylinder100")
+
+
+def run_one(run: WakeRun) -> str:
+    t, cl, cd = run.run(progress=True)
+    OUT.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(OUT / f"{run.label}.npz", t=t, cl=cl, cd=cd, edge=run.edge,
+                        sponge=run.sponge, dx=run.dx, ylim=run.ylim)
+    return run.label
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--runs", default="10:0,10:4,14:4,18:4")
+    ap.add_argument("--dx", type=float, default=0.025)
+    ap.add_argument("--t-end", type=float, default=120.0)
+    ap.add_argument("--window", type=float, default=60.0)
+    ap.add_argument("--ylim", type=float, default=3.0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--report-only", action="store_true",
+                    help="only tabulate the histories already in docs/results/cylinder100")
+    args = ap.parse_args()
+    runs = [tuple(float(v) for v in r.split(":")) for r in args.runs.split(",")]
+    specs = [WakeRun(args.dx, e, w, args.t_end, args.window, args.ylim) for e, w in runs]
+    if not args.report_only:
+        with ProcessPoolExecutor(args.workers) as pool:
+            for f in [pool.submit(run_one, spec) for spec in specs]:
+                print("done", f.result(), flush=True)
+    rows = []
+    for spec in specs:
+        label = spec.label
+        d = np.load(OUT / f"{label}.npz")
+        sh = shedding_stats(d["t"], d["cl"], d["cd"], float(d["t"][-1]) - args.window)
+        rows.append({"label": label, "edge": spec.edge, "sponge": spec.sponge, "dx": spec.dx,
+                     **sh.__dict__})
+    print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
+    for r in rows:
+        print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
+              f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
+    (OUT / f"study_dx{args.dx:g}.json").write_text(json.dumps(rows, indent=2))
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 4))
+    for (e, w), r in zip(runs, rows, strict=True):
+        d = np.load(OUT / f"{r['label']}.npz")
+        sel = d["t"] > d["t"][-1] - 30.0
+        ax.plot(d["t"][sel], d["cl"][sel], lw=1,
+                label=f"edge x={e:g}, " + (f"sponge {w:g}" if w else "no sponge"))
+    ax.set_xlabel("t U/D")
+    ax.set_ylabel("C_L")
+    ax.set_title(f"Cylinder Re = 100, dx = {args.dx:g}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(f"docs/figures/cylinder100_domain_dx{args.dx:g}.png", dpi=120)
+
+
+if __name__ == "__main__":
+    main()
