@@ -4,7 +4,7 @@ Runs the cylinder of the ``cylinder100`` validation case (dx, dt = 0.4 dx, the s
 trigger gust) in boxes that end at different x, with and without an `OutflowSponge`,
 and prints the Strouhal number, mean drag and lift amplitude of each. Histories go to
 docs/results/cylinder100/<label>.npz and a lift-history figure to
-docs/figures/cylinder100_domain.png.
+docs/figures/cylinder100_domain_dx<dx>.png.
 
 Usage: python benchmarks/cylinder_domain_study.py [--runs 10:0,14:4 ...] [--workers 2]
 A run is EDGE:SPONGE_WIDTH (0 = no sponge). One run with the edge at x = 14 takes
@@ -26,10 +26,8 @@ OUT = Path("docs/results/cylinder100")
 
 
 def run_one(run: WakeRun) -> str:
-    t, cl, cd = run.run(progress=True)
     OUT.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(OUT / f"{run.label}.npz", t=t, cl=cl, cd=cd, edge=run.edge,
-                        sponge=run.sponge, dx=run.dx, ylim=run.ylim)
+    run.save(OUT / f"{run.label}.npz", *run.run(progress=True))
     return run.label
 
 
@@ -51,13 +49,13 @@ def main() -> None:
         with ProcessPoolExecutor(args.workers) as pool:
             for f in [pool.submit(run_one, spec) for spec in specs]:
                 print("done", f.result(), flush=True)
-    rows = []
+    rows, histories = [], []
     for spec in specs:
-        label = spec.label
-        d = np.load(OUT / f"{label}.npz")
+        d = np.load(OUT / f"{spec.label}.npz")
+        histories.append(d)
         sh = shedding_stats(d["t"], d["cl"], d["cd"], float(d["t"][-1]) - args.window)
-        rows.append({"label": label, "edge": spec.edge, "sponge": spec.sponge, "dx": spec.dx,
-                     **sh.__dict__})
+        rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
+                     "dx": spec.dx, **sh.__dict__})
     print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
@@ -69,11 +67,10 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(9, 4))
-    for (e, w), r in zip(runs, rows, strict=True):
-        d = np.load(OUT / f"{r['label']}.npz")
+    for spec, d in zip(specs, histories, strict=True):
         sel = d["t"] > d["t"][-1] - 30.0
-        ax.plot(d["t"][sel], d["cl"][sel], lw=1,
-                label=f"edge x={e:g}, " + (f"sponge {w:g}" if w else "no sponge"))
+        ax.plot(d["t"][sel], d["cl"][sel], lw=1, label=f"edge x={spec.edge:g}, "
+                + (f"sponge {spec.sponge:g}" if spec.sponge else "no sponge"))
     ax.set_xlabel("t U/D")
     ax.set_ylabel("C_L")
     ax.set_title(f"Cylinder Re = 100, dx = {args.dx:g}")

@@ -42,6 +42,10 @@ def main() -> None:
     print(table)
     result = {"level": args.level, "machine": platform.processor() or platform.machine(),
               "seconds": time.perf_counter() - t0, "rows": [r.to_dict() for r in rows]}
+    if reuse:
+        for r in result["rows"]:
+            if r["case"] == "cylinder Re=100":
+                r["source"] = f"saved history {args.cylinder100_history}"
     path = Path(args.out)
     old = json.loads(path.read_text()) if path.exists() else {"rows": []}
     keep = [r for r in old.get("rows", []) if r["case"] not in {x.case for x in rows}]

@@ -270,6 +270,11 @@ class WakeRun:
         return _cylinder_run(100.0, self.dx, (-2.0, self.edge), (-self.ylim, self.ylim),
                              self.t_end, perturb=True, sponge=sponge, progress=progress)
 
+    def save(self, path, t: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> None:
+        """Store a history of this run with its settings (read back by `load`)."""
+        np.savez_compressed(path, t=t, cl=cl, cd=cd, edge=self.edge, sponge=self.sponge,
+                            dx=self.dx, ylim=self.ylim)
+
     def load(self, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A history saved by the domain study, refused unless it is this run's."""
         d = np.load(path)
@@ -306,12 +311,14 @@ def case_cylinder100(level: str = "coarse", history=None) -> list[Check]:
         st_rng, cd_rng, cl_rng = (0.164, 0.167), (1.33, 1.37), (0.32, 0.34)
     t, cl, cd = run.run() if history is None else run.load(history)
     sh = shedding_stats(t, cl, cd, run.t_end - run.window)
-    ranges = {"Strouhal number": (sh.strouhal, st_rng), "mean C_D": (sh.mean_cd, cd_rng),
-              "C_L amplitude": (sh.cl_amplitude, cl_rng)}
+    measured = [
+        (f"Strouhal number ({run.label})", sh.strouhal, st_rng),
+        ("mean C_D", sh.mean_cd, cd_rng),
+        ("C_L amplitude", sh.cl_amplitude, cl_rng),
+    ]
     return [
-        Check("cylinder Re=100", f"{name} ({run.label})" if name[0] == "S" else name,
-              value, f"{lo}-{hi}", "in range", lo <= value <= hi)
-        for name, (value, (lo, hi)) in ranges.items()
+        Check("cylinder Re=100", quantity, value, f"{lo}-{hi}", "in range", lo <= value <= hi)
+        for quantity, value, (lo, hi) in measured
     ]
 
 
