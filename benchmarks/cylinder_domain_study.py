@@ -7,6 +7,7 @@ docs/results/cylinder100/<label>.npz and a lift-history figure to
 docs/figures/cylinder100_domain_dx<dx>.png.
 
 Usage: python benchmarks/cylinder_domain_study.py [--runs 10:0,14:4 ...] [--workers 2]
+       [--fft-threads 1]
 A run is EDGE:SPONGE_WIDTH (0 = no sponge). One run with the edge at x = 14 takes
 ~15 min on one core at dx = 0.025.
 """
@@ -19,15 +20,19 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
+import scipy.fft
 
 from gustctrl.flow.validation import WakeRun, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
 
 
-def run_one(run: WakeRun) -> str:
+def run_one(run: WakeRun, fft_threads: int = 1) -> str:
     OUT.mkdir(parents=True, exist_ok=True)
-    run.save(OUT / f"{run.label}.npz", *run.run(progress=True))
+    # threaded FFTs change no result: each 1-D transform is still done by one thread
+    with scipy.fft.set_workers(fft_threads):
+        history = run.run(progress=True)
+    run.save(OUT / f"{run.label}.npz", *history)
     return run.label
 
 
@@ -39,7 +44,9 @@ def main() -> None:
     ap.add_argument("--t-end", type=float, default=120.0)
     ap.add_argument("--window", type=float, default=60.0)
     ap.add_argument("--ylim", type=float, default=3.0)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--workers", type=int, default=2, help="runs in parallel")
+    ap.add_argument("--fft-threads", type=int, default=1,
+                    help="threads for each run's FFTs (use the cores --workers leaves idle)")
     ap.add_argument("--report-only", action="store_true",
                     help="only tabulate the histories already in docs/results/cylinder100")
     args = ap.parse_args()
@@ -47,7 +54,7 @@ def main() -> None:
     specs = [WakeRun(args.dx, e, w, args.t_end, args.window, args.ylim) for e, w in runs]
     if not args.report_only:
         with ProcessPoolExecutor(args.workers) as pool:
-            for f in [pool.submit(run_one, spec) for spec in specs]:
+            for f in [pool.submit(run_one, spec, args.fft_threads) for spec in specs]:
                 print("done", f.result(), flush=True)
     rows, histories = [], []
     for spec in specs:

@@ -13,13 +13,28 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import subprocess
 import time
+from datetime import UTC, datetime
 from pathlib import Path
 
 from gustctrl.cli.validate import format_table
 from gustctrl.flow.validation import CASES, case_cylinder100, run_cases
 
 DOC = Path("docs/validation.md")
+
+
+def _provenance() -> str:
+    """When and from which commit this invocation ran, so merged rows stay traceable."""
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+        commit = sha + ("+local changes" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown commit"
+    return f"{datetime.now(UTC):%Y-%m-%d %H:%M} UTC, {commit}"
 
 
 def main() -> None:
@@ -40,16 +55,22 @@ def main() -> None:
         rows += case_cylinder100(args.level, history=args.cylinder100_history)
     table = format_table(rows)
     print(table)
-    result = {"level": args.level, "machine": platform.processor() or platform.machine(),
-              "seconds": time.perf_counter() - t0, "rows": [r.to_dict() for r in rows]}
-    if reuse:
-        for r in result["rows"]:
-            if r["case"] == "cylinder Re=100":
-                r["source"] = f"saved history {args.cylinder100_history}"
+    machine = platform.processor() or platform.machine()
+    ran = f"run {_provenance()} on {machine}"
+    fresh = []
+    for r in rows:
+        d = r.to_dict()
+        d["source"] = (f"saved history {args.cylinder100_history}, evaluated {ran}"
+                       if reuse and r.case == "cylinder Re=100" else ran)
+        fresh.append(d)
+    print(f"{len(rows)} checks in {time.perf_counter() - t0:.0f} s")
     path = Path(args.out)
     old = json.loads(path.read_text()) if path.exists() else {"rows": []}
     keep = [r for r in old.get("rows", []) if r["case"] not in {x.case for x in rows}]
-    result["rows"] = keep + result["rows"]
+    if old.get("level", args.level) != args.level:
+        keep = []
+    # each row carries its own source and seconds: a file merged from several invocations
+    result = {"level": args.level, "rows": keep + fresh}
     path.write_text(json.dumps(result, indent=2))
     if DOC.exists():
         text = DOC.read_text()

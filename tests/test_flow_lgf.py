@@ -68,3 +68,16 @@ def test_poisson_is_linear_and_free_space():
     # batched input gives the same answer
     both = solver.solve(np.stack([a, b]))
     np.testing.assert_allclose(both[1], solver.solve(b), atol=1e-13)
+
+
+def test_threaded_transforms_give_identical_streamfunction():
+    # long runs may use scipy.fft.set_workers for speed; that must not change any number
+    import scipy.fft
+
+    grid = Grid((-1.0, 1.5), (-0.5, 0.5), 0.05)
+    solver = LGFPoisson(grid)
+    omega = np.random.default_rng(3).standard_normal(grid.node_shape)
+    serial = solver.solve(omega)
+    with scipy.fft.set_workers(2):
+        threaded = solver.solve(omega)
+    assert np.array_equal(serial, threaded)

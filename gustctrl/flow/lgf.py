@@ -123,16 +123,16 @@ class LGFPoisson:
     def forward(self, omega: np.ndarray) -> np.ndarray:
         """Transform of node vorticity, multiplied by the LGF symbol (psi in Fourier space)."""
         # real transform along the long axis first, then a contiguous complex one
-        f = sfft.rfft(omega, n=self.m0, axis=-2, workers=1)
-        f = sfft.fft(f, n=self.m1, axis=-1, workers=1, overwrite_x=True)
+        f = sfft.rfft(omega, n=self.m0, axis=-2)
+        f = sfft.fft(f, n=self.m1, axis=-1, overwrite_x=True)
         f *= self.kernel_hat
         return f
 
     def inverse(self, psi_hat: np.ndarray) -> np.ndarray:
         """Node streamfunction from `forward`'s output."""
         n0, n1 = self.grid.node_shape
-        f = sfft.ifft(psi_hat, axis=-1, workers=1)[..., :n1]
-        return sfft.irfft(f, n=self.m0, axis=-2, workers=1)[..., :n0, :]
+        f = sfft.ifft(psi_hat, axis=-1)[..., :n1]
+        return sfft.irfft(f, n=self.m0, axis=-2)[..., :n0, :]
 
     def window_inverse(self, rows: slice, cols: slice):
         """A function psi_hat -> psi[rows, cols] (partial inverse transform)."""
@@ -142,7 +142,7 @@ class LGFPoisson:
 
         def apply(psi_hat: np.ndarray) -> np.ndarray:
             f = psi_hat @ w
-            return sfft.irfft(f, n=self.m0, axis=-2, workers=1)[..., rows, :]
+            return sfft.irfft(f, n=self.m0, axis=-2)[..., rows, :]
 
         return apply
 
@@ -154,7 +154,7 @@ class LGFPoisson:
         buf: dict[tuple, np.ndarray] = {}
 
         def apply(w: np.ndarray) -> np.ndarray:
-            f = sfft.rfft(w, n=self.m0, axis=-2, workers=1)
+            f = sfft.rfft(w, n=self.m0, axis=-2)
             f *= phase
             # a zero array reused across calls: only the window's columns are ever written
             shape = (*f.shape[:-1], self.m1)
@@ -162,7 +162,7 @@ class LGFPoisson:
             if full is None:
                 full = buf[shape] = np.zeros(shape, dtype=complex)
             full[..., cols.start : cols.start + width] = f
-            out = sfft.fft(full, axis=-1, workers=1)
+            out = sfft.fft(full, axis=-1)
             out *= self.kernel_hat
             return out
 
