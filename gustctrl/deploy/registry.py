@@ -53,11 +53,20 @@ class RegistryError(ValueError):
 
 
 def default_registry_path() -> Path:
-    """``$GUSTCTRL_REGISTRY`` if set, else ``controllers/registry.json`` beside the package."""
+    """``$GUSTCTRL_REGISTRY`` if set, else the installed copy, else the repository's.
+
+    A wheel carries ``controllers/`` and ``exported/`` as ``gustctrl/_shipped/`` (see
+    setup.py); an editable install or a source checkout reads them where they are, in the
+    directory above the package.
+    """
     env = os.environ.get(ENV_VAR)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "controllers" / "registry.json"
+    package = Path(__file__).resolve().parents[1]
+    installed = package / "_shipped" / "controllers" / "registry.json"
+    if installed.is_file():
+        return installed
+    return package.parent / "controllers" / "registry.json"
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,41 @@
+"""A wheel (a non-editable install) carries the shipped controllers and finds them."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+PROBE = """
+import json, gustctrl
+from gustctrl.deploy.registry import default_registry_path, shipped_controllers
+entries = shipped_controllers()
+print(json.dumps({"package": gustctrl.__file__, "registry": str(default_registry_path()),
+                  "names": [e.name for e in entries],
+                  "problems": {e.name: e.verify(deep=True) for e in entries}}))
+"""
+
+
+def test_a_built_wheel_ships_and_verifies_every_registered_controller(tmp_path):
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
+                    "-q", "-w", str(tmp_path / "dist"), str(REPO)], check=True)
+    (wheel,) = (tmp_path / "dist").glob("gustctrl-*.whl")
+    site = tmp_path / "site"
+    with zipfile.ZipFile(wheel) as z:
+        z.extractall(site)
+    env = {k: v for k, v in os.environ.items() if k != "GUSTCTRL_REGISTRY"}
+    env["PYTHONPATH"] = str(site)
+    out = subprocess.run([sys.executable, "-c", PROBE], cwd=tmp_path, env=env, check=True,
+                         capture_output=True, text=True).stdout
+    got = json.loads(out.strip().splitlines()[-1])
+    assert Path(got["package"]).is_relative_to(site), "the probe imported the source tree"
+    assert Path(got["registry"]) == site / "gustctrl" / "_shipped" / "controllers" / "registry.json"
+    repo_names = [c["name"] for c in json.loads(
+        (REPO / "controllers" / "registry.json").read_text())["controllers"]]
+    assert got["names"] == repo_names and repo_names
+    assert got["problems"] == {n: [] for n in repo_names}
