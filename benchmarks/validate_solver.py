@@ -29,7 +29,8 @@ def _provenance() -> str:
     try:
         sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
                              text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                                "gustctrl", "benchmarks"],
                                capture_output=True, text=True, check=True).stdout.strip()
         commit = sha + ("+local changes" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
