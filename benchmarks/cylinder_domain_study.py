@@ -9,7 +9,9 @@ docs/figures/cylinder100_domain_dx<dx>.png.
 Usage: python benchmarks/cylinder_domain_study.py [--runs 10:0,14:4 ...] [--workers 2]
        [--fft-threads 1]
 A run is EDGE:SPONGE_WIDTH (0 = no sponge). One run with the edge at x = 14 takes
-~15 min on one core at dx = 0.025.
+~15 min on one core at dx = 0.025. Each run checkpoints its flow state every 1000 steps
+to runs/cylinder100/ and a rerun of the same command resumes it, so a fine-grid run can
+span sessions.
 """
 
 from __future__ import annotations
@@ -25,14 +27,19 @@ import scipy.fft
 from gustctrl.flow.validation import WakeRun, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
+# flow-state checkpoints of runs in progress (git-ignored; a run that finds its file resumes)
+CHECKPOINTS = Path("runs/cylinder100")
 
 
 def run_one(run: WakeRun, fft_threads: int = 1) -> str:
     OUT.mkdir(parents=True, exist_ok=True)
+    CHECKPOINTS.mkdir(parents=True, exist_ok=True)
+    checkpoint = CHECKPOINTS / f"{run.label}.checkpoint.npz"
     # threaded FFTs change no result: each 1-D transform is still done by one thread
     with scipy.fft.set_workers(fft_threads):
-        history = run.run(progress=True)
+        history = run.run(progress=True, checkpoint=checkpoint)
     run.save(OUT / f"{run.label}.npz", *history)
+    checkpoint.unlink(missing_ok=True)
     return run.label
 
 
@@ -62,12 +69,13 @@ def main() -> None:
         histories.append(d)
         sh = shedding_stats(d["t"], d["cl"], d["cd"], float(d["t"][-1]) - args.window)
         rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
-                     "dx": spec.dx, **sh.__dict__})
+                     "dx": spec.dx, "ylim": spec.ylim, **sh.__dict__})
     print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
               f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
-    (OUT / f"study_dx{args.dx:g}.json").write_text(json.dumps(rows, indent=2))
+    tag = f"dx{args.dx:g}" + ("" if args.ylim == 3.0 else f"_ylim{args.ylim:g}")
+    (OUT / f"study_{tag}.json").write_text(json.dumps(rows, indent=2))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -83,7 +91,7 @@ def main() -> None:
     ax.set_title(f"Cylinder Re = 100, dx = {args.dx:g}")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(f"docs/figures/cylinder100_domain_dx{args.dx:g}.png", dpi=120)
+    fig.savefig(f"docs/figures/cylinder100_domain_{tag}.png", dpi=120)
 
 
 if __name__ == "__main__":

@@ -33,3 +33,56 @@ def test_shedding_stats_recovers_a_known_signal():
     assert sh.cl_amplitude == pytest.approx(0.33, rel=1e-3)
     assert sh.mean_cd == pytest.approx(1.35, abs=1e-3)
     assert sh.cycles >= 8
+
+
+def _wake_solver(dt=0.02, sponge_width=1.0):
+    from gustctrl.flow import FlowSolver, Grid, OutflowSponge
+    from gustctrl.flow.bodies import cylinder
+    from gustctrl.gusts import Gust
+
+    return FlowSolver(Grid((-1.0, 3.0), (-1.0, 1.0), 0.05), body=cylinder(0.5, dx=0.05),
+                      Re=100.0, dt=dt, sponge=OutflowSponge(width=sponge_width),
+                      forcing=[Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3,
+                                    sigma_y=0.3, t0=0.2, sigma_t=0.1)])
+
+
+def test_a_checkpointed_run_resumes_to_the_same_record(tmp_path):
+    import numpy as np
+
+    from gustctrl.flow import FlowState
+    from gustctrl.flow.validation import _history
+
+    straight = _history(_wake_solver(), 30)
+    ck = tmp_path / "run.npz"
+    # "interrupted" after step 20: the last checkpoint holds steps 1..10 and 11..20
+    first = _history(_wake_solver(), 20, checkpoint=ck, every=10)
+    assert FlowState.load(ck).step == 10 and len(first["t"]) == 20
+    resumed_solver = _wake_solver()
+    resumed = _history(resumed_solver, 30, checkpoint=ck, every=10)
+    for k in straight:
+        assert np.array_equal(straight[k], resumed[k]), k
+    assert resumed_solver.removed_circulation == _wake_solver_removed(30)
+
+
+def _wake_solver_removed(n):
+    s = _wake_solver()
+    for _ in range(n):
+        s.step()
+    return s.removed_circulation
+
+
+def test_a_checkpoint_of_another_run_or_without_its_record_is_refused(tmp_path):
+    from gustctrl.flow import FlowState
+    from gustctrl.flow.validation import _history
+
+    ck = tmp_path / "run.npz"
+    _history(_wake_solver(), 12, checkpoint=ck, every=5)
+    with pytest.raises(ValueError, match="dt"):
+        _history(_wake_solver(dt=0.01), 20, checkpoint=ck)
+    with pytest.raises(ValueError, match="sponge"):
+        _history(_wake_solver(sponge_width=0.5), 20, checkpoint=ck)
+    state = FlowState.load(ck)
+    state.history = {k: v[:-1] for k, v in state.history.items()}
+    state.save(ck)
+    with pytest.raises(ValueError, match="no complete record"):
+        _history(_wake_solver(), 20, checkpoint=ck)

@@ -480,7 +480,7 @@ class FlowSolver:
             step=self.step_count,
             f=self.f.copy(),
             motion=self.motion.get_state(),
-            meta=self.describe(),
+            meta={**self.describe(), "removed_circulation": self.removed_circulation},
             psi=self.psi.copy(),
         )
 
@@ -491,7 +491,7 @@ class FlowSolver:
             )
         if check:
             mine, theirs = self.describe(), state.meta
-            for key in ("grid", "Re", "dt", "body", "pivot"):
+            for key in ("grid", "Re", "dt", "body", "pivot", "sponge"):
                 if key in theirs and theirs[key] != mine[key]:
                     raise ValueError(
                         f"state was saved with {key} = {theirs[key]}, solver has {mine[key]}"
@@ -499,6 +499,7 @@ class FlowSolver:
         self.omega = state.omega.copy()
         self.f = state.f.copy()
         self.t, self.step_count = float(state.t), int(state.step)
+        self.removed_circulation = float(state.meta.get("removed_circulation", 0.0))
         if state.motion.get("type") == self.motion.get_state().get("type"):
             self.motion.set_state(state.motion)
         if state.psi is not None and state.psi.shape == self.grid.node_shape:

@@ -3,9 +3,11 @@
 File format (``.npz``, written atomically): arrays ``omega`` (node vorticity in body
 coordinates, shape (nx+1, ny+1)), ``psi`` (its streamfunction, kept so that a restored
 run continues bit for bit) and ``f`` (constraint force per unit length on the fluid,
-body components, [fx..., fy...]); scalars ``t`` and ``step``; and ``meta``, a
-JSON string with the grid, Re, dt, body, pivot and the motion state, so a file can be
-checked against the solver it is loaded into.
+body components, [fx..., fy...]); scalars ``t`` and ``step``; ``meta``, a JSON string
+with the grid, Re, dt, body, pivot and the motion state, so a file can be checked against
+the solver it is loaded into; and optionally ``history_<name>`` arrays, time series
+recorded up to this state, so a long run checkpointed in this format resumes with its
+record.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ class FlowState:
     motion: dict = field(default_factory=dict)
     meta: dict = field(default_factory=dict)
     psi: np.ndarray | None = None
+    history: dict[str, np.ndarray] = field(default_factory=dict)
 
     def copy(self) -> FlowState:
         return FlowState(
@@ -41,6 +44,7 @@ class FlowState:
             dict(self.motion),
             json.loads(json.dumps(self.meta)),
             None if self.psi is None else self.psi.copy(),
+            {k: v.copy() for k, v in self.history.items()},
         )
 
     def save(self, path: str | os.PathLike) -> Path:
@@ -52,6 +56,7 @@ class FlowState:
         header = {"format": FORMAT_VERSION, "motion": self.motion, "meta": self.meta}
         with open(tmp, "wb") as fh:
             extra = {} if self.psi is None else {"psi": self.psi}
+            extra.update({f"history_{k}": np.asarray(v) for k, v in self.history.items()})
             np.savez(
                 fh,
                 **extra,
@@ -72,6 +77,8 @@ class FlowState:
                 if header.get("format") != FORMAT_VERSION:
                     raise ValueError(f"unsupported flow-state format {header.get('format')!r}")
                 psi = data["psi"].copy() if "psi" in data.files else None
+                history = {k.removeprefix("history_"): data[k].copy()
+                           for k in data.files if k.startswith("history_")}
                 return cls(
                     data["omega"].copy(),
                     float(data["t"]),
@@ -80,6 +87,7 @@ class FlowState:
                     header["motion"],
                     header["meta"],
                     psi,
+                    history,
                 )
         except (OSError, KeyError, ValueError, EOFError) as exc:
             raise ValueError(f"{path}: not a readable gustctrl flow state ({exc})") from exc

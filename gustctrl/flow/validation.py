@@ -14,6 +14,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature
 from gustctrl.flow.motion import FixedAngle, PitchRamp
 from gustctrl.flow.solver import FlowSolver
 from gustctrl.flow.sponge import OutflowSponge
+from gustctrl.flow.state import FlowState
 from gustctrl.gusts import Gust
 
 __all__ = ["CASES", "CYLINDER100", "Check", "WakeRun", "run_cases", "shedding_stats"]
@@ -153,22 +155,47 @@ def case_lamb_oseen(level: str = "coarse") -> list[Check]:
     ]
 
 
-def _history(solver: FlowSolver, n: int, progress: bool = False) -> dict[str, np.ndarray]:
-    """Step ``n`` times and return the time series of `StepOutput`'s fields."""
-    steps = range(n)
+def _history(solver: FlowSolver, n: int, progress: bool = False,
+             checkpoint: str | Path | None = None, every: int = 1000) -> dict[str, np.ndarray]:
+    """Step the solver to step ``n`` and return the time series of `StepOutput`'s fields.
+
+    With ``checkpoint`` the flow state and the series so far are written there (atomically,
+    every ``every`` steps), and a run that finds the file resumes from it: a restored
+    state continues bit for bit, so a resumed record equals an uninterrupted one.
+    """
+    keys = ("t", "cl", "cd", "circulation")
+    record: dict[str, list[float]] = {k: [] for k in keys}
+    if checkpoint is not None and Path(checkpoint).exists():
+        state = FlowState.load(checkpoint)
+        if set(state.history) != set(keys) or any(
+            len(v) != state.step for v in state.history.values()
+        ):
+            raise ValueError(f"{checkpoint}: the flow state has no complete record of its "
+                             f"{state.step} steps; delete it to start the run afresh")
+        solver.set_state(state)  # refuses a state of another grid, Re, dt, body or sponge
+        record = {k: state.history[k].tolist() for k in keys}
+    steps = range(solver.step_count, n)
     if progress:
         from tqdm import tqdm
 
-        steps = tqdm(steps, desc="time steps", mininterval=5.0)
-    rows = [solver.step() for _ in steps]
-    return {k: np.array([getattr(r, k) for r in rows], dtype=float)
-            for k in ("t", "cl", "cd", "circulation")}
+        steps = tqdm(steps, desc="time steps", mininterval=5.0, initial=solver.step_count,
+                     total=n)
+    for i in steps:
+        out = solver.step()
+        for k in keys:
+            record[k].append(float(getattr(out, k)))
+        if checkpoint is not None and (i + 1) % every == 0 and i + 1 < n:
+            state = solver.get_state()
+            state.history = {k: np.array(v) for k, v in record.items()}
+            state.save(checkpoint)
+    return {k: np.array(v, dtype=float) for k, v in record.items()}
 
 
 # -- cylinders ------------------------------------------------------------------------------
 def _cylinder_run(
     re: float, dx: float, xlim, ylim, t_end: float, perturb: bool,
     sponge: OutflowSponge | None = None, progress: bool = False,
+    checkpoint: str | Path | None = None,
 ):
     grid = Grid(xlim, ylim, dx)
     dt = 0.4 * dx
@@ -180,7 +207,7 @@ def _cylinder_run(
     solver = FlowSolver(
         grid, body=cylinder(0.5, dx=dx), Re=re, dt=dt, forcing=forcing, sponge=sponge
     )
-    h = _history(solver, round(t_end / dt), progress=progress)
+    h = _history(solver, round(t_end / dt), progress=progress, checkpoint=checkpoint)
     return h["t"], h["cl"], h["cd"]
 
 
@@ -263,12 +290,16 @@ class WakeRun:
 
     @property
     def label(self) -> str:
-        return f"dx{self.dx:g}_edge{self.edge:g}_sponge{self.sponge:g}"
+        extra = "" if self.ylim == 3.0 else f"_ylim{self.ylim:g}"
+        return f"dx{self.dx:g}_edge{self.edge:g}_sponge{self.sponge:g}{extra}"
 
-    def run(self, progress: bool = False):
+    def run(self, progress: bool = False, checkpoint: str | Path | None = None):
+        """(t, C_L, C_D) of the run; ``checkpoint``: resume from / checkpoint to this file
+        (a long run spans sessions)."""
         sponge = OutflowSponge(width=self.sponge) if self.sponge > 0 else None
         return _cylinder_run(100.0, self.dx, (-2.0, self.edge), (-self.ylim, self.ylim),
-                             self.t_end, perturb=True, sponge=sponge, progress=progress)
+                             self.t_end, perturb=True, sponge=sponge, progress=progress,
+                             checkpoint=checkpoint)
 
     def save(self, path, t: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> None:
         """Store a history of this run with its settings (read back by `load`)."""
