@@ -7,7 +7,9 @@ docs/results/cylinder100/<label>.npz and a lift-history figure to
 docs/figures/cylinder100_domain_dx<dx>.png.
 
 Usage: python benchmarks/cylinder_domain_study.py [--runs 10:0,14:4 ...] [--workers 2]
-       [--fft-threads 1]
+       [--fft-threads 1] [--ylim 3 --dt-factor 0.4 --spacing 1.4]
+The last three are the sensitivity settings (box half-height, dt/dx, surface-point
+spacing/dx); runs that change them get the change in their file names.
 A run is EDGE:SPONGE_WIDTH (0 = no sponge). One run with the edge at x = 14 takes
 ~15 min on one core at dx = 0.025. Each run checkpoints its flow state every 1000 steps
 to runs/cylinder100/ and a rerun of the same command resumes it, so a fine-grid run can
@@ -50,7 +52,10 @@ def main() -> None:
     ap.add_argument("--dx", type=float, default=0.025)
     ap.add_argument("--t-end", type=float, default=120.0)
     ap.add_argument("--window", type=float, default=60.0)
-    ap.add_argument("--ylim", type=float, default=3.0)
+    ap.add_argument("--ylim", type=float, default=3.0, help="box half-height (D)")
+    ap.add_argument("--dt-factor", type=float, default=0.4, help="dt / dx")
+    ap.add_argument("--spacing", type=float, default=1.4,
+                    help="surface-point spacing / dx")
     ap.add_argument("--workers", type=int, default=2, help="runs in parallel")
     ap.add_argument("--fft-threads", type=int, default=1,
                     help="threads for each run's FFTs (use the cores --workers leaves idle)")
@@ -58,7 +63,8 @@ def main() -> None:
                     help="only tabulate the histories already in docs/results/cylinder100")
     args = ap.parse_args()
     runs = [tuple(float(v) for v in r.split(":")) for r in args.runs.split(",")]
-    specs = [WakeRun(args.dx, e, w, args.t_end, args.window, args.ylim) for e, w in runs]
+    specs = [WakeRun(args.dx, e, w, args.t_end, args.window, args.ylim, args.dt_factor,
+                     args.spacing) for e, w in runs]
     if not args.report_only:
         with ProcessPoolExecutor(args.workers) as pool:
             for f in [pool.submit(run_one, spec, args.fft_threads) for spec in specs]:
@@ -69,12 +75,13 @@ def main() -> None:
         histories.append(d)
         sh = shedding_stats(d["t"], d["cl"], d["cd"], float(d["t"][-1]) - args.window)
         rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
-                     "dx": spec.dx, "ylim": spec.ylim, **sh.__dict__})
+                     "dx": spec.dx, "ylim": spec.ylim, "dt_factor": spec.dt_factor,
+                     "spacing": spec.spacing, **sh.__dict__})
     print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
               f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
-    tag = f"dx{args.dx:g}" + ("" if args.ylim == 3.0 else f"_ylim{args.ylim:g}")
+    tag = f"dx{args.dx:g}{specs[0].variant}"
     (OUT / f"study_{tag}.json").write_text(json.dumps(rows, indent=2))
     import matplotlib
 

@@ -195,17 +195,18 @@ def _history(solver: FlowSolver, n: int, progress: bool = False,
 def _cylinder_run(
     re: float, dx: float, xlim, ylim, t_end: float, perturb: bool,
     sponge: OutflowSponge | None = None, progress: bool = False,
-    checkpoint: str | Path | None = None,
+    checkpoint: str | Path | None = None, dt_factor: float = 0.4, spacing: float = 1.4,
 ):
     grid = Grid(xlim, ylim, dx)
-    dt = 0.4 * dx
+    dt = dt_factor * dx
     forcing = (
         [Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3, sigma_y=0.3, t0=2.0, sigma_t=0.5)]
         if perturb
         else None
     )
     solver = FlowSolver(
-        grid, body=cylinder(0.5, dx=dx), Re=re, dt=dt, forcing=forcing, sponge=sponge
+        grid, body=cylinder(0.5, dx=dx, spacing=spacing), Re=re, dt=dt, forcing=forcing,
+        sponge=sponge,
     )
     h = _history(solver, round(t_end / dt), progress=progress, checkpoint=checkpoint)
     return h["t"], h["cl"], h["cd"]
@@ -287,11 +288,22 @@ class WakeRun:
     t_end: float
     window: float
     ylim: float = 3.0
+    dt_factor: float = 0.4
+    spacing: float = 1.4
+
+    # settings that only sensitivity runs change, with their defaults (named in labels
+    # only when they differ, so the study's file names stay short)
+    _VARIANTS = (("ylim", "ylim", 3.0), ("dt_factor", "dtf", 0.4), ("spacing", "ds", 1.4))
+
+    @property
+    def variant(self) -> str:
+        """``""``, or e.g. ``"_ylim6_dtf0.2"`` for the settings that differ from default."""
+        return "".join(f"_{tag}{getattr(self, name):g}" for name, tag, default in
+                       self._VARIANTS if getattr(self, name) != default)
 
     @property
     def label(self) -> str:
-        extra = "" if self.ylim == 3.0 else f"_ylim{self.ylim:g}"
-        return f"dx{self.dx:g}_edge{self.edge:g}_sponge{self.sponge:g}{extra}"
+        return f"dx{self.dx:g}_edge{self.edge:g}_sponge{self.sponge:g}{self.variant}"
 
     def run(self, progress: bool = False, checkpoint: str | Path | None = None):
         """(t, C_L, C_D) of the run; ``checkpoint``: resume from / checkpoint to this file
@@ -299,22 +311,28 @@ class WakeRun:
         sponge = OutflowSponge(width=self.sponge) if self.sponge > 0 else None
         return _cylinder_run(100.0, self.dx, (-2.0, self.edge), (-self.ylim, self.ylim),
                              self.t_end, perturb=True, sponge=sponge, progress=progress,
-                             checkpoint=checkpoint)
+                             checkpoint=checkpoint, dt_factor=self.dt_factor,
+                             spacing=self.spacing)
+
+    def _settings(self) -> dict[str, float]:
+        return {"dx": self.dx, "edge": self.edge, "sponge": self.sponge,
+                **{name: getattr(self, name) for name, _, _ in self._VARIANTS}}
 
     def save(self, path, t: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> None:
         """Store a history of this run with its settings (read back by `load`)."""
-        np.savez_compressed(path, t=t, cl=cl, cd=cd, edge=self.edge, sponge=self.sponge,
-                            dx=self.dx, ylim=self.ylim)
+        np.savez_compressed(path, t=t, cl=cl, cd=cd, **self._settings())
 
     def load(self, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A history saved by the domain study, refused unless it is this run's."""
         d = np.load(path)
-        saved = (float(d["dx"]), float(d["edge"]), float(d["sponge"]), float(d["ylim"]))
-        if saved != (self.dx, self.edge, self.sponge, self.ylim) or not math.isclose(
+        # files written before a setting existed ran at its default
+        defaults = {name: default for name, _, default in self._VARIANTS}
+        saved = {k: float(d[k]) if k in d.files else defaults[k] for k in self._settings()}
+        if saved != self._settings() or not math.isclose(
             float(d["t"][-1]), self.t_end, rel_tol=1e-6
         ):
-            raise ValueError(f"{path} holds (dx, edge, sponge, ylim) = {saved} up to "
-                             f"t = {float(d['t'][-1]):g}, not the run {self}")
+            raise ValueError(f"{path} holds {saved} up to t = {float(d['t'][-1]):g}, "
+                             f"not the run {self}")
         return d["t"], d["cl"], d["cd"]
 
 
