@@ -59,6 +59,9 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2, help="runs in parallel")
     ap.add_argument("--fft-threads", type=int, default=1,
                     help="threads for each run's FFTs (use the cores --workers leaves idle)")
+    ap.add_argument("--figure", default=None,
+                    help="lift-history figure of these runs (default docs/figures/"
+                    "cylinder100_domain_dx<dx><variant>.png; '-' for none)")
     ap.add_argument("--report-only", action="store_true",
                     help="only tabulate the histories already in docs/results/cylinder100")
     args = ap.parse_args()
@@ -73,16 +76,24 @@ def main() -> None:
     for spec in specs:
         d = np.load(OUT / f"{spec.label}.npz")
         histories.append(d)
-        sh = shedding_stats(d["t"], d["cl"], d["cd"], float(d["t"][-1]) - args.window)
+        t_from = float(d["t"][-1]) - args.window
+        sh = shedding_stats(d["t"], d["cl"], d["cd"], t_from)
         rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
                      "dx": spec.dx, "ylim": spec.ylim, "dt_factor": spec.dt_factor,
-                     "spacing": spec.spacing, **sh.__dict__})
+                     "spacing": spec.spacing, "t_from": t_from, **sh.__dict__})
     print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
               f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
-    tag = f"dx{args.dx:g}{specs[0].variant}"
-    (OUT / f"study_{tag}.json").write_text(json.dumps(rows, indent=2))
+    # one record per grid, updated in place: a row is replaced only by the same run
+    # evaluated over the same window
+    record = OUT / f"study_dx{args.dx:g}.json"
+    old = json.loads(record.read_text()) if record.exists() else []
+    new = {(r["label"], r["t_from"]) for r in rows}
+    kept = [r for r in old if (r["label"], r.get("t_from")) not in new]
+    record.write_text(json.dumps(kept + rows, indent=2))
+    if args.figure == "-":
+        return
     import matplotlib
 
     matplotlib.use("Agg")
@@ -98,7 +109,8 @@ def main() -> None:
     ax.set_title(f"Cylinder Re = 100, dx = {args.dx:g}")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(f"docs/figures/cylinder100_domain_{tag}.png", dpi=120)
+    fig.savefig(args.figure or f"docs/figures/cylinder100_domain_dx{args.dx:g}"
+                f"{specs[0].variant}.png", dpi=120)
 
 
 if __name__ == "__main__":
