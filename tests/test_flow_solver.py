@@ -179,3 +179,24 @@ def test_user_force_field_and_user_point_body():
     assert a.output().cl == pytest.approx(b.output().cl, abs=1e-12)
     with pytest.raises(TypeError, match="force"):
         FlowSolver(COARSE, dt=0.012, forcing=[object()])
+
+
+def test_setup_memory_does_not_scale_with_points_times_nodes():
+    # dense (2 x points) x nodes operators would take ~0.5 GB here (and tens of GB on the
+    # fine cylinder grids of benchmarks/cylinder_domain_study.py); the set-up works on
+    # windows around the body and on bounded chunks of Poisson solves instead
+    import tracemalloc
+
+    from gustctrl.flow import FlowSolver, Grid, cylinder
+
+    grid = Grid((-2.0, 16.0), (-2.0, 2.0), 0.025)
+    body = cylinder(0.5, dx=0.025)
+    dense_bytes = 3 * 2 * body.n * grid.node_shape[0] * grid.node_shape[1] * 8
+    tracemalloc.start()
+    try:
+        FlowSolver(grid, body=body, Re=100.0, dt=0.01, use_cache=False)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert dense_bytes > 4e8
+    assert peak < 2e8, f"set-up peaked at {peak / 1e6:.0f} MB"

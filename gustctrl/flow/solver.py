@@ -64,6 +64,25 @@ class StepOutput:
     circulation: float
 
 
+def _node_window(grid: Grid, nodes: np.ndarray, pad: int) -> tuple[slice, slice]:
+    """Bounding box of flat node indices, widened by ``pad`` and clipped to the grid."""
+    rows, cols = np.unravel_index(np.unique(nodes), grid.node_shape)
+    n0, n1 = grid.node_shape
+    return (slice(max(rows.min() - pad, 0), min(rows.max() + pad + 1, n0)),
+            slice(max(cols.min() - pad, 0), min(cols.max() + pad + 1, n1)))
+
+
+def _window_shape(window: tuple[slice, slice]) -> tuple[int, int]:
+    return tuple(w.stop - w.start for w in window)
+
+
+def _window_indices(grid: Grid, window: tuple[slice, slice]) -> np.ndarray:
+    """Flat (C-order) indices of the nodes in a window."""
+    rows = np.arange(window[0].start, window[0].stop)
+    cols = np.arange(window[1].start, window[1].stop)
+    return (rows[:, None] * grid.node_shape[1] + cols[None, :]).ravel()
+
+
 class FlowSolver:
     """Viscous flow past one rigid body, in the body-fixed frame.
 
@@ -178,35 +197,48 @@ class FlowSolver:
         interior[1:-1, 1:-1] = True
         mask = sp.diags(interior.ravel().astype(float))
         ec = (interp @ vel @ mask).tocsr()  # body velocity from node streamfunction
-        # B2 = E C L^-1: rows from Poisson solves of the (symmetric) LGF, in chunks
-        b2 = np.empty((2 * nb, n_nodes))
-        ect = ec.T.tocsc()
-        for start in range(0, 2 * nb, 32):
-            cols = ect[:, start : start + 32].toarray().T.reshape((-1, *g.node_shape))
-            b2[start : start + 32] = self.poisson.solve(cols).reshape(len(cols), -1)
-        b2 *= interior.ravel()[None, :]
         ds2 = np.concatenate([self.body.ds, self.body.ds])
         reg = (interp.T @ sp.diags(ds2 / g.dx**2)).tocsr()  # R = E^T diag(ds)/dx^2
-        cr = (mask @ vel.T @ reg).tocsc()  # curl of the regularised point forces
-        cr_dense = cr.toarray().T.reshape((-1, *g.node_shape))
-        hcr = self.half_if.apply(cr_dense)
-        s_half = b2 @ hcr.reshape(2 * nb, -1).T
-        s_zero = b2 @ cr_dense.reshape(2 * nb, -1).T
-        # Windows: the nodes the body velocity reads (for E C psi) and the nodes the
-        # constraint correction touches; both are small, so the step works on them only.
+        cr = (mask @ vel.T @ reg).tocsr()  # curl of the regularised point forces
+        # Everything below lives on small windows around the body: dense (points x
+        # nodes) arrays over the whole grid would take tens of GB on fine grids.
+        # The half-step integrating factor spreads C R f by its kernel's support, so a
+        # window padded by more than that holds H C R f exactly.
+        pad = self.half_if.support + 1
+        spread = _node_window(g, cr.nonzero()[0], pad)
+        cr_spread = cr[_window_indices(g, spread)].toarray().T.reshape(
+            (2 * nb, *_window_shape(spread)))
+        hcr_spread = self.half_if.apply(cr_spread)
+        nz = np.nonzero(np.abs(hcr_spread).sum(axis=0))
+        cw = tuple(slice(w.start + k.min(), w.start + k.max() + 1) for w, k in zip(
+            spread, nz, strict=True))
+        self._corr_win = cw  # the nodes the constraint correction touches
+        local = tuple(slice(c.start - w.start, c.stop - w.start)
+                      for c, w in zip(cw, spread, strict=True))
+        self._hcr_win = np.ascontiguousarray(hcr_spread[(slice(None), *local)])
+        self._cr_win = np.ascontiguousarray(cr_spread[(slice(None), *local)])
+        # B2 = E C L^-1 on the correction window: rows from Poisson solves of the
+        # (symmetric) LGF, in chunks sized to keep the padded transforms near 64 MB
+        cw_idx = _window_indices(g, cw)
+        b2 = np.empty((2 * nb, len(cw_idx)))
+        ect = ec.T.tocsc()
+        chunk = int(np.clip(2**26 // (16 * self.poisson.m0 * self.poisson.m1), 1, 32))
+        for start in range(0, 2 * nb, chunk):
+            cols = ect[:, start : start + chunk].toarray().T.reshape((-1, *g.node_shape))
+            b2[start : start + chunk] = self.poisson.solve(cols).reshape(len(cols), -1)[
+                :, cw_idx]
+        b2 *= interior.ravel()[cw_idx][None, :]
+        s_half = b2 @ self._hcr_win.reshape(2 * nb, -1).T
+        s_zero = b2 @ self._cr_win.reshape(2 * nb, -1).T
+        # the nodes the body velocity reads (for E C psi)
         rows, cols = np.unravel_index(np.unique(ec.indices), g.node_shape)
         self._read_win = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
-        nz = np.nonzero(np.abs(hcr).sum(axis=0))
-        self._corr_win = (slice(nz[0].min(), nz[0].max() + 1), slice(nz[1].min(), nz[1].max() + 1))
         rw = self._read_win
         sub_idx = np.arange(n_nodes).reshape(g.node_shape)[rw].ravel()
         self._ec_win = ec[:, sub_idx].tocsr()
         self._ec = ec
         self._psi_window = self.poisson.window_inverse(*rw)
         self._corr_forward = self.poisson.window_forward(*self._corr_win)
-        cw = self._corr_win
-        self._hcr_win = np.ascontiguousarray(hcr[(slice(None), *cw)])
-        self._cr_win = np.ascontiguousarray(cr_dense[(slice(None), *cw)])
         self.schur_cond = float(np.linalg.cond(s_half))
         self.s_half_inv = np.linalg.pinv(s_half, rcond=1e-12)
         self.s_zero_inv = np.linalg.pinv(s_zero, rcond=1e-12)
