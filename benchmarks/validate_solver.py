@@ -3,7 +3,7 @@ results table of docs/validation.md (between the RESULTS markers).
 
 Usage: python benchmarks/validate_solver.py [--cases lgf,poisson,...] [--level full]
                                            [--cylinder100-history FILE]
-Takes about an hour on one core, most of it the Re = 100 cylinder; its history, written
+Takes about 2.5 hours on one core, most of it the Re = 100 cylinder; its history, written
 by benchmarks/cylinder_domain_study.py for the same settings, can be evaluated instead
 (``--cylinder100-history docs/results/cylinder100/<label>.npz``).
 """

@@ -340,7 +340,7 @@ class WakeRun:
 # downstream and a 16 D sponge; the coarse one is the study's x = 22 box at 20 points per D
 CYLINDER100 = {
     "coarse": WakeRun(dx=0.05, edge=22.0, sponge=10.0, t_end=80.0, window=40.0),
-    "full": WakeRun(dx=0.02, edge=40.0, sponge=16.0, t_end=80.0, window=30.0),
+    "full": WakeRun(dx=0.015, edge=40.0, sponge=16.0, t_end=80.0, window=30.0),
 }
 
 
