@@ -328,9 +328,9 @@ class WakeRun:
         # files written before a setting existed ran at its default
         defaults = {name: default for name, _, default in self._VARIANTS}
         saved = {k: float(d[k]) if k in d.files else defaults[k] for k in self._settings()}
-        if saved != self._settings() or not math.isclose(
-            float(d["t"][-1]), self.t_end, rel_tol=1e-6
-        ):
+        # a run takes round(t_end / dt) steps, so it ends within half a step of t_end
+        half_step = 0.5 * self.dt_factor * self.dx
+        if saved != self._settings() or abs(float(d["t"][-1]) - self.t_end) > half_step:
             raise ValueError(f"{path} holds {saved} up to t = {float(d['t'][-1]):g}, "
                              f"not the run {self}")
         return d["t"], d["cl"], d["cd"]
