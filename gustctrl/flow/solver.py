@@ -192,7 +192,6 @@ class FlowSolver:
         nb = self.body.n
         interp = interpolation_matrix(g, self.body.points, self.kernel)
         vel = g.velocity_matrix()
-        n_nodes = vel.shape[1]
         interior = np.zeros(g.node_shape, dtype=bool)
         interior[1:-1, 1:-1] = True
         mask = sp.diags(interior.ravel().astype(float))
@@ -231,11 +230,8 @@ class FlowSolver:
         s_half = b2 @ self._hcr_win.reshape(2 * nb, -1).T
         s_zero = b2 @ self._cr_win.reshape(2 * nb, -1).T
         # the nodes the body velocity reads (for E C psi)
-        rows, cols = np.unravel_index(np.unique(ec.indices), g.node_shape)
-        self._read_win = (slice(rows.min(), rows.max() + 1), slice(cols.min(), cols.max() + 1))
-        rw = self._read_win
-        sub_idx = np.arange(n_nodes).reshape(g.node_shape)[rw].ravel()
-        self._ec_win = ec[:, sub_idx].tocsr()
+        self._read_win = rw = _node_window(g, ec.indices, 0)
+        self._ec_win = ec[:, _window_indices(g, rw)].tocsr()
         self._ec = ec
         self._psi_window = self.poisson.window_inverse(*rw)
         self._corr_forward = self.poisson.window_forward(*self._corr_win)
