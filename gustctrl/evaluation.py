@@ -54,6 +54,7 @@ from gustctrl.controllers.spec import (
     describe_spec,
     format_spec,
 )
+from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.base import Plant
 from gustctrl.reward import RewardConfig
@@ -546,7 +547,8 @@ class Evaluator:
             for j, case in enumerate(cases):
                 n = resolve_steps(dt, len(case.gusts), None, case.n_steps or n_steps)
                 gusts = case.gusts.to_list()
-                key = _hash({"version": __version__, "plant": self.plant_config,
+                key = _hash({"version": __version__, "solver": SOLVER_REVISION,
+                             "plant": self.plant_config,
                              "controller": spec, "files": files, "gusts": gusts,
                              "n_steps": n, "reward": reward})
                 hit = self._cache_get(key)

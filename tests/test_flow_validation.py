@@ -6,20 +6,42 @@ docs/validation.md. Each check carries its own tolerance (see gustctrl.flow.vali
 
 import pytest
 
+from gustctrl.flow import FlowSolver, Grid
+from gustctrl.flow import solver as solver_module
+from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.validation import (
+    _impulse_balance,
     case_cylinder40,
     case_cylinder100,
+    case_momentum,
     case_plate_convergence,
     shedding_stats,
 )
 
 
-@pytest.mark.parametrize("case", [case_plate_convergence, case_cylinder40, case_cylinder100])
+@pytest.mark.parametrize("case", [case_plate_convergence, case_cylinder40, case_cylinder100,
+                                  case_momentum])
 def test_coarse_validation_case_passes(case):
     rows = case("coarse")
     failed = [f"{r.quantity}: {r.computed:.4g} vs {r.reference} ({r.tolerance})"
               for r in rows if not r.passed]
     assert rows and not failed
+
+
+def test_the_last_stage_multiplier_alone_misses_the_momentum_balance():
+    # what the force was before SOLVER_REVISION 2: short by ~1 % at nu dt/dx^2 = 0.2
+    class LastStage(FlowSolver):
+        def _step_force(self, z1, z2, z3, t):
+            return z3 / (self.dt * solver_module._A33)
+
+    def gap(cls):
+        dx = 0.05
+        s = cls(Grid((-3.0, 4.0), (-2.5, 2.5), dx), body=cylinder(0.5, dx=dx), Re=40.0,
+                dt=0.4 * dx)
+        return _impulse_balance(s, 20)
+
+    assert gap(FlowSolver) < 1e-12
+    assert gap(LastStage) > 5e-3
 
 
 def test_shedding_stats_recovers_a_known_signal():

@@ -36,13 +36,18 @@ from gustctrl.flow.sponge import OutflowSponge, SpongeApplier
 from gustctrl.flow.state import FlowState
 from gustctrl.flow.viscous import IntegratingFactor
 
-__all__ = ["CFL_LIMIT", "FlowSolver", "StepOutput"]
+__all__ = ["CFL_LIMIT", "SOLVER_REVISION", "FlowSolver", "StepOutput"]
 
 # IF-HERK scheme A (Liska & Colonius 2016): explicit tableau and stage times.
 _SQ3 = math.sqrt(3.0)
 _A11 = 0.5
 _A21, _A22 = _SQ3 / 3.0, (3.0 - _SQ3) / 3.0
 _A31, _A32, _A33 = (3.0 + _SQ3) / 6.0, -_SQ3 / 3.0, (3.0 + _SQ3) / 6.0
+
+#: Revision of what the solver computes, part of the key of every on-disk cache of its
+#: results. 2: the force is the step's momentum transfer (all stages), not the last
+#: stage's multiplier alone.
+SOLVER_REVISION = 2
 
 #: Largest free-stream Courant number U dt/dx accepted. The scheme's stability
 #: polynomial is that of RK3 (imaginary-axis bound sqrt(3) on the local speed), and the
@@ -347,7 +352,7 @@ class FlowSolver:
         p = h(y)
         q = h(n0)
         y1 = p + (dt * _A11) * q
-        _z1, corr1, psi1 = self._project(y1, t + 0.5 * dt, self.s_half_inv, self._hcr_win)
+        z1, corr1, psi1 = self._project(y1, t + 0.5 * dt, self.s_half_inv, self._hcr_win)
         k1 = q
         k1[cw] += corr1 * (1.0 / (dt * _A11))
         n1 = self._rates(y1, psi1, t + 0.5 * dt)
@@ -360,12 +365,32 @@ class FlowSolver:
         y3 += (dt * _A33) * n2
         self._damp(y3)
         z3, _, psi3 = self._project(y3, t + dt, self.s_zero_inv, self._cr_win)
-        f = z3 / (dt * _A33)
+        f = self._step_force(z1, z2, z3, t)
         if not (np.isfinite(f).all() and np.isfinite(y3.sum())):
             raise SolverDivergedError(self.step_count + 1, t + dt, "non-finite vorticity or force")
         self.omega, self.psi, self.f = y3, psi3, f
         self.t = t + dt
         self.step_count += 1
+
+    def _step_force(self, z1: np.ndarray, z2: np.ndarray, z3: np.ndarray,
+                    t: float) -> np.ndarray:
+        """Constraint force of the step just taken (body components at its end).
+
+        Each stage's multiplier enters the new vorticity with its weight in the last row
+        of the tableau, and the integrating factor conserves the vorticity impulse, so
+        this combination is exactly the momentum the step gave the fluid: the force is
+        minus the rate of change of the impulse (tested). The last stage's multiplier on
+        its own is short of it by a relative O((nu dt/dx^2)^2), about 1 % at nu dt/dx^2 =
+        0.25, which grows without bound under refinement at fixed dt/dx.
+        """
+        dt = self.dt
+        a1, a3 = self.motion(t + 0.5 * dt)[0], self.motion(t + dt)[0]
+        if a1 != a3:
+            # stage 1 acted in the frame of half a step earlier
+            c, s = math.cos(a1 - a3), math.sin(a1 - a3)
+            nb = self.body.n
+            z1 = np.concatenate([c * z1[:nb] - s * z1[nb:], s * z1[:nb] + c * z1[nb:]])
+        return ((_A31 / _A11) * z1 + (_A32 / _A22) * z2 + z3) * (1.0 / dt)
 
     def _damp(self, y: np.ndarray) -> None:
         # before the last projection, so the step still ends with exact no slip

@@ -489,12 +489,62 @@ def case_added_mass(level: str = "coarse") -> list[Check]:
     return rows
 
 
+def _impulse_balance(solver: FlowSolver, n: int) -> float:
+    """Largest gap over ``n`` steps between the force on the body and minus the rate of
+    change of the vorticity impulse (int y omega, -int x omega), relative to the largest
+    force; body-frame components, so the frame must be inertial (a fixed angle)."""
+    x, y = solver.grid.node_coords()
+    area, nb, ds = solver.grid.dx**2, solver.body.n, solver.body.ds
+
+    def impulse() -> np.ndarray:
+        w = solver.omega
+        return area * np.array([(y * w).sum(), -(x * w).sum()])
+
+    gaps, forces = [], []
+    before = impulse()
+    for _ in range(n):
+        solver.step()
+        after = impulse()
+        force = -np.array([solver.f[:nb] @ ds, solver.f[nb:] @ ds])
+        gaps.append(np.abs(force + (after - before) / solver.dt).max())
+        forces.append(np.abs(force).max())
+        before = after
+    return float(max(gaps) / max(forces))
+
+
+def case_momentum(level: str = "coarse") -> list[Check]:
+    """The reported force is the momentum the scheme gives the fluid: in free space, with
+    no vorticity at the box edge yet, it equals -d/dt of the vorticity impulse, step by
+    step, for a plate at an angle and for a cylinder."""
+    dx = 0.03 if level == "coarse" else 0.015
+    plate_solver = FlowSolver(
+        _coarse_box(dx) if level == "coarse" else Grid(dx=dx),
+        Re=200.0, dt=0.4 * dx, motion=FixedAngle(math.radians(10.0)),
+    )
+    dxc = 0.05 if level == "coarse" else 0.02
+    cyl_solver = FlowSolver(
+        # wide enough that the vorticity diffused by t = 0.6 is ~1e-19 at the edge
+        Grid((-3.0, 4.0), (-2.5, 2.5), dxc), body=cylinder(0.5, dx=dxc), Re=40.0,
+        dt=0.4 * dxc,
+    )
+    rows = []
+    for label, solver in (("plate, alpha = 10 deg, Re = 200", plate_solver),
+                          ("cylinder, Re = 40", cyl_solver)):
+        gap = _impulse_balance(solver, round(0.6 / solver.dt))
+        rows.append(Check(
+            "momentum", f"max |F + dP/dt| / max |F|, {label} (dx={solver.grid.dx})",
+            gap, 0.0, "< 1e-9", gap < 1e-9,
+        ))
+    return rows
+
+
 CASES: dict[str, Callable[[str], list[Check]]] = {
     "lgf": case_lgf,
     "poisson": case_poisson,
     "lamb-oseen": case_lamb_oseen,
     "plate": case_plate,
     "added-mass": case_added_mass,
+    "momentum": case_momentum,
     "plate-convergence": case_plate_convergence,
     "cylinder40": case_cylinder40,
     "cylinder100": case_cylinder100,

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import Plant
 
@@ -85,7 +86,8 @@ def _cache_path(plant: Plant, actions: np.ndarray, gusts: GustSequence, n_steps:
     from gustctrl.flow.lgf import cache_dir
 
     key = json.dumps({"plant": plant.config(), "actions": [float(a) for a in actions],
-                      "gusts": gusts.to_list(), "n": n_steps, "v": _CACHE_VERSION},
+                      "gusts": gusts.to_list(), "n": n_steps, "v": _CACHE_VERSION,
+                      "solver": SOLVER_REVISION},
                      sort_keys=True)
     digest = hashlib.sha256(key.encode()).hexdigest()[:20]
     folder = cache_dir() / "responses"

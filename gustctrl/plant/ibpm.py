@@ -23,6 +23,7 @@ from gustctrl import __version__
 from gustctrl.flow import FlowSolver, FlowState, Grid, SolverDivergedError, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.flow.lgf import cache_dir
+from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import (
     DEFAULT_SENSORS,
@@ -53,7 +54,7 @@ def developed_flow(
     """
     key = json.dumps(
         {"grid": grid.to_dict(), "Re": Re, "dt": dt, "kernel": kernel, "T": warmup_time,
-         "v": 1},
+         "v": 1, "solver": SOLVER_REVISION},
         sort_keys=True,
     )
     digest = hashlib.sha1(key.encode()).hexdigest()[:16]
