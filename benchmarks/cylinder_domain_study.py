@@ -23,9 +23,9 @@ import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
 import scipy.fft
 
+from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.flow.validation import WakeRun, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
@@ -74,23 +74,26 @@ def main() -> None:
                 print("done", f.result(), flush=True)
     rows, histories = [], []
     for spec in specs:
-        d = np.load(OUT / f"{spec.label}.npz")
-        histories.append(d)
-        t_from = float(d["t"][-1]) - args.window
-        sh = shedding_stats(d["t"], d["cl"], d["cd"], t_from)
+        # refuses a history of other settings or of another solver revision
+        t, cl, cd = spec.load(OUT / f"{spec.label}.npz")
+        histories.append({"t": t, "cl": cl})
+        t_from = float(t[-1]) - args.window
+        sh = shedding_stats(t, cl, cd, t_from)
         rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
                      "dx": spec.dx, "ylim": spec.ylim, "dt_factor": spec.dt_factor,
-                     "spacing": spec.spacing, "t_from": t_from, **sh.__dict__})
+                     "spacing": spec.spacing, "t_from": t_from, "solver": SOLVER_REVISION,
+                     **sh.__dict__})
     print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
               f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
     # one record per grid, updated in place: a row is replaced only by the same run
-    # evaluated over the same window
+    # evaluated over the same window by the same solver revision (rows without one are
+    # revision 1)
     record = OUT / f"study_dx{args.dx:g}.json"
     old = json.loads(record.read_text()) if record.exists() else []
-    new = {(r["label"], r["t_from"]) for r in rows}
-    kept = [r for r in old if (r["label"], r.get("t_from")) not in new]
+    new = {(r["label"], r["t_from"], r["solver"]) for r in rows}
+    kept = [r for r in old if (r["label"], r.get("t_from"), r.get("solver", 1)) not in new]
     record.write_text(json.dumps(kept + rows, indent=2))
     if args.figure == "-":
         return

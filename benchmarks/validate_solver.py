@@ -19,6 +19,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from gustctrl.cli.validate import format_table
+from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.flow.validation import CASES, case_cylinder100, run_cases
 
 DOC = Path("docs/validation.md")
@@ -63,11 +64,14 @@ def main() -> None:
         d = r.to_dict()
         d["source"] = (f"saved history {args.cylinder100_history}, evaluated {ran}"
                        if reuse and r.case == "cylinder Re=100" else ran)
+        d["solver"] = SOLVER_REVISION
         fresh.append(d)
     print(f"{len(rows)} checks in {time.perf_counter() - t0:.0f} s")
     path = Path(args.out)
     old = json.loads(path.read_text()) if path.exists() else {"rows": []}
-    keep = [r for r in old.get("rows", []) if r["case"] not in {x.case for x in rows}]
+    # rows of another solver revision (none recorded: revision 1) are out of date
+    keep = [r for r in old.get("rows", []) if r["case"] not in {x.case for x in rows}
+            and r.get("solver", 1) == SOLVER_REVISION]
     if old.get("level", args.level) != args.level:
         keep = []
     # each row carries its own source and seconds: a file merged from several invocations

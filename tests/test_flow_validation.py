@@ -4,12 +4,14 @@ These are the cases ``gustctrl validate`` runs; the full-resolution numbers are 
 docs/validation.md. Each check carries its own tolerance (see gustctrl.flow.validation).
 """
 
+import numpy as np
 import pytest
 
 from gustctrl.flow import FlowSolver, Grid
 from gustctrl.flow import solver as solver_module
 from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.validation import (
+    WakeRun,
     _impulse_balance,
     case_cylinder40,
     case_cylinder100,
@@ -108,3 +110,17 @@ def test_a_checkpoint_of_another_run_or_without_its_record_is_refused(tmp_path):
     state.save(ck)
     with pytest.raises(ValueError, match="no complete record"):
         _history(_wake_solver(), 20, checkpoint=ck)
+
+
+def test_a_wake_history_of_another_solver_revision_is_refused(tmp_path):
+    run = WakeRun(dx=0.05, edge=22.0, sponge=10.0, t_end=0.04, window=0.02)
+    t, cl, cd = np.array([0.02, 0.04]), np.array([0.1, 0.2]), np.array([1.3, 1.4])
+    run.save(tmp_path / "h.npz", t, cl, cd)
+    assert np.array_equal(run.load(tmp_path / "h.npz")[2], cd)
+    # a history written before the revision was recorded holds revision-1 forces
+    np.savez(tmp_path / "old.npz", t=t, cl=cl, cd=cd, **run._settings())
+    with pytest.raises(ValueError, match="solver revision 1"):
+        run.load(tmp_path / "old.npz")
+    with pytest.raises(ValueError, match="not the run"):
+        WakeRun(dx=0.05, edge=30.0, sponge=10.0, t_end=0.04, window=0.02).load(
+            tmp_path / "h.npz")

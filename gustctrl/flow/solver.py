@@ -450,7 +450,9 @@ class FlowSolver:
 
     # -- outputs --------------------------------------------------------------------------
     def body_force(self) -> np.ndarray:
-        """Force on the body (per unit span), lab components (Fx, Fy)."""
+        """Force on the body (per unit span), lab components (Fx, Fy): the momentum the
+        last step gave the fluid, per unit time (equal to minus the rate of change of the
+        vorticity impulse; see `_step_force`)."""
         if self.body is None:
             return np.zeros(2)
         nb = self.body.n
@@ -466,7 +468,8 @@ class FlowSolver:
         return StepOutput(self.t, fy / q, fx / q, alpha, alpha_dot, self.circulation())
 
     def traction(self, filtered: bool = True, frame: str = "lab") -> np.ndarray:
-        """Traction jump on the body at its points, (N, 2): force per length by the fluid."""
+        """Traction jump on the body at its points, (N, 2): force per length by the fluid
+        (point by point the same stage combination as `body_force`)."""
         nb = self.body.n
         t = -np.column_stack([self.f[:nb], self.f[nb:]])
         if filtered:

@@ -22,7 +22,7 @@ from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.grid import Grid
 from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature
 from gustctrl.flow.motion import FixedAngle, PitchRamp
-from gustctrl.flow.solver import FlowSolver
+from gustctrl.flow.solver import SOLVER_REVISION, FlowSolver
 from gustctrl.flow.sponge import OutflowSponge
 from gustctrl.flow.state import FlowState
 from gustctrl.gusts import Gust
@@ -244,12 +244,14 @@ def shedding_stats(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float)
 
 def case_cylinder40(level: str = "coarse") -> list[Check]:
     if level == "coarse":
-        # 20 points per diameter: the regularised surface makes the cylinder ~10 % too
-        # blunt here; the full-resolution run is held to the 3 % bar
-        dx, xlim, ylim, t_end, tol = 0.05, (-2.0, 5.0), (-2.0, 2.0), 25.0, 0.12
+        # a box ending 5 D downstream cuts the steady wake short, which raises the drag
+        # by ~8 % (docs/validation.md, benchmarks/cylinder40_domain_study.py); the
+        # full-resolution run is held to the 3 % bar in a box that no longer matters
+        dx, xlim, ylim, t_end, tol, sponge = 0.05, (-2.0, 5.0), (-2.0, 2.0), 25.0, 0.12, 0.0
     else:
-        dx, xlim, ylim, t_end, tol = 0.02, (-2.0, 6.0), (-2.5, 2.5), 40.0, 0.03
-    t, _, cd = _cylinder_run(40.0, dx, xlim, ylim, t_end, perturb=False)
+        dx, xlim, ylim, t_end, tol, sponge = 0.02, (-2.0, 30.0), (-4.0, 4.0), 40.0, 0.03, 10.0
+    t, _, cd = _cylinder_run(40.0, dx, xlim, ylim, t_end, perturb=False,
+                             sponge=OutflowSponge(width=sponge) if sponge > 0 else None)
     last = cd[t > t_end - 2.0]
     drift = float(np.ptp(last))
     value = float(last.mean())
@@ -320,11 +322,18 @@ class WakeRun:
 
     def save(self, path, t: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> None:
         """Store a history of this run with its settings (read back by `load`)."""
-        np.savez_compressed(path, t=t, cl=cl, cd=cd, **self._settings())
+        np.savez_compressed(path, t=t, cl=cl, cd=cd, solver=SOLVER_REVISION,
+                            **self._settings())
 
     def load(self, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """A history saved by the domain study, refused unless it is this run's."""
+        """A history saved by the domain study, refused unless it is this run's and its
+        forces come from this revision of the solver."""
         d = np.load(path)
+        # files written before the revision was recorded hold revision-1 forces
+        revision = int(d["solver"]) if "solver" in d.files else 1
+        if revision != SOLVER_REVISION:
+            raise ValueError(f"{path} holds forces of solver revision {revision}, this is "
+                             f"revision {SOLVER_REVISION} (see SOLVER_REVISION); run it again")
         # files written before a setting existed ran at its default
         defaults = {name: default for name, _, default in self._VARIANTS}
         saved = {k: float(d[k]) if k in d.files else defaults[k] for k in self._settings()}
@@ -359,7 +368,7 @@ def case_cylinder100(level: str = "coarse", history=None) -> list[Check]:
     else:
         st_rng, cd_rng, cl_rng = (0.164, 0.167), (1.33, 1.37), (0.32, 0.34)
     t, cl, cd = run.run() if history is None else run.load(history)
-    sh = shedding_stats(t, cl, cd, run.t_end - run.window)
+    sh = shedding_stats(t, cl, cd, float(t[-1]) - run.window)
     measured = [
         (f"Strouhal number ({run.label})", sh.strouhal, st_rng),
         ("mean C_D", sh.mean_cd, cd_rng),
