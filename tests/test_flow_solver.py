@@ -200,3 +200,26 @@ def test_setup_memory_does_not_scale_with_points_times_nodes():
         tracemalloc.stop()
     assert dense_bytes > 4e8
     assert peak < 2e8, f"set-up peaked at {peak / 1e6:.0f} MB"
+
+
+
+def test_windowed_schur_complements_equal_a_dense_build():
+    # the set-up builds them on windows around the body; over the whole grid, one unit
+    # point force at a time, they must come out the same
+    from gustctrl.flow import FlowSolver, Grid, cylinder
+
+    dx = 0.05
+    s = FlowSolver(Grid((-2.0, 4.0), (-1.5, 1.5), dx), body=cylinder(0.5, dx=dx), Re=100.0,
+                   dt=0.4 * dx)
+    g, nb = s.grid, s.body.n
+    ds2 = np.concatenate([s.body.ds, s.body.ds])
+    n_u = g.xface_shape[0] * g.xface_shape[1]
+    zero, half = [], []
+    for k in range(2 * nb):
+        faces = s.interp.T[:, [k]].toarray().ravel() * ds2[k] / dx**2  # R e_k
+        source = g.curl(faces[:n_u].reshape(g.xface_shape), faces[n_u:].reshape(g.yface_shape))
+        zero.append(s._ec @ s.poisson.solve(source).ravel())
+        half.append(s._ec @ s.poisson.solve(s.half_if.apply(source)).ravel())
+    for dense, windowed in ((np.array(zero).T, s.s_zero_inv), (np.array(half).T, s.s_half_inv)):
+        inv = np.linalg.pinv(dense, rcond=1e-12)
+        assert np.abs(inv - windowed).max() < 1e-10 * np.abs(windowed).max()
