@@ -46,6 +46,25 @@ def test_the_last_stage_multiplier_alone_misses_the_momentum_balance():
     assert gap(LastStage) > 5e-3
 
 
+def test_a_pitching_plate_needs_the_stage_force_in_its_own_frame():
+    # stage 1 acts half a step earlier, at another angle; combined unrotated, the
+    # lab-frame momentum balance is four times worse than the scheme's own O(dt^2) gap
+    from gustctrl.flow.motion import PitchRamp
+
+    class Unrotated(FlowSolver):
+        def _step_force(self, z1, z2, z3, t):
+            m = solver_module
+            return ((m._A31 / m._A11) * z1 + (m._A32 / m._A22) * z2 + z3) / self.dt
+
+    def gap(cls):
+        dx = 0.03
+        s = cls(Grid((-1.44, 2.16), (-0.96, 0.96), dx), Re=200.0, dt=0.4 * dx, pivot=-0.25,
+                motion=PitchRamp(2.0, t_start=0.0))
+        return _impulse_balance(s, 40)
+
+    assert gap(FlowSolver) < 1e-3 < gap(Unrotated)
+
+
 def test_shedding_stats_recovers_a_known_signal():
     import numpy as np
 

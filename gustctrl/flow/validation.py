@@ -500,21 +500,24 @@ def case_added_mass(level: str = "coarse") -> list[Check]:
 
 def _impulse_balance(solver: FlowSolver, n: int) -> float:
     """Largest gap over ``n`` steps between the force on the body and minus the rate of
-    change of the vorticity impulse (int y omega, -int x omega), relative to the largest
-    force; body-frame components, so the frame must be inertial (a fixed angle)."""
+    change of the vorticity impulse P = (int y omega, -int x omega), relative to the
+    largest force; lab components (the grid turns with a pitching body about its pivot)."""
     x, y = solver.grid.node_coords()
-    area, nb, ds = solver.grid.dx**2, solver.body.n, solver.body.ds
+    area = solver.grid.dx**2
 
     def impulse() -> np.ndarray:
         w = solver.omega
-        return area * np.array([(y * w).sum(), -(x * w).sum()])
+        px, py = area * (y * w).sum(), -area * ((x - solver.pivot) * w).sum()
+        alpha = solver.motion(solver.t)[0]
+        c, s = math.cos(alpha), math.sin(alpha)
+        return np.array([c * px - s * py, s * px + c * py])
 
     gaps, forces = [], []
     before = impulse()
     for _ in range(n):
         solver.step()
         after = impulse()
-        force = -np.array([solver.f[:nb] @ ds, solver.f[nb:] @ ds])
+        force = solver.body_force()
         gaps.append(np.abs(force + (after - before) / solver.dt).max())
         forces.append(np.abs(force).max())
         before = after
@@ -524,12 +527,12 @@ def _impulse_balance(solver: FlowSolver, n: int) -> float:
 def case_momentum(level: str = "coarse") -> list[Check]:
     """The reported force is the momentum the scheme gives the fluid: in free space, with
     no vorticity at the box edge yet, it equals -d/dt of the vorticity impulse, step by
-    step, for a plate at an angle and for a cylinder."""
+    step, to round-off for a plate at an angle and for a cylinder. For a plate pitching
+    about its quarter chord the frame turns within each step, and the balance holds to
+    the scheme's second order in dt."""
     dx = 0.03 if level == "coarse" else 0.015
-    plate_solver = FlowSolver(
-        _coarse_box(dx) if level == "coarse" else Grid(dx=dx),
-        Re=200.0, dt=0.4 * dx, motion=FixedAngle(math.radians(10.0)),
-    )
+    box = _coarse_box(dx) if level == "coarse" else Grid(dx=dx)
+    plate_solver = FlowSolver(box, Re=200.0, dt=0.4 * dx, motion=FixedAngle(math.radians(10.0)))
     dxc = 0.05 if level == "coarse" else 0.02
     cyl_solver = FlowSolver(
         # wide enough that the vorticity diffused by t = 0.6 is ~1e-19 at the edge
@@ -544,6 +547,18 @@ def case_momentum(level: str = "coarse") -> list[Check]:
             "momentum", f"max |F + dP/dt| / max |F|, {label} (dx={solver.grid.dx})",
             gap, 0.0, "< 1e-9", gap < 1e-9,
         ))
+    gaps = []
+    for factor in (0.4, 0.2):
+        pitching = FlowSolver(box, Re=200.0, dt=factor * dx, pivot=-0.25,
+                              motion=PitchRamp(2.0, t_start=0.0))
+        gaps.append(_impulse_balance(pitching, round(0.48 / pitching.dt)))
+    order = math.log2(gaps[0] / gaps[1])
+    rows += [
+        Check("momentum", f"same, plate pitching about c/4 from rest, alpha_ddot = 2 "
+              f"(dx={dx}, dt=0.4dx)", gaps[0], 0.0, "< 1e-3", gaps[0] < 1e-3),
+        Check("momentum", "its order in dt (dt = 0.4dx vs 0.2dx)", order, 2.0, ">= 1.8",
+              order >= 1.8),
+    ]
     return rows
 
 
