@@ -49,6 +49,8 @@ def main() -> None:
                     help="evaluate the cylinder100 checks on this saved history")
     args = ap.parse_args()
     t0 = time.perf_counter()
+    # at the start: the code that runs is the code imported now, whatever HEAD is later
+    ran = f"run {_provenance()} on {platform.processor() or platform.machine()}"
     names = args.cases.split(",")
     reuse = args.cylinder100_history and "cylinder100" in names
     rows = run_cases([n for n in names if not (reuse and n == "cylinder100")], args.level,
@@ -58,8 +60,6 @@ def main() -> None:
         rows += case_cylinder100(args.level, history=args.cylinder100_history)
     table = format_table(rows)
     print(table)
-    machine = platform.processor() or platform.machine()
-    ran = f"run {_provenance()} on {machine}"
     fresh = []
     for r in rows:
         d = r.to_dict()
