@@ -380,8 +380,8 @@ class FlowSolver:
         of the tableau, and the integrating factor conserves the vorticity impulse, so
         this combination is exactly the momentum the step gave the fluid: the force is
         minus the rate of change of the impulse (tested). The last stage's multiplier on
-        its own is short of it by a relative O((nu dt/dx^2)^2), about 1 % at nu dt/dx^2 =
-        0.25, which grows without bound under refinement at fixed dt/dx.
+        its own is short of it by roughly O((nu dt/dx^2)^2), 1.6 % at nu dt/dx^2 = 0.27
+        (benchmarks/force_balance.py), an error that grows under refinement at fixed dt/dx.
         """
         dt = self.dt
         a1, a3 = self.motion(t + 0.5 * dt)[0], self.motion(t + dt)[0]
