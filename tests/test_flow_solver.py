@@ -202,7 +202,6 @@ def test_setup_memory_does_not_scale_with_points_times_nodes():
     assert peak < 2e8, f"set-up peaked at {peak / 1e6:.0f} MB"
 
 
-
 def test_windowed_schur_complements_equal_a_dense_build():
     # the set-up builds them on windows around the body; over the whole grid, one unit
     # point force at a time, they must come out the same

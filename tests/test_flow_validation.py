@@ -52,9 +52,8 @@ def test_a_pitching_plate_needs_the_stage_force_in_its_own_frame():
     from gustctrl.flow.motion import PitchRamp
 
     class Unrotated(FlowSolver):
-        def _step_force(self, z1, z2, z3, t):
-            m = solver_module
-            return ((m._A31 / m._A11) * z1 + (m._A32 / m._A22) * z2 + z3) / self.dt
+        def _stage1_in_end_frame(self, z1, t):
+            return z1
 
     def gap(cls):
         dx = 0.03

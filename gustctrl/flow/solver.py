@@ -383,14 +383,18 @@ class FlowSolver:
         its own is short of it by roughly O((nu dt/dx^2)^2), 1.6 % at nu dt/dx^2 = 0.27
         (benchmarks/force_balance.py), an error that grows under refinement at fixed dt/dx.
         """
-        dt = self.dt
-        a1, a3 = self.motion(t + 0.5 * dt)[0], self.motion(t + dt)[0]
-        if a1 != a3:
-            # stage 1 acted in the frame of half a step earlier
-            c, s = math.cos(a1 - a3), math.sin(a1 - a3)
-            nb = self.body.n
-            z1 = np.concatenate([c * z1[:nb] - s * z1[nb:], s * z1[:nb] + c * z1[nb:]])
-        return ((_A31 / _A11) * z1 + (_A32 / _A22) * z2 + z3) * (1.0 / dt)
+        z1 = self._stage1_in_end_frame(z1, t)
+        return ((_A31 / _A11) * z1 + (_A32 / _A22) * z2 + z3) * (1.0 / self.dt)
+
+    def _stage1_in_end_frame(self, z1: np.ndarray, t: float) -> np.ndarray:
+        """Stage 1 acted in the body frame of half a step earlier; its components in
+        the frame at the end of the step."""
+        a1, a3 = self.motion(t + 0.5 * self.dt)[0], self.motion(t + self.dt)[0]
+        if a1 == a3:
+            return z1
+        c, s = math.cos(a1 - a3), math.sin(a1 - a3)
+        nb = self.body.n
+        return np.concatenate([c * z1[:nb] - s * z1[nb:], s * z1[:nb] + c * z1[nb:]])
 
     def _damp(self, y: np.ndarray) -> None:
         # before the last projection, so the step still ends with exact no slip
