@@ -23,11 +23,8 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
-
 from gustctrl.flow.solver import SOLVER_REVISION
-from gustctrl.flow.sponge import OutflowSponge
-from gustctrl.flow.validation import _cylinder_run
+from gustctrl.flow.validation import steady_drag
 
 OUT = Path("docs/results/cylinder40/study.json")
 
@@ -44,13 +41,11 @@ def main() -> None:
     for spec in args.runs.split(","):
         edge, sponge, ylim = (float(v) for v in spec.split(":"))
         start = time.perf_counter()
-        t, _, cd = _cylinder_run(40.0, args.dx, (-2.0, edge), (-ylim, ylim), args.t_end,
-                                 perturb=False,
-                                 sponge=OutflowSponge(width=sponge) if sponge > 0 else None)
-        last = cd[t > args.t_end - 2.0]
+        cd, drift = steady_drag(40.0, args.dx, (-2.0, edge), (-ylim, ylim), args.t_end,
+                                sponge)
         row = {"dx": args.dx, "t_end": args.t_end, "edge": edge, "sponge": sponge,
-               "ylim": ylim, "solver": SOLVER_REVISION, "cd": float(last.mean()),
-               "drift": float(np.ptp(last)), "seconds": time.perf_counter() - start}
+               "ylim": ylim, "solver": SOLVER_REVISION, "cd": cd, "drift": drift,
+               "seconds": time.perf_counter() - start}
         rows.append(row)
         print(f"{edge:5g} {sponge:6g} {ylim:5g} {row['cd']:8.4f} {row['drift']:9.2e} "
               f"{row['seconds']:6.0f}", flush=True)

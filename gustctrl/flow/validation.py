@@ -242,6 +242,16 @@ def shedding_stats(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float)
     )
 
 
+def steady_drag(re: float, dx: float, xlim, ylim, t_end: float, sponge: float = 0.0
+                ) -> tuple[float, float]:
+    """Mean C_D of an impulsively started cylinder over its last 2 time units, and its
+    drift (max - min) there; ``sponge``: width of an `OutflowSponge` (0: none)."""
+    t, _, cd = _cylinder_run(re, dx, xlim, ylim, t_end, perturb=False,
+                             sponge=OutflowSponge(width=sponge) if sponge > 0 else None)
+    last = cd[t > t_end - 2.0]
+    return float(last.mean()), float(np.ptp(last))
+
+
 def case_cylinder40(level: str = "coarse") -> list[Check]:
     if level == "coarse":
         # a box ending 5 D downstream cuts the steady wake short, which raises the drag
@@ -250,11 +260,7 @@ def case_cylinder40(level: str = "coarse") -> list[Check]:
         dx, xlim, ylim, t_end, tol, sponge = 0.05, (-2.0, 5.0), (-2.0, 2.0), 25.0, 0.12, 0.0
     else:
         dx, xlim, ylim, t_end, tol, sponge = 0.02, (-2.0, 30.0), (-4.0, 4.0), 40.0, 0.03, 10.0
-    t, _, cd = _cylinder_run(40.0, dx, xlim, ylim, t_end, perturb=False,
-                             sponge=OutflowSponge(width=sponge) if sponge > 0 else None)
-    last = cd[t > t_end - 2.0]
-    drift = float(np.ptp(last))
-    value = float(last.mean())
+    value, drift = steady_drag(40.0, dx, xlim, ylim, t_end, sponge)
     return [
         Check(
             "cylinder Re=40",
