@@ -14,6 +14,12 @@ A run is EDGE:SPONGE_WIDTH (0 = no sponge). One run with the edge at x = 14 take
 ~15 min on one core at dx = 0.025. Each run checkpoints its flow state every 1000 steps
 to runs/cylinder100/ and a rerun of the same command resumes it, so a fine-grid run can
 span sessions.
+
+Grid sequencing: ``--keep-state 48`` writes each run's flow state at t = 48 to
+runs/cylinder100/<label>.t48.state.npz, and ``--seed 0.015:48`` starts the runs from the
+dx = 0.015 flow of the same box at t = 48, resampled onto the grid ``--dx`` (their
+labels end in ``_from0.015_at48``; histories begin at t = 48, so choose ``--window``
+to leave out the adjustment after the start).
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from pathlib import Path
 import scipy.fft
 
 from gustctrl.flow.solver import SOLVER_REVISION
+from gustctrl.flow.state import FlowState
 from gustctrl.flow.validation import WakeRun, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
@@ -33,13 +40,21 @@ OUT = Path("docs/results/cylinder100")
 CHECKPOINTS = Path("runs/cylinder100")
 
 
-def run_one(run: WakeRun, fft_threads: int = 1) -> str:
+def state_file(run: WakeRun, t: float) -> Path:
+    """Where ``--keep-state`` puts the flow state of ``run`` at time ``t``."""
+    return CHECKPOINTS / f"{run.label}.t{t:g}.state.npz"
+
+
+def run_one(run: WakeRun, fft_threads: int = 1, keep: tuple[float, ...] = ()) -> str:
     OUT.mkdir(parents=True, exist_ok=True)
     CHECKPOINTS.mkdir(parents=True, exist_ok=True)
     checkpoint = CHECKPOINTS / f"{run.label}.checkpoint.npz"
+    parent = run.seed_run
+    seed = None if parent is None else FlowState.load(state_file(parent, run.seed_t))
     # threaded FFTs change no result: each 1-D transform is still done by one thread
     with scipy.fft.set_workers(fft_threads):
-        history = run.run(progress=True, checkpoint=checkpoint)
+        history = run.run(progress=True, checkpoint=checkpoint, seed=seed,
+                          keep={t: state_file(run, t) for t in keep})
     run.save(OUT / f"{run.label}.npz", *history)
     checkpoint.unlink(missing_ok=True)
     return run.label
@@ -62,15 +77,22 @@ def main() -> None:
     ap.add_argument("--figure", default=None,
                     help="lift-history figure of these runs (default docs/figures/"
                     "cylinder100_domain_dx<dx><variant>.png; '-' for none)")
+    ap.add_argument("--keep-state", type=float, action="append", default=[],
+                    metavar="T", help="write each run's flow state at time T (repeatable)")
+    ap.add_argument("--seed", default=None, metavar="DX:T",
+                    help="start from the flow of the same box on grid DX at time T "
+                    "(written there by --keep-state T)")
     ap.add_argument("--report-only", action="store_true",
                     help="only tabulate the histories already in docs/results/cylinder100")
     args = ap.parse_args()
     runs = [tuple(float(v) for v in r.split(":")) for r in args.runs.split(",")]
+    seed_dx, seed_t = (float(v) for v in args.seed.split(":")) if args.seed else (0.0, 0.0)
     specs = [WakeRun(args.dx, e, w, args.t_end, args.window, args.ylim, args.dt_factor,
-                     args.spacing) for e, w in runs]
+                     args.spacing, seed_dx, seed_t) for e, w in runs]
     if not args.report_only:
         with ProcessPoolExecutor(args.workers) as pool:
-            for f in [pool.submit(run_one, spec, args.fft_threads) for spec in specs]:
+            for f in [pool.submit(run_one, spec, args.fft_threads, tuple(args.keep_state))
+                      for spec in specs]:
                 print("done", f.result(), flush=True)
     rows, histories = [], []
     for spec in specs:
@@ -81,8 +103,8 @@ def main() -> None:
         sh = shedding_stats(t, cl, cd, t_from)
         rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
                      "dx": spec.dx, "ylim": spec.ylim, "dt_factor": spec.dt_factor,
-                     "spacing": spec.spacing, "t_from": t_from, "solver": SOLVER_REVISION,
-                     **sh.__dict__})
+                     "spacing": spec.spacing, "seed_dx": spec.seed_dx, "seed_t": spec.seed_t,
+                     "t_from": t_from, "solver": SOLVER_REVISION, **sh.__dict__})
     print(f"{'edge':>5} {'sponge':>6} {'St':>7} {'mean CD':>8} {'CL amp':>7} {'spread':>7}")
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "

@@ -142,3 +142,45 @@ def test_a_wake_history_of_another_solver_revision_is_refused(tmp_path):
     with pytest.raises(ValueError, match="not the run"):
         WakeRun(dx=0.05, edge=30.0, sponge=10.0, t_end=0.04, window=0.02).load(
             tmp_path / "h.npz")
+
+
+def test_resampling_a_node_field_onto_a_finer_grid_is_second_order():
+    coarse, fine = Grid((-1.0, 1.0), (-1.0, 1.0), 0.05), Grid((-1.0, 1.0), (-1.0, 1.0), 0.02)
+
+    def blob(g):
+        x, y = g.node_coords()
+        return np.exp(-((x - 0.1) ** 2 + y**2) / 0.08)
+
+    errors = []
+    for dx in (0.1, 0.05):
+        src = Grid((-1.0, 1.0), (-1.0, 1.0), dx)
+        errors.append(np.abs(fine.resample(blob(src), src) - blob(fine)).max())
+    assert errors[1] < 0.3 * errors[0] and errors[1] < 0.02
+    # the integral (for vorticity: the circulation) is kept
+    on_fine = fine.resample(blob(coarse), coarse)
+    assert on_fine.sum() * 0.02**2 == pytest.approx(blob(coarse).sum() * 0.05**2, rel=1e-3)
+    with pytest.raises(ValueError, match="node shape"):
+        fine.resample(blob(fine), coarse)
+
+
+def test_a_sequenced_wake_run_starts_from_the_coarse_flow_at_its_time(tmp_path):
+    from gustctrl.flow import FlowState
+
+    box = dict(edge=4.0, sponge=1.0, window=0.2, ylim=1.5)
+    coarse = WakeRun(dx=0.1, t_end=0.4, **box)
+    _, _, cd_coarse = coarse.run(keep={0.4: tmp_path / "s.npz"})
+    seed = FlowState.load(tmp_path / "s.npz")
+    assert seed.t == pytest.approx(0.4) and seed.meta["grid"]["dx"] == 0.1
+    fine = WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.4, **box)
+    assert fine.label == "dx0.05_edge4_sponge1_ylim1.5_from0.1_at0.4"
+    assert fine.seed_run == coarse
+    t, _, cd = fine.run(seed=seed)
+    assert len(t) == 10 and t[0] == pytest.approx(0.42) and t[-1] == pytest.approx(0.6)
+    # the same flow, finer: the drag carries on from the coarse run's (within 30 %)
+    assert abs(cd[-1] - cd_coarse[-1]) < 0.3 * abs(cd_coarse[-1])
+    with pytest.raises(ValueError, match="seed flow state is needed"):
+        fine.run()
+    with pytest.raises(ValueError, match="not the run"):
+        WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.3, **box).run(seed=seed)
+    with pytest.raises(ValueError, match="not the run"):
+        WakeRun(dx=0.05, t_end=0.6, seed_dx=0.2, seed_t=0.4, **box).run(seed=seed)

@@ -110,6 +110,25 @@ class Grid:
     def to_dict(self) -> dict:
         return {"xlim": list(self.xlim), "ylim": list(self.ylim), "dx": self.dx}
 
+    def resample(self, values: np.ndarray, source: Grid) -> np.ndarray:
+        """A node field of ``source`` on the nodes of this grid (bilinear; zero where this
+        grid reaches beyond ``source``).
+
+        Used to start a fine-grid run from a developed coarse-grid flow (grid sequencing):
+        bilinear interpolation keeps the field's integral (the circulation) to second
+        order in the coarse spacing.
+        """
+        from scipy.interpolate import RegularGridInterpolator
+
+        values = np.asarray(values, dtype=float)
+        if values.shape != source.node_shape:
+            raise ValueError(f"values must have the source grid's node shape "
+                             f"{source.node_shape}, got {values.shape}")
+        interp = RegularGridInterpolator((source.x_nodes, source.y_nodes), values,
+                                         bounds_error=False, fill_value=0.0)
+        xx, yy = self.node_coords()
+        return interp(np.stack([xx.ravel(), yy.ravel()], axis=-1)).reshape(self.node_shape)
+
     # -- operators (last two axes) ---------------------------------------------------------
     def velocity(self, psi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Face velocities (u on x-faces, v on y-faces) of the node streamfunction ``psi``."""

@@ -13,7 +13,7 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -156,13 +156,16 @@ def case_lamb_oseen(level: str = "coarse") -> list[Check]:
 
 
 def _history(solver: FlowSolver, n: int, progress: bool = False,
-             checkpoint: str | Path | None = None, every: int = 1000) -> dict[str, np.ndarray]:
+             checkpoint: str | Path | None = None, every: int = 1000,
+             keep: dict[int, Path] | None = None) -> dict[str, np.ndarray]:
     """Step the solver to step ``n`` and return the time series of `StepOutput`'s fields.
 
     With ``checkpoint`` the flow state and the series so far are written there (atomically,
     every ``every`` steps), and a run that finds the file resumes from it: a restored
     state continues bit for bit, so a resumed record equals an uninterrupted one.
+    ``keep`` maps step numbers to files that get the flow state after that step.
     """
+    keep = keep or {}
     keys = ("t", "cl", "cd", "circulation")
     record: dict[str, list[float]] = {k: [] for k in keys}
     if checkpoint is not None and Path(checkpoint).exists():
@@ -184,10 +187,15 @@ def _history(solver: FlowSolver, n: int, progress: bool = False,
         out = solver.step()
         for k in keys:
             record[k].append(float(getattr(out, k)))
-        if checkpoint is not None and (i + 1) % every == 0 and i + 1 < n:
+        due = [checkpoint] if checkpoint is not None and (i + 1) % every == 0 and i + 1 < n \
+            else []
+        if i + 1 in keep:
+            due.append(keep[i + 1])
+        if due:
             state = solver.get_state()
             state.history = {k: np.array(v) for k, v in record.items()}
-            state.save(checkpoint)
+            for path in due:
+                state.save(path)
     return {k: np.array(v, dtype=float) for k, v in record.items()}
 
 
@@ -196,7 +204,11 @@ def _cylinder_run(
     re: float, dx: float, xlim, ylim, t_end: float, perturb: bool,
     sponge: OutflowSponge | None = None, progress: bool = False,
     checkpoint: str | Path | None = None, dt_factor: float = 0.4, spacing: float = 1.4,
+    seed: FlowState | None = None, keep: dict[float, Path] | None = None,
 ):
+    """(t, C_L, C_D) of a cylinder (D = 1) at the origin from t = 0 to ``t_end``, or from
+    the time of ``seed``, a flow state of another grid over the same box whose vorticity
+    is resampled onto this one; ``keep`` maps times to files for the flow state then."""
     grid = Grid(xlim, ylim, dx)
     dt = dt_factor * dx
     forcing = (
@@ -208,7 +220,17 @@ def _cylinder_run(
         grid, body=cylinder(0.5, dx=dx, spacing=spacing), Re=re, dt=dt, forcing=forcing,
         sponge=sponge,
     )
-    h = _history(solver, round(t_end / dt), progress=progress, checkpoint=checkpoint)
+    t0 = 0.0
+    if seed is not None:
+        source = Grid(**seed.meta["grid"])
+        if (source.xlim, source.ylim) != (grid.xlim, grid.ylim):
+            raise ValueError(f"the seed flow covers {source.xlim} x {source.ylim}, this run "
+                             f"{grid.xlim} x {grid.ylim}")
+        t0 = seed.t
+        solver.set_vorticity(grid.resample(seed.omega, source), t=t0)
+    keep_steps = {round((t - t0) / dt): Path(p) for t, p in (keep or {}).items()}
+    h = _history(solver, round((t_end - t0) / dt), progress=progress, checkpoint=checkpoint,
+                 keep=keep_steps)
     return h["t"], h["cl"], h["cd"]
 
 
@@ -288,6 +310,10 @@ class WakeRun:
     The box is x in [-2, edge], y in [-ylim, ylim] with the cylinder (D = 1) at the
     origin; ``sponge`` is the `OutflowSponge` width (0: none). The domain study behind
     the defaults is in docs/validation.md (benchmarks/cylinder_domain_study.py).
+
+    With ``seed_dx`` > 0 the run starts at ``seed_t`` from the developed flow of the same
+    run on the coarser grid ``seed_dx`` (grid sequencing; `run` takes that flow state),
+    and its history begins there.
     """
 
     dx: float
@@ -298,10 +324,13 @@ class WakeRun:
     ylim: float = 3.0
     dt_factor: float = 0.4
     spacing: float = 1.4
+    seed_dx: float = 0.0
+    seed_t: float = 0.0
 
     # settings that only sensitivity runs change, with their defaults (named in labels
     # only when they differ, so the study's file names stay short)
-    _VARIANTS = (("ylim", "ylim", 3.0), ("dt_factor", "dtf", 0.4), ("spacing", "ds", 1.4))
+    _VARIANTS = (("ylim", "ylim", 3.0), ("dt_factor", "dtf", 0.4), ("spacing", "ds", 1.4),
+                 ("seed_dx", "from", 0.0), ("seed_t", "at", 0.0))
 
     @property
     def variant(self) -> str:
@@ -313,14 +342,37 @@ class WakeRun:
     def label(self) -> str:
         return f"dx{self.dx:g}_edge{self.edge:g}_sponge{self.sponge:g}{self.variant}"
 
-    def run(self, progress: bool = False, checkpoint: str | Path | None = None):
+    @property
+    def seed_run(self) -> WakeRun | None:
+        """The coarse-grid run whose flow at ``seed_t`` starts this one (None: from rest)."""
+        if self.seed_dx <= 0:
+            return None
+        return replace(self, dx=self.seed_dx, t_end=self.seed_t, seed_dx=0.0, seed_t=0.0)
+
+    def run(self, progress: bool = False, checkpoint: str | Path | None = None,
+            seed: FlowState | None = None, keep: dict[float, Path] | None = None):
         """(t, C_L, C_D) of the run; ``checkpoint``: resume from / checkpoint to this file
-        (a long run spans sessions)."""
+        (a long run spans sessions); ``seed``: the flow state of `seed_run` at its end (for
+        a sequenced run); ``keep``: times at which to write the flow state to files."""
+        parent = self.seed_run
+        if (parent is None) != (seed is None):
+            raise ValueError(f"{self.label}: a seed flow state is needed exactly when "
+                             f"seed_dx > 0")
+        if seed is not None:
+            meta, dt = seed.meta, parent.dt_factor * parent.dx
+            found = (meta.get("grid", {}).get("dx"), meta.get("Re"), meta.get("dt"),
+                     (meta.get("sponge") or {}).get("width", 0.0), seed.t)
+            wanted = (parent.dx, 100.0, dt, parent.sponge, self.seed_t)
+            # the box is checked where the flow is resampled
+            if None in found or not np.allclose(found[:4], wanted[:4], rtol=1e-9, atol=0.0) \
+                    or abs(seed.t - self.seed_t) > 0.5 * dt:
+                raise ValueError(f"the seed flow (dx, Re, dt, sponge, t) = {found} is not "
+                                 f"the run {parent.label} at t = {self.seed_t:g}")
         sponge = OutflowSponge(width=self.sponge) if self.sponge > 0 else None
         return _cylinder_run(100.0, self.dx, (-2.0, self.edge), (-self.ylim, self.ylim),
                              self.t_end, perturb=True, sponge=sponge, progress=progress,
                              checkpoint=checkpoint, dt_factor=self.dt_factor,
-                             spacing=self.spacing)
+                             spacing=self.spacing, seed=seed, keep=keep)
 
     def _settings(self) -> dict[str, float]:
         return {"dx": self.dx, "edge": self.edge, "sponge": self.sponge,
