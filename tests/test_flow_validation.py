@@ -178,8 +178,10 @@ def test_a_sequenced_wake_run_starts_from_the_coarse_flow_at_its_time(tmp_path):
     assert len(t) == 10 and t[0] == pytest.approx(0.42) and t[-1] == pytest.approx(0.6)
     # the same flow, finer: the drag carries on from the coarse run's (within 30 %)
     assert abs(cd[-1] - cd_coarse[-1]) < 0.3 * abs(cd_coarse[-1])
-    with pytest.raises(ValueError, match="seed flow state is needed"):
-        fine.run()
+    # without a seed the coarse run is run first
+    assert np.array_equal(fine.run()[2], cd)
+    with pytest.raises(ValueError, match="starts from rest"):
+        coarse.run(seed=seed)
     with pytest.raises(ValueError, match="not the run"):
         WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.3, **box).run(seed=seed)
     with pytest.raises(ValueError, match="not the run"):

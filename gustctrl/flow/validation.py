@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
@@ -352,13 +353,19 @@ class WakeRun:
     def run(self, progress: bool = False, checkpoint: str | Path | None = None,
             seed: FlowState | None = None, keep: dict[float, Path] | None = None):
         """(t, C_L, C_D) of the run; ``checkpoint``: resume from / checkpoint to this file
-        (a long run spans sessions); ``seed``: the flow state of `seed_run` at its end (for
-        a sequenced run); ``keep``: times at which to write the flow state to files."""
+        (a long run spans sessions); ``seed``: the flow state of `seed_run` at its end for
+        a sequenced run (without it, `seed_run` is run first); ``keep``: times at which to
+        write the flow state to files."""
         parent = self.seed_run
-        if (parent is None) != (seed is None):
-            raise ValueError(f"{self.label}: a seed flow state is needed exactly when "
+        if parent is None and seed is not None:
+            raise ValueError(f"{self.label} starts from rest; a seed flow state needs "
                              f"seed_dx > 0")
-        if seed is not None:
+        if parent is not None and seed is None:
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "seed.npz"
+                parent.run(progress=progress, keep={self.seed_t: path})
+                seed = FlowState.load(path)
+        if parent is not None:
             meta, dt = seed.meta, parent.dt_factor * parent.dx
             found = (meta.get("grid", {}).get("dx"), meta.get("Re"), meta.get("dt"),
                      (meta.get("sponge") or {}).get("width", 0.0), seed.t)
