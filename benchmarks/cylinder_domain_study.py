@@ -27,8 +27,10 @@ from __future__ import annotations
 import argparse
 import json
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import scipy.fft
 
 from gustctrl.flow.solver import SOLVER_REVISION
@@ -128,7 +130,15 @@ def main() -> None:
     for spec, d in zip(specs, histories, strict=True):
         sel = d["t"] > d["t"][-1] - 30.0
         ax.plot(d["t"][sel], d["cl"][sel], lw=1, label=f"edge x={spec.edge:g}, "
-                + (f"sponge {spec.sponge:g}" if spec.sponge else "no sponge"))
+                + (f"sponge {spec.sponge:g}" if spec.sponge else "no sponge")
+                + (f", from dx={spec.seed_dx:g} at t={spec.seed_t:g}" if spec.seed_dx else ""))
+        from_rest = replace(spec, seed_dx=0.0, seed_t=0.0)
+        if spec.seed_dx and (OUT / f"{from_rest.label}.npz").exists():
+            # a sequenced run against the same grid's run from rest, where there is one
+            r = np.load(OUT / f"{from_rest.label}.npz")
+            keep = (r["t"] >= d["t"][sel][0]) & (r["t"] <= d["t"][-1])
+            ax.plot(r["t"][keep], r["cl"][keep], "k--", lw=0.8,
+                    label=f"edge x={spec.edge:g}, from rest")
     ax.set_xlabel("t U/D")
     ax.set_ylabel("C_L")
     ax.set_title(f"Cylinder Re = 100, dx = {args.dx:g}")
