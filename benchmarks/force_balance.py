@@ -14,8 +14,11 @@ quantities over t in [0.5, 1]:
 The gap is checked up to t = 1, before any vorticity reaches the box edge.
 
 With --plant it also runs one gust episode of the IBPM plant (case single-15:0, 150
-control steps of alpha_ddot = 0.5 sin(0.3 k)) with either force and prints how much the
-lift and the pressure taps differ.
+control steps) with either force and prints how much the lift and the pressure taps
+differ, twice: under a smooth command, alpha_ddot = 0.5 sin(0.3 k), and under a command
+that chatters at the Nyquist rate of the control loop, alpha_ddot = 5, -10, +10, -10, ...
+(what a P loop past its stability edge does; the half first step keeps alpha from
+drifting).
 
 Usage: python benchmarks/force_balance.py [--plant]   (about 3 minutes on one core)
 """
@@ -58,7 +61,15 @@ def _last_stage_force(self, z1, z2, z3, t):
     return z3 / (self.dt * solver_module._A33)
 
 
-def plant_episode() -> None:
+def _smooth(k: int) -> float:
+    return 0.5 * math.sin(0.3 * k)
+
+
+def _chatter(k: int) -> float:
+    return 5.0 if k == 0 else 10.0 * (-1) ** k
+
+
+def plant_episode(command=_smooth, label: str = "smooth command") -> None:
     from gustctrl.evaluation import parse_cases
     from gustctrl.plant.ibpm import IBPMPlant
 
@@ -72,7 +83,7 @@ def plant_episode() -> None:
             plant.reset(case.gusts)
             cl, cdp = [], []
             for k in range(150):
-                m, _ = plant.step(0.5 * math.sin(0.3 * k))
+                m, _ = plant.step(command(k))
                 cl.append(m.cl)
                 cdp.append(m.cdp)
             runs[name] = np.array(cl), np.array(cdp)
@@ -82,7 +93,8 @@ def plant_episode() -> None:
     rel = np.linalg.norm(cl_new - cl_old) / np.linalg.norm(cl_new)
     scale = np.sum(cl_new * cl_old) / np.sum(cl_old**2)
     prel = np.linalg.norm(p_new - p_old) / np.linalg.norm(p_new)
-    print(f"IBPM plant, single-15:0: max |C_L| {np.abs(cl_new).max():.3f}; last-stage vs step "
+    print(f"IBPM plant, single-15:0, {label}: max |C_L| {np.abs(cl_new).max():.3f}; "
+          f"last-stage vs step "
           f"force: C_L differs by {rel:.2%} (rel. L2), least-squares scale {scale:.4f}; "
           f"pressure taps differ by {prel:.2%}")
 
@@ -93,7 +105,8 @@ def main() -> None:
     ap.add_argument("--plant", action="store_true", help="also compare a plant episode")
     args = ap.parse_args()
     if args.plant:
-        plant_episode()
+        plant_episode(_smooth, "smooth command")
+        plant_episode(_chatter, "chattering command")
     cases = [  # (label, Re, dx, dt)
         ("cylinder", 100.0, 0.05, 0.02),
         ("cylinder", 100.0, 0.025, 0.005),
