@@ -35,7 +35,7 @@ import scipy.fft
 
 from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.flow.state import FlowState
-from gustctrl.flow.validation import WakeRun, shedding_stats
+from gustctrl.flow.validation import WakeRun, shedding_cycles, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
 # flow-state checkpoints of runs in progress (git-ignored; a run that finds its file resumes)
@@ -84,6 +84,9 @@ def main() -> None:
     ap.add_argument("--seed", default=None, metavar="DX:T",
                     help="start from the flow of the same box on grid DX at time T "
                     "(written there by --keep-state T)")
+    ap.add_argument("--cycles", action="store_true",
+                    help="also print each run's shedding periods and per-cycle mean C_D "
+                    "over the window (how a sequenced run settles)")
     ap.add_argument("--report-only", action="store_true",
                     help="only tabulate the histories already in docs/results/cylinder100")
     args = ap.parse_args()
@@ -111,6 +114,12 @@ def main() -> None:
     for r in rows:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
               f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
+    if args.cycles:
+        for spec, r in zip(specs, rows, strict=True):
+            t, cl, cd = spec.load(OUT / f"{spec.label}.npz")
+            periods, cycle_cd = shedding_cycles(t, cl, cd, r["t_from"])
+            print(f"{spec.label}: periods {np.round(periods, 4).tolist()}, "
+                  f"cycle-mean C_D {np.round(cycle_cd, 4).tolist()}")
     # one record per grid, updated in place: a row is replaced only by the same run
     # evaluated over the same window by the same solver revision (rows without one are
     # revision 1)

@@ -246,16 +246,31 @@ class Shedding:
     cycles: int
 
 
+def _upward_crossings(t: np.ndarray, cl: np.ndarray, sel: np.ndarray):
+    """Indices (within ``t[sel]``) and interpolated times of the upward zero crossings of
+    the lift about its mean over the selection."""
+    ts, cls = t[sel], cl[sel] - cl[sel].mean()
+    ups = np.nonzero((cls[:-1] < 0) & (cls[1:] >= 0))[0]
+    return ups, ts[ups] - cls[ups] * (ts[ups + 1] - ts[ups]) / (cls[ups + 1] - cls[ups])
+
+
+def shedding_cycles(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float):
+    """Each shedding cycle after ``t_from``: its period (between the upward zero crossings
+    of `shedding_stats`) and its mean drag; shows how a wake settles."""
+    sel = t > t_from
+    ups, crossings = _upward_crossings(t, cl, sel)
+    cd_w = cd[sel]
+    return np.diff(crossings), np.array([cd_w[a:b].mean() for a, b in itertools.pairwise(ups)])
+
+
 def shedding_stats(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float) -> Shedding:
     """Strouhal number from the lift's upward zero crossings after ``t_from``, the mean
     drag over those whole cycles, and the lift amplitude as the mean over cycles of half
     the peak-to-peak (its spread, max - min over cycles, flags a modulated signal)."""
     sel = t > t_from
-    ts, cls = t[sel], cl[sel] - cl[sel].mean()
-    ups = np.nonzero((cls[:-1] < 0) & (cls[1:] >= 0))[0]
+    ups, crossings = _upward_crossings(t, cl, sel)
     if len(ups) < 3:
         return Shedding(0.0, float(cd[sel].mean()), 0.0, 0.0, 0)
-    crossings = ts[ups] - cls[ups] * (ts[ups + 1] - ts[ups]) / (cls[ups + 1] - cls[ups])
     st = float((len(crossings) - 1) / (crossings[-1] - crossings[0]))
     cl_w, cd_w = cl[sel], cd[sel]
     amps = np.array([0.5 * np.ptp(cl_w[a:b + 1]) for a, b in itertools.pairwise(ups)])
