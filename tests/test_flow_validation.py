@@ -17,6 +17,7 @@ from gustctrl.flow.validation import (
     case_cylinder100,
     case_momentum,
     case_plate_convergence,
+    shedding_cycles,
     shedding_stats,
 )
 
@@ -75,6 +76,11 @@ def test_shedding_stats_recovers_a_known_signal():
     assert sh.cl_amplitude == pytest.approx(0.33, rel=1e-3)
     assert sh.mean_cd == pytest.approx(1.35, abs=1e-3)
     assert sh.cycles >= 8
+    # cycle by cycle: a drag that settles exponentially shows up in the per-cycle means
+    periods, cycle_cd = shedding_cycles(t, cl, cd + 0.1 * np.exp(-(t - 40.0) / 6.0), 40.0)
+    np.testing.assert_allclose(periods, 1 / 0.165, rtol=1e-4)
+    assert len(cycle_cd) == sh.cycles and np.all(np.diff(cycle_cd) < 0)
+    assert cycle_cd[-1] - 1.35 < 0.3 * (cycle_cd[0] - 1.35)
 
 
 def _wake_solver(dt=0.02, sponge_width=1.0):
