@@ -103,7 +103,7 @@ def main() -> None:
     for spec in specs:
         # refuses a history of other settings or of another solver revision
         t, cl, cd = spec.load(OUT / f"{spec.label}.npz")
-        histories.append({"t": t, "cl": cl})
+        histories.append({"t": t, "cl": cl, "cd": cd})
         t_from = float(t[-1]) - args.window
         sh = shedding_stats(t, cl, cd, t_from)
         rows.append({"label": spec.label, "edge": spec.edge, "sponge": spec.sponge,
@@ -115,9 +115,8 @@ def main() -> None:
         print(f"{r['edge']:5g} {r['sponge']:6g} {r['strouhal']:7.4f} {r['mean_cd']:8.4f} "
               f"{r['cl_amplitude']:7.4f} {r['cl_amplitude_spread']:7.4f}")
     if args.cycles:
-        for spec, r in zip(specs, rows, strict=True):
-            t, cl, cd = spec.load(OUT / f"{spec.label}.npz")
-            periods, cycle_cd = shedding_cycles(t, cl, cd, r["t_from"])
+        for spec, r, d in zip(specs, rows, histories, strict=True):
+            periods, cycle_cd = shedding_cycles(d["t"], d["cl"], d["cd"], r["t_from"])
             print(f"{spec.label}: periods {np.round(periods, 4).tolist()}, "
                   f"cycle-mean C_D {np.round(cycle_cd, 4).tolist()}")
     # one record per grid, updated in place: a row is replaced only by the same run
@@ -144,9 +143,10 @@ def main() -> None:
         from_rest = replace(spec, seed_dx=0.0, seed_t=0.0)
         if spec.seed_dx and (OUT / f"{from_rest.label}.npz").exists():
             # a sequenced run against the same grid's run from rest, where there is one
-            r = np.load(OUT / f"{from_rest.label}.npz")
-            keep = (r["t"] >= d["t"][sel][0]) & (r["t"] <= d["t"][-1])
-            ax.plot(r["t"][keep], r["cl"][keep], "k--", lw=0.8,
+            # (its load refuses a history of another revision or other settings)
+            rt, rcl, _ = from_rest.load(OUT / f"{from_rest.label}.npz")
+            keep = (rt >= d["t"][sel][0]) & (rt <= d["t"][-1])
+            ax.plot(rt[keep], rcl[keep], "k--", lw=0.8,
                     label=f"edge x={spec.edge:g}, from rest")
     ax.set_xlabel("t U/D")
     ax.set_ylabel("C_L")

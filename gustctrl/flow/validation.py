@@ -28,7 +28,8 @@ from gustctrl.flow.sponge import OutflowSponge
 from gustctrl.flow.state import FlowState
 from gustctrl.gusts import Gust
 
-__all__ = ["CASES", "CYLINDER100", "Check", "WakeRun", "run_cases", "shedding_stats", "steady_drag"]
+__all__ = ["CASES", "CYLINDER100", "Check", "WakeRun", "run_cases", "shedding_cycles",
+           "shedding_stats", "steady_drag"]
 
 
 @dataclass
