@@ -148,6 +148,16 @@ def main() -> None:
             keep = (rt >= d["t"][sel][0]) & (rt <= d["t"][-1])
             ax.plot(rt[keep], rcl[keep], "k--", lw=0.8,
                     label=f"edge x={spec.edge:g}, from rest")
+        seed_grid = replace(spec, dx=spec.seed_dx, seed_dx=0.0, seed_t=0.0)
+        if spec.seed_dx and (OUT / f"{seed_grid.label}.npz").exists():
+            # the seed's grid over the same window, to show what the finer grid changed;
+            # its run may end at another time, which load then checks against
+            seed_end = float(np.load(OUT / f"{seed_grid.label}.npz")["t"][-1])
+            st, scl, _ = replace(seed_grid, t_end=seed_end).load(
+                OUT / f"{seed_grid.label}.npz")
+            keep = (st >= d["t"][sel][0]) & (st <= d["t"][-1])
+            ax.plot(st[keep], scl[keep], ":", color="0.4", lw=0.8,
+                    label=f"dx={spec.seed_dx:g} (the seed's grid), from rest")
     ax.set_xlabel("t U/D")
     ax.set_ylabel("C_L")
     ax.set_title(f"Cylinder Re = 100, dx = {args.dx:g}")
