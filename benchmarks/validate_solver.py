@@ -3,9 +3,10 @@ results table of docs/validation.md (between the RESULTS markers).
 
 Usage: python benchmarks/validate_solver.py [--cases lgf,poisson,...] [--level full]
                                            [--cylinder100-history FILE]
-Takes about 3.5 hours on one core, most of it the Re = 100 cylinder (the Re = 40 one takes
-30 min). The Re = 100 history, written by benchmarks/cylinder_domain_study.py for the same
-settings, can be evaluated instead
+Takes about 7 hours on one core, most of it the Re = 100 cylinder: the dx = 0.015 wake to
+t = 48 (about 2 h), then dx = 0.01 from it to t = 74 (4-5 h); the Re = 40 one takes
+30 min. The Re = 100 history, written (resumably, with checkpoints) by
+benchmarks/cylinder_domain_study.py for the same settings, can be evaluated instead
 (``--cylinder100-history docs/results/cylinder100/<label>.npz``).
 """
 

@@ -4,6 +4,8 @@ These are the cases ``gustctrl validate`` runs; the full-resolution numbers are 
 docs/validation.md. Each check carries its own tolerance (see gustctrl.flow.validation).
 """
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from gustctrl.flow import FlowSolver, Grid
 from gustctrl.flow import solver as solver_module
 from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.validation import (
+    CYLINDER100,
     WakeRun,
     _impulse_balance,
     case_cylinder40,
@@ -29,6 +32,16 @@ def test_coarse_validation_case_passes(case):
     failed = [f"{r.quantity}: {r.computed:.4g} vs {r.reference} ({r.tolerance})"
               for r in rows if not r.passed]
     assert rows and not failed
+
+
+def test_the_recorded_full_re100_run_is_the_full_level_and_passes():
+    # the history docs/validation.md quotes: its load refuses other settings, another
+    # solver revision or another end time, so a change to CYLINDER100["full"] or to the
+    # solver's forces without a rerun fails here
+    history = (Path(__file__).parents[1] / "docs/results/cylinder100"
+               / f"{CYLINDER100['full'].label}.npz")
+    rows = case_cylinder100("full", history=history)
+    assert len(rows) == 3 and all(r.passed for r in rows)
 
 
 def test_the_last_stage_multiplier_alone_misses_the_momentum_balance():

@@ -12,8 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "validate",
         help="check the flow solver against exact solutions and published numbers",
         description="Runs the validation cases on coarse grids (two to three minutes) or, with "
-        "--full, at the resolution of the accuracy bars (about 3.5 hours). Exits non-zero "
-        "when any check fails.",
+        "--full, at the resolution of the accuracy bars (about 7 hours on one core). Exits "
+        "non-zero when any check fails.",
     )
     p.add_argument("--full", action="store_true", help="run at full resolution")
     p.add_argument(

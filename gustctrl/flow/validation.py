@@ -426,11 +426,14 @@ class WakeRun:
         return d["t"], d["cl"], d["cd"]
 
 
-# the full run is the finest grid of the domain study with the outflow edge 40 D
-# downstream and a 16 D sponge; the coarse one is the study's x = 22 box at 20 points per D
+# the full run is the finest grid of the domain study (100 points per D) with the outflow
+# edge 40 D downstream and a 16 D sponge, started from the developed dx = 0.015 wake at
+# t = 48 because from rest it would take 12-16 h (docs/validation.md, "Grid sequencing");
+# the coarse one is the study's x = 22 box at 20 points per D
 CYLINDER100 = {
     "coarse": WakeRun(dx=0.05, edge=22.0, sponge=10.0, t_end=80.0, window=40.0),
-    "full": WakeRun(dx=0.015, edge=40.0, sponge=16.0, t_end=80.0, window=30.0),
+    "full": WakeRun(dx=0.01, edge=40.0, sponge=16.0, t_end=74.0, window=18.0,
+                    seed_dx=0.015, seed_t=48.0),
 }
 
 
