@@ -19,7 +19,8 @@ Grid sequencing: ``--keep-state 48`` writes each run's flow state at t = 48 to
 runs/cylinder100/<label>.t48.state.npz, and ``--seed 0.015:48`` starts the runs from the
 dx = 0.015 flow of the same box at t = 48, resampled onto the grid ``--dx`` (their
 labels end in ``_from0.015_at48``; histories begin at t = 48, so choose ``--window``
-to leave out the adjustment after the start).
+to leave out the adjustment after the start). Where that state file is missing the
+dx = 0.015 flow is run to t = 48 first (`WakeRun.run_resumable`).
 """
 
 from __future__ import annotations
@@ -34,7 +35,6 @@ import numpy as np
 import scipy.fft
 
 from gustctrl.flow.solver import SOLVER_REVISION
-from gustctrl.flow.state import FlowState
 from gustctrl.flow.validation import WakeRun, shedding_cycles, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
@@ -42,23 +42,12 @@ OUT = Path("docs/results/cylinder100")
 CHECKPOINTS = Path("runs/cylinder100")
 
 
-def state_file(run: WakeRun, t: float) -> Path:
-    """Where ``--keep-state`` puts the flow state of ``run`` at time ``t``."""
-    return CHECKPOINTS / f"{run.label}.t{t:g}.state.npz"
-
-
 def run_one(run: WakeRun, fft_threads: int = 1, keep: tuple[float, ...] = ()) -> str:
     OUT.mkdir(parents=True, exist_ok=True)
-    CHECKPOINTS.mkdir(parents=True, exist_ok=True)
-    checkpoint = CHECKPOINTS / f"{run.label}.checkpoint.npz"
-    parent = run.seed_run
-    seed = None if parent is None else FlowState.load(state_file(parent, run.seed_t))
     # threaded FFTs change no result: each 1-D transform is still done by one thread
     with scipy.fft.set_workers(fft_threads):
-        history = run.run(progress=True, checkpoint=checkpoint, seed=seed,
-                          keep={t: state_file(run, t) for t in keep})
+        history = run.run_resumable(CHECKPOINTS, progress=True, keep=keep)
     run.save(OUT / f"{run.label}.npz", *history)
-    checkpoint.unlink(missing_ok=True)
     return run.label
 
 

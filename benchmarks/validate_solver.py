@@ -48,6 +48,8 @@ def main() -> None:
     ap.add_argument("--out", default="docs/validation_results.json")
     ap.add_argument("--cylinder100-history", default=None,
                     help="evaluate the cylinder100 checks on this saved history")
+    ap.add_argument("--checkpoint-dir", default="runs/validate",
+                    help="where the Re = 100 run checkpoints, so a rerun resumes it")
     args = ap.parse_args()
     t0 = time.perf_counter()
     # at the start: the code that runs is the code imported now, whatever HEAD is later
@@ -55,7 +57,8 @@ def main() -> None:
     names = args.cases.split(",")
     reuse = args.cylinder100_history and "cylinder100" in names
     rows = run_cases([n for n in names if not (reuse and n == "cylinder100")], args.level,
-                     progress=lambda n: print(f"running {n} ...", flush=True))
+                     progress=lambda n: print(f"running {n} ...", flush=True),
+                     checkpoint_dir=args.checkpoint_dir)
     if reuse:
         print(f"cylinder100: evaluating the saved history {args.cylinder100_history}")
         rows += case_cylinder100(args.level, history=args.cylinder100_history)

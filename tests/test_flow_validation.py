@@ -20,6 +20,7 @@ from gustctrl.flow.validation import (
     case_cylinder100,
     case_momentum,
     case_plate_convergence,
+    run_cases,
     shedding_cycles,
     shedding_stats,
 )
@@ -27,8 +28,14 @@ from gustctrl.flow.validation import (
 
 @pytest.mark.parametrize("case", [case_plate_convergence, case_cylinder40, case_cylinder100,
                                   case_momentum])
-def test_coarse_validation_case_passes(case):
-    rows = case("coarse")
+def test_coarse_validation_case_passes(case, tmp_path):
+    if case is case_cylinder100:
+        # through run_cases, which hands the resumable case its checkpoint folder; the
+        # checkpoint is gone once the run completes
+        rows = run_cases(["cylinder100"], "coarse", checkpoint_dir=tmp_path / "ck")
+        assert rows and not list((tmp_path / "ck").iterdir())
+    else:
+        rows = case("coarse")
     failed = [f"{r.quantity}: {r.computed:.4g} vs {r.reference} ({r.tolerance})"
               for r in rows if not r.passed]
     assert rows and not failed
@@ -205,3 +212,12 @@ def test_a_sequenced_wake_run_starts_from_the_coarse_flow_at_its_time(tmp_path):
         WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.3, **box).run(seed=seed)
     with pytest.raises(ValueError, match="not the run"):
         WakeRun(dx=0.05, t_end=0.6, seed_dx=0.2, seed_t=0.4, **box).run(seed=seed)
+    # resumably: the coarse state is made in the work folder, kept, and reused
+    work = tmp_path / "work"
+    assert np.array_equal(fine.run_resumable(work)[2], cd)
+    kept = coarse.state_path(work, 0.4)
+    assert sorted(p.name for p in work.iterdir()) == [kept.name]
+    assert np.array_equal(FlowState.load(kept).omega, seed.omega)
+    made = kept.stat().st_mtime_ns
+    assert np.array_equal(fine.run_resumable(work, keep=(0.5,))[2], cd)
+    assert kept.stat().st_mtime_ns == made and fine.state_path(work, 0.5).exists()

@@ -19,10 +19,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--cases",
         default=None,
-        help="comma-separated subset of: lgf, poisson, lamb-oseen, plate, "
+        help="comma-separated subset of: lgf, poisson, lamb-oseen, plate, momentum, "
         "added-mass, plate-convergence, cylinder40, cylinder100",
     )
     p.add_argument("--json", default=None, metavar="FILE", help="also write the rows as JSON")
+    p.add_argument(
+        "--checkpoint-dir",
+        default=None,
+        metavar="DIR",
+        help="checkpoint the Re = 100 cylinder run to DIR every 1000 steps, so that a rerun "
+        "after an interruption resumes (worth it with --full, which runs it for hours); "
+        "the dx = 0.015 flow that starts the full run is kept there too",
+    )
     p.set_defaults(func=run)
 
 
@@ -54,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         names,
         level,
         progress=lambda n: print(f"running {n} ({level}) ...", file=sys.stderr, flush=True),
+        checkpoint_dir=args.checkpoint_dir,
     )
     print(format_table(rows))
     if args.json:

@@ -9,6 +9,7 @@ Coarse runs are held to the looser tolerances stated with them.
 
 from __future__ import annotations
 
+import inspect
 import itertools
 import math
 import tempfile
@@ -397,6 +398,36 @@ class WakeRun:
                              checkpoint=checkpoint, dt_factor=self.dt_factor,
                              spacing=self.spacing, seed=seed, keep=keep)
 
+    def state_path(self, directory: str | Path, t: float) -> Path:
+        """Where `run_resumable` keeps this run's flow state at time ``t``."""
+        return Path(directory) / f"{self.label}.t{t:g}.state.npz"
+
+    def run_resumable(self, work: str | Path, progress: bool = False,
+                      keep: tuple[float, ...] = ()):
+        """`run` with its flow state checkpointed to ``work``, so that an interrupted run
+        resumes where it stopped: ``work/<label>.checkpoint.npz`` (every 1000 steps,
+        deleted when the run completes). A sequenced run starts from the flow state
+        ``state_path(work, seed_t)`` of `seed_run`; where that file is missing the parent
+        is run first, itself resumably, and its state kept there for later runs.
+        ``keep``: times at which this run's state is kept the same way."""
+        work = Path(work)
+        work.mkdir(parents=True, exist_ok=True)
+        seed, parent = None, self.seed_run
+        if parent is not None:
+            seed_file = parent.state_path(work, self.seed_t)
+            if not seed_file.exists():
+                # not <label>.checkpoint.npz: that may be a longer run of the same grid
+                partial = work / f"{parent.label}.to{self.seed_t:g}.checkpoint.npz"
+                parent.run(progress=progress, checkpoint=partial,
+                           keep={self.seed_t: seed_file})
+                partial.unlink(missing_ok=True)
+            seed = FlowState.load(seed_file)
+        checkpoint = work / f"{self.label}.checkpoint.npz"
+        history = self.run(progress=progress, checkpoint=checkpoint, seed=seed,
+                           keep={t: self.state_path(work, t) for t in keep})
+        checkpoint.unlink(missing_ok=True)
+        return history
+
     def _settings(self) -> dict[str, float]:
         return {"dx": self.dx, "edge": self.edge, "sponge": self.sponge,
                 **{name: getattr(self, name) for name, _, _ in self._VARIANTS}}
@@ -437,11 +468,14 @@ CYLINDER100 = {
 }
 
 
-def case_cylinder100(level: str = "coarse", history=None) -> list[Check]:
+def case_cylinder100(level: str = "coarse", history=None,
+                     checkpoint_dir: str | Path | None = None) -> list[Check]:
     """Strouhal number, mean drag and lift amplitude of the Re = 100 wake.
 
     ``history``: an .npz written by benchmarks/cylinder_domain_study.py for exactly this
     level's `WakeRun`, evaluated instead of running it again (the run is deterministic).
+    ``checkpoint_dir``: run it with `WakeRun.run_resumable` there (the full level takes
+    hours; a rerun after an interruption resumes).
     """
     run = CYLINDER100[level]
     if level == "coarse":
@@ -451,7 +485,13 @@ def case_cylinder100(level: str = "coarse", history=None) -> list[Check]:
         st_rng, cd_rng, cl_rng = (0.155, 0.170), (1.30, 1.45), (0.28, 0.40)
     else:
         st_rng, cd_rng, cl_rng = (0.164, 0.167), (1.33, 1.37), (0.32, 0.34)
-    t, cl, cd = run.run() if history is None else run.load(history)
+    progress = level == "full"
+    if history is not None:
+        t, cl, cd = run.load(history)
+    elif checkpoint_dir is not None:
+        t, cl, cd = run.run_resumable(checkpoint_dir, progress=progress)
+    else:
+        t, cl, cd = run.run(progress=progress)
     sh = shedding_stats(t, cl, cd, float(t[-1]) - run.window)
     measured = [
         (f"Strouhal number ({run.label})", sh.strouhal, st_rng),
@@ -663,8 +703,13 @@ def run_cases(
     names: list[str] | None = None,
     level: str = "coarse",
     progress: Callable[[str], None] | None = None,
+    checkpoint_dir: str | Path | None = None,
 ) -> list[Check]:
-    """Run validation cases by name (all by default) and return every check."""
+    """Run validation cases by name (all by default) and return every check.
+
+    ``checkpoint_dir``: where the cases that can resume (those taking a
+    ``checkpoint_dir`` argument: cylinder100) checkpoint their runs.
+    """
     rows: list[Check] = []
     for name in list(CASES) if names is None else names:
         if name not in CASES:
@@ -672,7 +717,9 @@ def run_cases(
         if progress:
             progress(name)
         start = time.perf_counter()
-        got = CASES[name](level)
+        case = CASES[name]
+        resumable = "checkpoint_dir" in inspect.signature(case).parameters
+        got = case(level, checkpoint_dir=checkpoint_dir) if resumable else case(level)
         for row in got:
             row.seconds = time.perf_counter() - start
         rows.extend(got)
