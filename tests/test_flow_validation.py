@@ -212,6 +212,12 @@ def test_a_sequenced_wake_run_starts_from_the_coarse_flow_at_its_time(tmp_path):
         WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.3, **box).run(seed=seed)
     with pytest.raises(ValueError, match="not the run"):
         WakeRun(dx=0.05, t_end=0.6, seed_dx=0.2, seed_t=0.4, **box).run(seed=seed)
+    # the seed's box, body and sponge are checked as FlowSolver.set_state checks them
+    other = {**box, "ylim": 1.0}
+    with pytest.raises(ValueError, match=r"not the run.*saved with grid"):
+        WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.4, **other).run(seed=seed)
+    with pytest.raises(ValueError, match=r"not the run.*saved with body"):
+        WakeRun(dx=0.05, t_end=0.6, seed_dx=0.1, seed_t=0.4, spacing=1.0, **box).run(seed=seed)
     # resumably: the coarse state is made in the work folder, kept, and reused
     work = tmp_path / "work"
     assert np.array_equal(fine.run_resumable(work)[2], cd)

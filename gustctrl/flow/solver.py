@@ -550,12 +550,8 @@ class FlowSolver:
                 f"state vorticity has shape {state.omega.shape}, grid needs {self.grid.node_shape}"
             )
         if check:
-            mine, theirs = self.describe(), state.meta
-            for key in ("grid", "Re", "dt", "body", "pivot", "sponge"):
-                if key in theirs and theirs[key] != mine[key]:
-                    raise ValueError(
-                        f"state was saved with {key} = {theirs[key]}, solver has {mine[key]}"
-                    )
+            mine = self.describe()
+            check_description(state.meta, {k: mine[k] for k in STATE_KEYS})
         self.omega = state.omega.copy()
         self.f = state.f.copy()
         self.t, self.step_count = float(state.t), int(state.step)
@@ -578,6 +574,19 @@ class FlowSolver:
             "kernel": self.kernel,
             "sponge": None if self.sponge is None else self.sponge.to_dict(),
         }
+
+
+# the parts of `FlowSolver.describe` a stored flow state must share with the solver that
+# takes it up (freestream and kernel may differ: the state is the vorticity)
+STATE_KEYS = ("grid", "Re", "dt", "body", "pivot", "sponge")
+
+
+def check_description(saved: dict, expected: dict) -> None:
+    """Refuse a flow state whose description ``saved`` differs from ``expected`` in any
+    key of ``expected`` that it records (files older than a key pass on it)."""
+    for key, value in expected.items():
+        if key in saved and saved[key] != value:
+            raise ValueError(f"state was saved with {key} = {saved[key]}, solver has {value}")
 
 
 def _flatten_forcing(forcing) -> list:

@@ -24,7 +24,7 @@ from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.grid import Grid
 from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature
 from gustctrl.flow.motion import FixedAngle, PitchRamp
-from gustctrl.flow.solver import SOLVER_REVISION, FlowSolver
+from gustctrl.flow.solver import SOLVER_REVISION, FlowSolver, check_description
 from gustctrl.flow.sponge import OutflowSponge
 from gustctrl.flow.state import FlowState
 from gustctrl.gusts import Gust
@@ -203,6 +203,11 @@ def _history(solver: FlowSolver, n: int, progress: bool = False,
 
 
 # -- cylinders ------------------------------------------------------------------------------
+def _cylinder_setup(dx: float, xlim, ylim, dt_factor: float = 0.4, spacing: float = 1.4):
+    """(grid, body, dt) of a cylinder run (D = 1 at the origin)."""
+    return Grid(xlim, ylim, dx), cylinder(0.5, dx=dx, spacing=spacing), dt_factor * dx
+
+
 def _cylinder_run(
     re: float, dx: float, xlim, ylim, t_end: float, perturb: bool,
     sponge: OutflowSponge | None = None, progress: bool = False,
@@ -212,17 +217,13 @@ def _cylinder_run(
     """(t, C_L, C_D) of a cylinder (D = 1) at the origin from t = 0 to ``t_end``, or from
     the time of ``seed``, a flow state of another grid over the same box whose vorticity
     is resampled onto this one; ``keep`` maps times to files for the flow state then."""
-    grid = Grid(xlim, ylim, dx)
-    dt = dt_factor * dx
+    grid, body, dt = _cylinder_setup(dx, xlim, ylim, dt_factor, spacing)
     forcing = (
         [Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3, sigma_y=0.3, t0=2.0, sigma_t=0.5)]
         if perturb
         else None
     )
-    solver = FlowSolver(
-        grid, body=cylinder(0.5, dx=dx, spacing=spacing), Re=re, dt=dt, forcing=forcing,
-        sponge=sponge,
-    )
+    solver = FlowSolver(grid, body=body, Re=re, dt=dt, forcing=forcing, sponge=sponge)
     t0 = 0.0
     if seed is not None:
         source = Grid(**seed.meta["grid"])
@@ -382,18 +383,24 @@ class WakeRun:
                 path = Path(tmp) / "seed.npz"
                 parent.run(progress=progress, keep={self.seed_t: path})
                 seed = FlowState.load(path)
-        if parent is not None:
-            meta, dt = seed.meta, parent.dt_factor * parent.dx
-            found = (meta.get("grid", {}).get("dx"), meta.get("Re"), meta.get("dt"),
-                     (meta.get("sponge") or {}).get("width", 0.0), seed.t)
-            wanted = (parent.dx, 100.0, dt, parent.sponge, self.seed_t)
-            # the box is checked where the flow is resampled
-            if None in found or not np.allclose(found[:4], wanted[:4], rtol=1e-9, atol=0.0) \
-                    or abs(seed.t - self.seed_t) > 0.5 * dt:
-                raise ValueError(f"the seed flow (dx, Re, dt, sponge, t) = {found} is not "
-                                 f"the run {parent.label} at t = {self.seed_t:g}")
         sponge = OutflowSponge(width=self.sponge) if self.sponge > 0 else None
-        return _cylinder_run(100.0, self.dx, (-2.0, self.edge), (-self.ylim, self.ylim),
+        if parent is not None:
+            # the parent's description as its solver would give it, without building that
+            # solver (its set-up takes about 44 s at dx = 0.015)
+            grid, body, dt = _cylinder_setup(parent.dx, *parent._box(), parent.dt_factor,
+                                             parent.spacing)
+            wanted = {"grid": grid.to_dict(), "Re": 100.0, "dt": dt, "body": body.to_dict(),
+                      "sponge": None if sponge is None else sponge.to_dict()}
+            try:
+                check_description(seed.meta, wanted)
+                if missing := sorted(set(wanted) - set(seed.meta)):
+                    raise ValueError(f"it records no {missing}")
+                if abs(seed.t - self.seed_t) > 0.5 * dt:
+                    raise ValueError(f"it is the flow at t = {seed.t:g}")
+            except ValueError as e:
+                raise ValueError(f"the seed flow is not the run {parent.label} at t = "
+                                 f"{self.seed_t:g}: {e}") from None
+        return _cylinder_run(100.0, self.dx, *self._box(),
                              self.t_end, perturb=True, sponge=sponge, progress=progress,
                              checkpoint=checkpoint, dt_factor=self.dt_factor,
                              spacing=self.spacing, seed=seed, keep=keep)
@@ -427,6 +434,9 @@ class WakeRun:
                            keep={t: self.state_path(work, t) for t in keep})
         checkpoint.unlink(missing_ok=True)
         return history
+
+    def _box(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        return (-2.0, self.edge), (-self.ylim, self.ylim)
 
     def _settings(self) -> dict[str, float]:
         return {"dx": self.dx, "edge": self.edge, "sponge": self.sponge,
