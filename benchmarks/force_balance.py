@@ -41,7 +41,7 @@ class _Recording(FlowSolver):
     """Keeps the last stage's multiplier, as a force, next to the step force."""
 
     def _step_force(self, z1, z2, z3, t):
-        self.last_stage = _last_stage_force(self, z1, z2, z3, t)
+        self.last_stage = _last_stage_force(self, z1, z2, z3, t)[0].numpy()
         return super()._step_force(z1, z2, z3, t)
 
 

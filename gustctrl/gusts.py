@@ -109,6 +109,19 @@ class Gust:
         )
         return self.Dx * g, self.Dy * g
 
+    def gaussian(self, t: float) -> tuple[float, float, float, float, float] | None:
+        """``(Fx, Fy, x0, y0, sigma)`` with F = (Fx, Fy) exp(-|x - x0|^2 / sigma^2) at
+        time ``t`` for a round gust (sigma_x = sigma_y), else None.
+
+        A round Gaussian is the same function in every rotated frame, so the flow solver
+        evaluates it in body coordinates as a product of two 1-D Gaussians, for a whole
+        batch of plates at once.
+        """
+        if self.sigma_x != self.sigma_y:
+            return None
+        a = self.amplitude(t)
+        return a * self.Dx, a * self.Dy, self.x0, self.y0, self.sigma_x
+
     def bbox(self) -> tuple[float, float, float, float]:
         """Lab-frame box (xmin, xmax, ymin, ymax) outside which the force is negligible."""
         rx, ry = _CUTOFF_SPREADS * self.sigma_x, _CUTOFF_SPREADS * self.sigma_y

@@ -108,7 +108,7 @@ class FrameRecorder:
 
     def step(self, alpha_ddot):
         out = self.plant.step(alpha_ddot)
-        if self.plant._steps % self.every == 0 or out[1]:
+        if self.plant.steps % self.every == 0 or out[1]:
             self._grab()
         return out
 

@@ -46,7 +46,7 @@ def test_no_slip_holds_at_the_body_points():
     s = FlowSolver(COARSE, dt=0.012, motion=motion, pivot=-0.25)
     motion.hold(0.0, 3.0)
     s.step(20)
-    rhs = s._constraint_rhs(s.t)
+    rhs = s._constraint_rhs(*s.angles()).numpy()
     assert np.abs(s.slip()).max() < 1e-10 * np.abs(rhs).max()
     # the streamfunction the step carries is that of its vorticity
     np.testing.assert_allclose(s.psi, s.poisson.solve(s.omega), atol=1e-12)
@@ -125,7 +125,7 @@ def test_gust_impulse_is_applied_in_the_inertial_frame():
     g = Gust(Dx=1.2, Dy=-0.7, x0=-0.6, y0=0.1, sigma_x=0.08, sigma_y=0.08, t0=0.0)
     for alpha in (0.0, 0.4):
         s = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(alpha), pivot=-0.25, forcing=[g])
-        src = s._forcing_curl(0.0, alpha)
+        src = s._forcing_curl(np.array([0.0]), np.array([alpha]))[0].numpy()
         xb, yb = COARSE.node_coords()
         area = COARSE.dx**2
         pb = np.array([(yb * src).sum() * area, -((xb - s.pivot) * src).sum() * area])

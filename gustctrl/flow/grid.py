@@ -7,7 +7,9 @@ nodes (x_i, y_j), i = 0..nx, j = 0..ny; the x-velocity u on the vertical cell ed
 function supplies the unbounded-domain streamfunction, so no boundary condition is
 needed, and vorticity that reaches the edge of the box leaves it.
 
-All operators act on the last two axes, so a leading batch axis works unchanged.
+All operators act on the last two axes, so a leading batch axis works unchanged, and on
+numpy arrays or torch tensors alike (the solver marches torch tensors; set-up, plots and
+checks pass numpy arrays).
 """
 
 from __future__ import annotations
@@ -143,13 +145,13 @@ class Grid:
         This is the exact transpose of `velocity`, which makes the immersed-boundary
         operators adjoint to each other and keeps the Schur complement symmetric.
         """
-        out = np.zeros(fx.shape[:-2] + self.node_shape)
+        out = _zero_rim(fx, tuple(fx.shape[:-2]) + self.node_shape)
         out[..., 1:-1, 1:-1] = (
             fy[..., 1:, 1:-1] - fy[..., :-1, 1:-1] - fx[..., 1:-1, 1:] + fx[..., 1:-1, :-1]
         ) / self.dx
         return out
 
-    def lamb_curl(self, omega: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    def lamb_curl(self, omega: np.ndarray, u: np.ndarray, v: np.ndarray, out=None):
         """curl(u x omega) = -(u . grad) omega, from node vorticity and face velocities.
 
         The Lamb vector u x omega = (v omega, -u omega) is formed on the faces with
@@ -157,7 +159,7 @@ class Grid:
         averaged from its four neighbours; faces on the box edge carry nothing because
         the boundary vorticity is zero.
         """
-        out = np.zeros(omega.shape)
+        out = _zero_rim(omega, tuple(omega.shape), out)
         vs = v[..., :-1, :] + v[..., 1:, :]
         fx = vs[..., :, :-1] + vs[..., :, 1:]  # 4 v's around x-faces i = 1..nx-1
         fx *= omega[..., 1:-1, :-1] + omega[..., 1:-1, 1:]
@@ -166,7 +168,8 @@ class Grid:
         fy *= omega[..., :-1, 1:-1] + omega[..., 1:, 1:-1]
         # fy carries -u*omega: the minus sign is folded into the difference below
         inner = out[..., 1:-1, 1:-1]
-        np.subtract(fy[..., :-1, :], fy[..., 1:, :], out=inner)
+        inner[...] = fy[..., :-1, :]
+        inner -= fy[..., 1:, :]
         inner += fx[..., :, :-1]
         inner -= fx[..., :, 1:]
         inner *= 0.125 / self.dx
@@ -188,6 +191,21 @@ class Grid:
             [np.full(n_u, inv), np.full(n_u, -inv), np.full(n_v, inv), np.full(n_v, -inv)]
         )
         return sp.csr_matrix((d, (r, c)), shape=(n_u + n_v, nxn * nyn))
+
+
+def _zero_rim(x, shape: tuple[int, ...], out=None):
+    """An array of ``shape`` (or ``out``) in the type, precision and device of ``x``
+    whose outermost rows and columns are zero (the callers write the interior)."""
+    if isinstance(x, np.ndarray) and out is None:
+        return np.zeros(shape, dtype=x.dtype if x.dtype.kind == "f" else float)
+    # filling only the rim saves a pass over the field
+    if out is None:
+        out = x.new_empty(shape)
+    out[..., 0, :] = 0.0
+    out[..., -1, :] = 0.0
+    out[..., :, 0] = 0.0
+    out[..., :, -1] = 0.0
+    return out
 
 
 PAPER_GRID = Grid()

@@ -17,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import scipy.fft as sfft
+import torch
 
 from gustctrl.flow.grid import Grid
+from gustctrl.flow.viscous import cache_blocks
 
 __all__ = ["LGFPoisson", "cache_dir", "lgf_table"]
 
@@ -98,9 +100,14 @@ class LGFPoisson:
     ``solve`` maps node vorticity (shape ``(..., nx+1, ny+1)``) to the node
     streamfunction of the same shape. The forward transform runs only over the rows
     that hold data and the inverse only over the rows that are kept (pruned FFT).
+
+    The transforms are torch operations in the precision and on the device given by
+    ``dtype`` and ``device`` (`astype` makes a copy in another one); `solve` also takes
+    and returns numpy arrays, for set-up and checks.
     """
 
-    def __init__(self, grid: Grid, use_cache: bool = True):
+    def __init__(self, grid: Grid, use_cache: bool = True, dtype: torch.dtype = torch.float64,
+                 device: str | torch.device = "cpu"):
         self.grid = grid
         n0, n1 = grid.node_shape
         self.m0 = _smooth_size(2 * n0 - 1)
@@ -111,59 +118,84 @@ class LGFPoisson:
         kernel = g[np.minimum(i, self.m0 - i)][:, np.minimum(j, self.m1 - j)]
         # The kernel is even, so its transform is real; the -dx^2 factor maps L^-1 to psi.
         khat = sfft.fft(sfft.rfft(kernel, axis=0), axis=1)
-        self.kernel_hat = (-(grid.dx**2)) * khat.real
+        self._bind((-(grid.dx**2)) * khat.real, dtype, torch.device(device))
 
-    def solve(self, omega: np.ndarray) -> np.ndarray:
-        return self.inverse(self.forward(omega))
+    def _bind(self, kernel_hat: np.ndarray, dtype: torch.dtype, device: torch.device) -> None:
+        self.kernel_hat = kernel_hat  # float64 numpy, the reference
+        self.dtype, self.device = dtype, device
+        self.cdtype = torch.complex64 if dtype == torch.float32 else torch.complex128
+        # (m0/2+1, m1, 2), each value twice: multiplies the (re, im) pairs of a complex
+        # array's real view contiguously (a broadcast last axis is several times slower)
+        k = torch.as_tensor(kernel_hat, dtype=dtype, device=device)
+        self._khat = torch.stack([k, k], dim=-1)
+
+    def astype(self, dtype: torch.dtype, device: str | torch.device = "cpu") -> LGFPoisson:
+        """The same solver with its transforms in another precision or on another device."""
+        other = object.__new__(LGFPoisson)
+        other.grid, other.m0, other.m1 = self.grid, self.m0, self.m1
+        other._bind(self.kernel_hat, dtype, torch.device(device))
+        return other
+
+    def solve(self, omega):
+        """psi of ``omega`` (a tensor, or a numpy array: then float64 in and out)."""
+        if isinstance(omega, torch.Tensor):
+            blocks = cache_blocks(omega)
+            if len(blocks) == 1:
+                return self.inverse(self.forward(omega))
+            # block by block, so that the padded transforms stay in cache
+            out = torch.empty_like(omega)
+            for part in blocks:
+                out[part] = self.inverse(self.forward(omega[part]))
+            return out
+        x = torch.as_tensor(np.asarray(omega, dtype=float), dtype=self.dtype, device=self.device)
+        return self.inverse(self.forward(x)).cpu().numpy().astype(float)
 
     # The pieces below let the solver reuse one transform for both the constraint and
     # the velocity: psi in a small window (at the body) and the transform of a field that
     # is non-zero only in a small window (the constraint correction) cost a fraction of
     # a full solve.
-    def forward(self, omega: np.ndarray) -> np.ndarray:
-        """Transform of node vorticity, multiplied by the LGF symbol (psi in Fourier space)."""
-        # real transform along the long axis first, then a contiguous complex one
-        f = sfft.rfft(omega, n=self.m0, axis=-2)
-        f = sfft.fft(f, n=self.m1, axis=-1, overwrite_x=True)
-        f *= self.kernel_hat
+    def _apply_symbol(self, f: torch.Tensor) -> torch.Tensor:
+        # the symbol is real: scale re and im in place instead of a complex product
+        torch.view_as_real(f).mul_(self._khat)
         return f
 
-    def inverse(self, psi_hat: np.ndarray) -> np.ndarray:
+    def forward(self, omega: torch.Tensor) -> torch.Tensor:
+        """Transform of node vorticity, multiplied by the LGF symbol (psi in Fourier space)."""
+        # real transform along the long axis first, then a complex one over the kept rows
+        f = torch.fft.rfft(omega, n=self.m0, dim=-2)
+        f = torch.fft.fft(f, n=self.m1, dim=-1)
+        return self._apply_symbol(f)
+
+    def inverse(self, psi_hat: torch.Tensor) -> torch.Tensor:
         """Node streamfunction from `forward`'s output."""
         n0, n1 = self.grid.node_shape
-        f = sfft.ifft(psi_hat, axis=-1)[..., :n1]
-        return sfft.irfft(f, n=self.m0, axis=-2)[..., :n0, :]
+        f = torch.fft.ifft(psi_hat, dim=-1)[..., :n1]
+        return torch.fft.irfft(f, n=self.m0, dim=-2)[..., :n0, :]
 
     def window_inverse(self, rows: slice, cols: slice):
         """A function psi_hat -> psi[rows, cols] (partial inverse transform)."""
         j = np.arange(cols.start, cols.stop)
         k = np.arange(self.m1)
-        w = np.exp(2j * np.pi * np.outer(k, j) / self.m1) / self.m1
+        w = torch.as_tensor(np.exp(2j * np.pi * np.outer(k, j) / self.m1) / self.m1,
+                            dtype=self.cdtype, device=self.device)
 
-        def apply(psi_hat: np.ndarray) -> np.ndarray:
+        def apply(psi_hat: torch.Tensor) -> torch.Tensor:
             f = psi_hat @ w
-            return sfft.irfft(f, n=self.m0, axis=-2)[..., rows, :]
+            return torch.fft.irfft(f, n=self.m0, dim=-2)[..., rows, :]
 
         return apply
 
     def window_forward(self, rows: slice, cols: slice):
         """A function w -> forward(field that equals w on [rows, cols], zero elsewhere)."""
-        phase = np.exp(-2j * np.pi * np.arange(self.m0 // 2 + 1) * rows.start / self.m0)[:, None]
+        phase = np.exp(-2j * np.pi * np.arange(self.m0 // 2 + 1) * rows.start / self.m0)
+        phase = torch.as_tensor(phase[:, None], dtype=self.cdtype, device=self.device)
         width = cols.stop - cols.start
 
-        buf: dict[tuple, np.ndarray] = {}
-
-        def apply(w: np.ndarray) -> np.ndarray:
-            f = sfft.rfft(w, n=self.m0, axis=-2)
+        def apply(w: torch.Tensor) -> torch.Tensor:
+            f = torch.fft.rfft(w, n=self.m0, dim=-2)
             f *= phase
-            # a zero array reused across calls: only the window's columns are ever written
-            shape = (*f.shape[:-1], self.m1)
-            full = buf.get(shape)
-            if full is None:
-                full = buf[shape] = np.zeros(shape, dtype=complex)
+            full = f.new_zeros((*f.shape[:-1], self.m1))
             full[..., cols.start : cols.start + width] = f
-            out = sfft.fft(full, axis=-1)
-            out *= self.kernel_hat
-            return out
+            return self._apply_symbol(torch.fft.fft(full, dim=-1))
 
         return apply

@@ -1,4 +1,4 @@
-"""Immersed-boundary projection solver for 2-D incompressible flow past a pitching body.
+"""Immersed-boundary projection solver for 2-D incompressible flow past pitching bodies.
 
 Vorticity-streamfunction form on a staggered grid with free-space (lattice Green's
 function) boundaries, marched by the integrating-factor half-explicit Runge-Kutta
@@ -13,6 +13,16 @@ of the rotating frame. Because the body never moves on this grid, the Schur comp
 of the constraint are built and pseudo-inverted once; a pitching plate costs the same as
 a fixed one. Body forces (gusts) are defined in the inertial frame and rotated in.
 
+In the body frame every plate of a set has the same grid, body points, Schur complements,
+integrating factor and lattice Green's function, so `BatchedFlowSolver` advances B plates
+at once, each with its own pitch kinematics, forcing, time and state: the batch is the
+leading axis of every field and each IF-HERK stage's constraint solve is one matrix
+product over a (B, 2n) right-hand side. The fields are torch tensors in float64 (the
+reference) or float32, on the CPU or a CUDA device; the multipliers of the small,
+ill-conditioned constraint solve stay in float64 in either precision. `FlowSolver` is
+the single plate, the B = 1 case, in float64 on the CPU by default, with numpy-facing
+accessors.
+
 Per time step: 3 free-space Poisson solves, 4 integrating-factor applications, 3
 nonlinear terms and 3 small dense products with the precomputed constraint operator.
 """
@@ -25,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import torch
 
 from gustctrl.flow.bodies import Body, plate
 from gustctrl.flow.errors import SolverDivergedError, StabilityError
@@ -34,9 +45,10 @@ from gustctrl.flow.motion import FixedAngle, Motion
 from gustctrl.flow.regularize import interpolation_matrix
 from gustctrl.flow.sponge import OutflowSponge, SpongeApplier
 from gustctrl.flow.state import FlowState
-from gustctrl.flow.viscous import IntegratingFactor
+from gustctrl.flow.viscous import IntegratingFactor, cache_blocks
 
-__all__ = ["CFL_LIMIT", "SOLVER_REVISION", "FlowSolver", "StepOutput"]
+__all__ = ["CFL_LIMIT", "DTYPES", "SOLVER_REVISION", "BatchedFlowSolver", "FlowSolver",
+           "StepOutput", "resolve_device", "resolve_dtype"]
 
 # IF-HERK scheme A (Liska & Colonius 2016): explicit tableau and stage times.
 _SQ3 = math.sqrt(3.0)
@@ -55,6 +67,41 @@ SOLVER_REVISION = 2
 CFL_LIMIT = 0.5
 # Local Courant number beyond which the solution is taken to have blown up.
 _BLOWUP_CFL = 20.0
+
+#: Field precisions by name.
+DTYPES = {"float64": torch.float64, "float32": torch.float32}
+# Largest streamfunction table of the constraint correction kept (float64 bytes).
+_PSI_TABLE_BYTES = 64 * 2**20
+_PSI_TABLE_MIN_BATCH = 6
+# Cut-off of the integrating-factor kernel: below the round-off of each precision.
+_IF_TOL = {torch.float64: 1e-14, torch.float32: 1e-7}
+
+
+def resolve_dtype(dtype: str | torch.dtype) -> torch.dtype:
+    """A field precision from its name ("float64", "float32") or a torch dtype."""
+    if isinstance(dtype, torch.dtype) and dtype in DTYPES.values():
+        return dtype
+    if isinstance(dtype, str) and dtype in DTYPES:
+        return DTYPES[dtype]
+    raise ValueError(f"dtype must be one of {sorted(DTYPES)}, got {dtype!r}")
+
+
+def resolve_device(device: str | torch.device) -> torch.device:
+    """A torch device from "cpu", "cuda" or "cuda:N"; CUDA only where torch sees one."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError):
+        raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}") from None
+    if dev.type == "cuda":
+        if not torch.cuda.is_available():
+            raise ValueError(f"device {device!r} was asked for, but torch sees no CUDA device "
+                             "(use device='cpu')")
+        if dev.index is not None and dev.index >= torch.cuda.device_count():
+            raise ValueError(f"device {device!r}: only {torch.cuda.device_count()} CUDA "
+                             "device(s) present")
+    elif dev.type != "cpu":
+        raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+    return dev
 
 
 @dataclass(frozen=True)
@@ -88,8 +135,13 @@ def _window_indices(grid: Grid, window: tuple[slice, slice]) -> np.ndarray:
     return (rows[:, None] * grid.node_shape[1] + cols[None, :]).ravel()
 
 
-class FlowSolver:
-    """Viscous flow past one rigid body, in the body-fixed frame.
+class BatchedFlowSolver:
+    """Viscous flow past B copies of one rigid body, each in its own body-fixed frame.
+
+    Every plate shares the grid, the body and the precomputed operators; each has its
+    own pitch motion, forcing, time, step count and flow. `step` advances all of them;
+    a plate whose flow blows up is frozen at its last good step and reported in
+    `diverged` (by index) while the others go on.
 
     Parameters
     ----------
@@ -102,13 +154,17 @@ class FlowSolver:
         Reynolds number U c / nu.
     dt : float
         Time step; refused if U dt / dx exceeds `CFL_LIMIT`.
-    motion : Motion
-        Pitch kinematics (default: fixed at alpha = 0).
+    batch : int
+        Number of plates B.
+    motions : sequence of Motion, optional
+        Pitch kinematics of each plate (default: all fixed at alpha = 0).
     pivot : float
         Pivot position on the body x-axis (distance d from mid-chord, positive downstream).
-    forcing : sequence of force fields, optional
-        Objects with ``force(x, y, t) -> (fx, fy)`` in lab coordinates, ``active(t)`` and
-        optionally ``bbox()``, e.g. `gustctrl.gusts.Gust` or a `GustSequence`.
+    forcings : sequence of sequences of force fields, optional
+        Per plate, objects with ``force(x, y, t) -> (fx, fy)`` in lab coordinates,
+        ``active(t)`` and optionally ``bbox()``, e.g. `gustctrl.gusts.Gust` or a
+        `GustSequence`. Fields with a ``gaussian(t)`` method (isotropic Gaussians such
+        as the paper's gusts) are evaluated for the whole batch at once.
     freestream : float
         Free-stream speed U along the lab x-axis.
     kernel : str
@@ -119,7 +175,11 @@ class FlowSolver:
         Override of the Courant-number limit (for experiments).
     sponge : OutflowSponge, optional
         Damping band along the downstream edge for long-running wakes (off by default;
-        the circulation it removes accumulates in ``removed_circulation``).
+        the circulation it removes accumulates per plate in ``removed``).
+    dtype : "float64" or "float32"
+        Precision of the fields (the constraint multipliers stay in float64).
+    device : "cpu", "cuda" or "cuda:N"
+        Where the fields live; CUDA only when asked for and present.
     """
 
     def __init__(
@@ -128,14 +188,17 @@ class FlowSolver:
         body: Body | str | None = "plate",
         Re: float = 200.0,
         dt: float = 0.006,
-        motion: Motion | None = None,
+        batch: int = 1,
+        motions: Sequence[Motion] | None = None,
         pivot: float = 0.0,
-        forcing: Sequence | None = None,
+        forcings: Sequence[Sequence] | None = None,
         freestream: float = 1.0,
         kernel: str = "roma3",
         cfl_limit: float = CFL_LIMIT,
         use_cache: bool = True,
         sponge: OutflowSponge | None = None,
+        dtype: str | torch.dtype = "float64",
+        device: str | torch.device = "cpu",
     ):
         if not (math.isfinite(Re) and Re > 0):
             raise ValueError(f"Re must be a positive number, got {Re!r}")
@@ -143,6 +206,8 @@ class FlowSolver:
             raise ValueError(f"dt must be a positive number, got {dt!r}")
         if not (math.isfinite(freestream) and freestream >= 0):
             raise ValueError(f"freestream must be a non-negative number, got {freestream!r}")
+        if isinstance(batch, bool) or not isinstance(batch, int | np.integer) or batch < 1:
+            raise ValueError(f"batch must be a positive integer, got {batch!r}")
         cfl = freestream * dt / grid.dx
         if cfl > cfl_limit:
             raise StabilityError(
@@ -151,28 +216,42 @@ class FlowSolver:
                 f"dt <= {cfl_limit * grid.dx / max(freestream, 1e-300):.4g}"
             )
         self.grid = grid
+        self.batch = int(batch)
+        self.dtype = resolve_dtype(dtype)
+        self.device = resolve_device(device)
         self.body = plate(dx=grid.dx) if isinstance(body, str) and body == "plate" else body
         if self.body is not None and not isinstance(self.body, Body):
             raise TypeError(f"body must be a Body, 'plate' or None, got {body!r}")
         self.Re, self.nu, self.dt = float(Re), 1.0 / float(Re), float(dt)
-        self.motion = motion if motion is not None else FixedAngle(0.0)
+        if motions is None:
+            motions = [FixedAngle(0.0) for _ in range(self.batch)]
+        self.motions = list(motions)
+        if forcings is None:
+            forcings = [None] * self.batch
+        self.forcings = [_flatten_forcing(f) for f in forcings]
+        if len(self.motions) != self.batch or len(self.forcings) != self.batch:
+            raise ValueError(f"give one motion and one forcing list per plate ({self.batch}), "
+                             f"got {len(self.motions)} and {len(self.forcings)}")
         self.pivot = float(pivot)
         self.freestream = float(freestream)
         self.kernel = kernel
-        self.forcing = _flatten_forcing(forcing)
         if sponge is not None and not isinstance(sponge, OutflowSponge):
             raise TypeError(f"sponge must be an OutflowSponge or None, got {sponge!r}")
         self.sponge = sponge
-        self._sponge = (
-            None if sponge is None else SpongeApplier(sponge, grid, self.u_ref, self.dt)
-        )
-        self.removed_circulation = 0.0
+        self._sponge = None if sponge is None else SpongeApplier(
+            sponge, grid, self.u_ref, self.dt, self.dtype, self.device)
         self._build_operators(use_cache)
-        self.t = 0.0
-        self.step_count = 0
-        self.omega = np.zeros(grid.node_shape)
-        self.psi = np.zeros(grid.node_shape)
-        self.f = np.zeros(2 * self.n_points)
+        b, shape = self.batch, grid.node_shape
+        self.times = np.zeros(b)
+        self.step_counts = np.zeros(b, dtype=np.int64)
+        self.removed = np.zeros(b)
+        #: Plates whose flow blew up, by index: the error (time, step, reason). Such a
+        #: plate is not advanced until its slot is given a new state.
+        self.diverged: dict[int, SolverDivergedError] = {}
+        self._active = np.ones(self.batch, dtype=bool)
+        self._omega = torch.zeros((b, *shape), dtype=self.dtype, device=self.device)
+        self._psi = torch.zeros_like(self._omega)
+        self._f = torch.zeros((b, 2 * self.n_points), dtype=torch.float64, device=self.device)
 
     @property
     def u_ref(self) -> float:
@@ -183,15 +262,30 @@ class FlowSolver:
     def n_points(self) -> int:
         return 0 if self.body is None else self.body.n
 
+    def _tensor(self, x, dtype: torch.dtype | None = None) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(x), dtype=dtype or self.dtype, device=self.device)
+
     # -- set-up -------------------------------------------------------------------------
     def _build_operators(self, use_cache: bool) -> None:
+        # Operators are built in float64 on the CPU and then cast: the Schur complements
+        # need the reference precision whatever the fields are marched in.
         g = self.grid
-        self.poisson = LGFPoisson(g, use_cache=use_cache)
-        self.half_if = IntegratingFactor(g, 0.5 * self.nu * self.dt)
-        self._y_xf = g.y_cells[None, :]
-        self._x_yf = g.x_cells[:, None]
+        setup_poisson = LGFPoisson(g, use_cache=use_cache)
+        on_cpu64 = self.dtype == torch.float64 and self.device.type == "cpu"
+        self.poisson = setup_poisson if on_cpu64 else setup_poisson.astype(self.dtype,
+                                                                            self.device)
+        setup_if = IntegratingFactor(g, 0.5 * self.nu * self.dt)
+        self.half_if = (setup_if if self.dtype == torch.float64 else
+                        IntegratingFactor(g, 0.5 * self.nu * self.dt, tol=_IF_TOL[self.dtype]))
+        self._y_xf = self._tensor(g.y_cells[None, :])
+        self._x_yf = self._tensor(g.x_cells[:, None] - self.pivot)
         self._xf = g.xface_coords()
         self._yf = g.yface_coords()
+        # face coordinates, 1-D, for the separable (batched) Gaussian forcing
+        self._face_axes = {
+            "x": (self._tensor(g.x_nodes, torch.float64), self._tensor(g.y_cells, torch.float64)),
+            "y": (self._tensor(g.x_cells, torch.float64), self._tensor(g.y_nodes, torch.float64)),
+        }
         if self.body is None:
             return
         nb = self.body.n
@@ -208,94 +302,182 @@ class FlowSolver:
         # nodes) arrays over the whole grid would take tens of GB on fine grids.
         # The half-step integrating factor spreads C R f by its kernel's support, so a
         # window padded by more than that holds H C R f exactly.
-        pad = self.half_if.support + 1
+        pad = setup_if.support + 1
         spread = _node_window(g, cr.nonzero()[0], pad)
         cr_spread = cr[_window_indices(g, spread)].toarray().T.reshape(
             (2 * nb, *_window_shape(spread)))
-        hcr_spread = self.half_if.apply(cr_spread)
+        hcr_spread = setup_if.apply(cr_spread)
         nz = np.nonzero(np.abs(hcr_spread).sum(axis=0))
         cw = tuple(slice(w.start + k.min(), w.start + k.max() + 1) for w, k in zip(
             spread, nz, strict=True))
         self._corr_win = cw  # the nodes the constraint correction touches
+        self._corr_shape = _window_shape(cw)
         local = tuple(slice(c.start - w.start, c.stop - w.start)
                       for c, w in zip(cw, spread, strict=True))
-        self._hcr_win = np.ascontiguousarray(hcr_spread[(slice(None), *local)])
-        self._cr_win = np.ascontiguousarray(cr_spread[(slice(None), *local)])
+        hcr_win = hcr_spread[(slice(None), *local)].reshape(2 * nb, -1)
+        cr_win = cr_spread[(slice(None), *local)].reshape(2 * nb, -1)
+        self._hcr = self._tensor(hcr_win)
+        self._cr = self._tensor(cr_win)
         # B2 = E C L^-1 on the correction window: rows from Poisson solves of the
         # (symmetric) LGF, in chunks sized to keep the padded transforms near 64 MB
         cw_idx = _window_indices(g, cw)
         b2 = np.empty((2 * nb, len(cw_idx)))
         ect = ec.T.tocsc()
-        chunk = int(np.clip(2**26 // (16 * self.poisson.m0 * self.poisson.m1), 1, 32))
+        chunk = int(np.clip(2**26 // (16 * setup_poisson.m0 * setup_poisson.m1), 1, 32))
         for start in range(0, 2 * nb, chunk):
             cols = ect[:, start : start + chunk].toarray().T.reshape((-1, *g.node_shape))
-            b2[start : start + chunk] = self.poisson.solve(cols).reshape(len(cols), -1)[
+            b2[start : start + chunk] = setup_poisson.solve(cols).reshape(len(cols), -1)[
                 :, cw_idx]
         b2 *= interior.ravel()[cw_idx][None, :]
-        s_half = b2 @ self._hcr_win.reshape(2 * nb, -1).T
-        s_zero = b2 @ self._cr_win.reshape(2 * nb, -1).T
+        s_half = b2 @ hcr_win.T
+        s_zero = b2 @ cr_win.T
         # the nodes the body velocity reads (for E C psi)
         self._read_win = rw = _node_window(g, ec.indices, 0)
-        self._ec_win = ec[:, _window_indices(g, rw)].tocsr()
+        self._ec_win_t = self._tensor(ec[:, _window_indices(g, rw)].toarray().T)
         self._ec = ec
+        self._read_idx = self._tensor(_window_indices(g, rw), torch.int64)
+        # The streamfunction of a unit multiplier's correction, over the whole grid, when
+        # the table is small (the paper grid: 2n x nodes = 96 x 28441): then each stage
+        # needs only the full transform pair, and the correction's streamfunction is one
+        # matrix product. On large grids the windowed transforms do the same job.
+        # Reading the table costs about a full transform per stage whatever the batch,
+        # so it pays from a few plates on.
+        table_bytes = 2 * nb * g.node_shape[0] * g.node_shape[1] * 8
+        self._psi_table = None
+        if table_bytes <= _PSI_TABLE_BYTES and self.batch >= _PSI_TABLE_MIN_BATCH:
+            self._psi_table = {}
+            for name, op in (("half", hcr_win), ("zero", cr_win)):
+                fields = np.zeros((2 * nb, *g.node_shape))
+                fields[(slice(None), *cw)] = op.reshape(2 * nb, *self._corr_shape)
+                self._psi_table[name] = self._tensor(
+                    setup_poisson.solve(fields).reshape(2 * nb, -1))
         self._psi_window = self.poisson.window_inverse(*rw)
         self._corr_forward = self.poisson.window_forward(*self._corr_win)
         self.schur_cond = float(np.linalg.cond(s_half))
         self.s_half_inv = np.linalg.pinv(s_half, rcond=1e-12)
         self.s_zero_inv = np.linalg.pinv(s_zero, rcond=1e-12)
+        self._s_half_inv_t = self._tensor(self.s_half_inv.T, torch.float64)
+        self._s_zero_inv_t = self._tensor(self.s_zero_inv.T, torch.float64)
+        self._points = self._tensor(self.body.points, torch.float64)
+        self._ds = self._tensor(self.body.ds, torch.float64)
         self.interp = interp
         # filter for smooth tractions (Goza et al. 2016): f~ = W f / W 1, W = E E^T
         w = (interp @ interp.T).toarray()
         self._traction_filter = w / w.sum(axis=1, keepdims=True)
+        self._traction_filter_t = self._tensor(self._traction_filter[:nb, :nb], torch.float64)
+        self._sensor_maps: dict[tuple[float, ...], torch.Tensor] = {}
 
     # -- kinematics helpers -------------------------------------------------------------
-    def _freestream_body(self, alpha: float) -> tuple[float, float]:
-        """Lab free stream (U, 0) in body components."""
-        return self.freestream * math.cos(alpha), -self.freestream * math.sin(alpha)
+    def _kinematics(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Angle and rate of every plate at its own time ``t[b]``."""
+        alpha = np.empty(self.batch)
+        rate = np.empty(self.batch)
+        for b, (motion, tb) in enumerate(zip(self.motions, t, strict=True)):
+            alpha[b], rate[b] = motion(float(tb))[:2]
+        return alpha, rate
 
-    def to_lab(self, x: np.ndarray, y: np.ndarray, alpha: float | None = None):
-        """Lab coordinates of body-frame points (the pivot is fixed in both frames)."""
-        a = self.motion(self.t)[0] if alpha is None else alpha
-        c, s = math.cos(a), math.sin(a)
-        dxp = x - self.pivot
-        return self.pivot + c * dxp - s * y, s * dxp + c * y
+    def _column(self, values: np.ndarray, dtype: torch.dtype | None = None) -> torch.Tensor:
+        """Per-plate scalars as a (B, 1, 1) tensor that broadcasts over a field."""
+        return self._tensor(values, dtype).reshape(-1, 1, 1)
 
-    def to_body(self, x: np.ndarray, y: np.ndarray, alpha: float):
-        c, s = math.cos(alpha), math.sin(alpha)
-        dxp = x - self.pivot
-        return self.pivot + c * dxp + s * y, -s * dxp + c * y
-
-    def _constraint_rhs(self, t: float) -> np.ndarray:
-        """u_frame(X) - U_inf at the body points (what E u_psi must equal)."""
-        alpha, alpha_dot, _ = self.motion(t)
-        ub, vb = self._freestream_body(alpha)
-        pts = self.body.points
-        return np.concatenate(
-            [
-                -alpha_dot * pts[:, 1] - ub,
-                alpha_dot * (pts[:, 0] - self.pivot) - vb,
-            ]
-        )
+    def _constraint_rhs(self, alpha: np.ndarray, rate: np.ndarray) -> torch.Tensor:
+        """u_frame(X) - U_inf at the body points (what E u_psi must equal), (B, 2n)."""
+        a = self._tensor(alpha, torch.float64)[:, None]
+        r = self._tensor(rate, torch.float64)[:, None]
+        px, py = self._points[:, 0], self._points[:, 1]
+        return torch.cat([-r * py - self.freestream * torch.cos(a),
+                          r * (px - self.pivot) + self.freestream * torch.sin(a)], dim=1)
 
     # -- right-hand side ----------------------------------------------------------------
-    def _forcing_curl(self, t: float, alpha: float) -> np.ndarray | None:
-        active = [f for f in self.forcing if f.active(t)]
-        if not active:
-            return None
-        g = self.grid
-        fx = np.zeros(g.xface_shape)
-        fy = np.zeros(g.yface_shape)
-        c, s = math.cos(alpha), math.sin(alpha)
-        for field in active:
-            for comp, (xx, yy), out in ((0, self._xf, fx), (1, self._yf, fy)):
-                sl = self._subbox(field, alpha, xx, yy)
-                if sl is None:
+    def _forcing_curl(self, t: np.ndarray, alpha: np.ndarray) -> torch.Tensor | None:
+        """Curl of the body force of every plate at its own time and angle, or None."""
+        out = torch.zeros((self.batch, *self.grid.node_shape), dtype=self.dtype,
+                          device=self.device)
+        return out if self._add_forcing_curl(out, t, alpha) else None
+
+    def _add_forcing_curl(self, out: torch.Tensor, t: np.ndarray, alpha: np.ndarray) -> bool:
+        """Add the curl of every plate's body force to ``out``; False if none acts."""
+        gauss, other = [], []
+        for b in range(self.batch):
+            for field in self.forcings[b]:
+                if not field.active(float(t[b])):
                     continue
-                xl, yl = self.to_lab(xx[sl], yy[sl], alpha)
-                gx, gy = field.force(xl, yl, t)
-                # lab -> body components
-                out[sl] += (c * gx + s * gy) if comp == 0 else (-s * gx + c * gy)
-        return g.curl(fx, fy)
+                params = field.gaussian(float(t[b])) if hasattr(field, "gaussian") else None
+                if params is not None:
+                    gauss.append((b, *params))
+                else:
+                    other.append((b, field))
+        if gauss:
+            out[:, 1:-1, 1:-1] += self._gaussian_curl(np.array(gauss), alpha)
+        g = self.grid
+        for b, field in other:
+            fx = torch.zeros(g.xface_shape, dtype=self.dtype, device=self.device)
+            fy = torch.zeros(g.yface_shape, dtype=self.dtype, device=self.device)
+            self._add_field(fx, fy, field, float(t[b]), float(alpha[b]))
+            out[b] += g.curl(fx, fy)
+        return bool(gauss or other)
+
+    def _gaussian_curl(self, rows: np.ndarray, alpha: np.ndarray) -> torch.Tensor:
+        """Interior curl of isotropic Gaussian forces, rows (plate, Fx, Fy, x0, y0, sigma)
+        in the lab frame, for the whole batch: (B, nx-1, ny-1).
+
+        A round Gaussian is the same function in any rotated frame, so in body
+        coordinates each face component is an outer product of two 1-D Gaussians about
+        the rotated centre, and the grid's curl (d fy/dx - d fx/dy, `Grid.curl`) of an
+        outer product is an outer product of a difference and a sample: per plate, one
+        matrix product over its gusts.
+        """
+        plate_of = rows[:, 0].astype(int)
+        a = alpha[plate_of]
+        c, s = np.cos(a), np.sin(a)
+        gx, gy, x0, y0, sig = rows[:, 1], rows[:, 2], rows[:, 3], rows[:, 4], rows[:, 5]
+        # lab -> body: the centre about the pivot, and the force components
+        dxp = x0 - self.pivot
+        xb, yb = self.pivot + c * dxp + s * y0, -s * dxp + c * y0
+        amp_x, amp_y = c * gx + s * gy, -s * gx + c * gy
+
+        def samples(coords: torch.Tensor, centre: np.ndarray) -> torch.Tensor:
+            z = (coords[None, :] - self._tensor(centre, torch.float64)[:, None]) \
+                / self._tensor(sig, torch.float64)[:, None]
+            return torch.exp(-(z**2))
+
+        (xn, yc), (xc, yn) = self._face_axes["x"], self._face_axes["y"]
+        ex, ey = samples(xn, xb), samples(yc, yb)       # fx = amp_x ex(x) ey(y) on x-faces
+        hx, hy = samples(xc, xb), samples(yn, yb)       # fy = amp_y hx(x) hy(y) on y-faces
+        inv = 1.0 / self.grid.dx
+        # curl = [amp_y (hx[i] - hx[i-1]) hy[j] - amp_x ex[i] (ey[j] - ey[j-1])] / dx
+        left = torch.stack([self._tensor(amp_y * inv, torch.float64)[:, None] * torch.diff(hx),
+                            -self._tensor(amp_x * inv, torch.float64)[:, None] * ex[:, 1:-1]],
+                           dim=1)                       # (R, 2, nx-1)
+        right = torch.stack([hy[:, 1:-1], torch.diff(ey)], dim=1)   # (R, 2, ny-1)
+        # gather each plate's gusts side by side: rank 2 G per plate, zero-padded
+        # (rows come plate by plate, so a row's slot is its offset from its plate's first)
+        counts = np.bincount(plate_of, minlength=self.batch)
+        slot = np.arange(len(rows)) - (np.cumsum(counts) - counts)[plate_of]
+        width = 2 * int(counts.max())
+        left, right = left.to(self.dtype), right.to(self.dtype)
+        u = left.new_zeros((self.batch, width, left.shape[-1]))
+        v = right.new_zeros((self.batch, width, right.shape[-1]))
+        pos = torch.as_tensor(plate_of, device=self.device)
+        for k in (0, 1):
+            col = torch.as_tensor(2 * slot + k, device=self.device)
+            u[pos, col] = left[:, k]
+            v[pos, col] = right[:, k]
+        return u.transpose(1, 2) @ v
+
+    def _add_field(self, fx: torch.Tensor, fy: torch.Tensor, field, t: float,
+                   alpha: float) -> None:
+        """A general force field, evaluated on the face sub-box that can feel it."""
+        c, s = math.cos(alpha), math.sin(alpha)
+        for comp, (xx, yy), out in ((0, self._xf, fx), (1, self._yf, fy)):
+            sl = self._subbox(field, alpha, xx, yy)
+            if sl is None:
+                continue
+            xl, yl = self.to_lab(xx[sl], yy[sl], alpha)
+            gx, gy = field.force(xl, yl, t)
+            # lab -> body components
+            part = (c * gx + s * gy) if comp == 0 else (-s * gx + c * gy)
+            out[sl] += self._tensor(part)
 
     def _subbox(self, field, alpha: float, xx: np.ndarray, yy: np.ndarray):
         """Index window of the face array that can feel ``field`` (its lab bbox, rotated)."""
@@ -310,71 +492,125 @@ class FlowSolver:
             return None
         return (slice(i0, i1), slice(j0, j1))
 
-    def _rates(self, omega: np.ndarray, psi: np.ndarray, t: float, check: bool = False):
-        """Explicit right-hand side: advection by the relative velocity plus body forcing."""
-        alpha, alpha_dot, _ = self.motion(t)
-        ub, vb = self._freestream_body(alpha)
-        u, v = self.grid.velocity(psi)
-        u += ub + alpha_dot * self._y_xf
-        v += vb - alpha_dot * (self._x_yf - self.pivot)
-        if check:
-            self._check_speed(u, v, t)
-        rate = self.grid.lamb_curl(omega, u, v)
-        src = self._forcing_curl(t, alpha)
-        if src is not None:
-            rate += src
-        return rate
+    def to_lab(self, x: np.ndarray, y: np.ndarray, alpha: float):
+        """Lab coordinates of body-frame points at angle ``alpha`` (the pivot is fixed
+        in both frames)."""
+        c, s = math.cos(alpha), math.sin(alpha)
+        dxp = x - self.pivot
+        return self.pivot + c * dxp - s * y, s * dxp + c * y
 
-    def _check_speed(self, u: np.ndarray, v: np.ndarray, t: float) -> None:
-        speed = max(float(np.max(np.abs(u))), float(np.max(np.abs(v))))
-        if not (speed * self.dt / self.grid.dx < _BLOWUP_CFL):
-            raise SolverDivergedError(
-                self.step_count + 1,
-                t,
-                f"local Courant number {speed * self.dt / self.grid.dx:.3g} "
-                f"(max speed {speed:.3g})",
-            )
+    def to_body(self, x: np.ndarray, y: np.ndarray, alpha: float):
+        c, s = math.cos(alpha), math.sin(alpha)
+        dxp = x - self.pivot
+        return self.pivot + c * dxp + s * y, -s * dxp + c * y
+
+    def _rates(self, omega: torch.Tensor, psi: torch.Tensor, t: np.ndarray,
+               kin: tuple[np.ndarray, np.ndarray],
+               check: bool = False) -> tuple[torch.Tensor, np.ndarray | None]:
+        """Explicit right-hand side (advection by the relative velocity plus body
+        forcing), and with ``check`` each plate's largest face speed (the blow-up test
+        of the step, once per step)."""
+        alpha, rate = kin
+        r = self._column(rate)
+        ub = self._column(self.freestream * np.cos(alpha))
+        vb = self._column(-self.freestream * np.sin(alpha))
+        out = torch.empty_like(omega)
+        speed = omega.new_empty((2, omega.shape[0])) if check else None
+        for part in cache_blocks(omega):
+            u, v = self.grid.velocity(psi[part])
+            u += ub[part] + r[part] * self._y_xf
+            v += vb[part] - r[part] * self._x_yf
+            if check:
+                for k, w in enumerate((u, v)):
+                    speed[k, part] = w.reshape(w.shape[0], -1).abs().amax(dim=1)
+            self.grid.lamb_curl(omega[part], u, v, out=out[part])
+        self._add_forcing_curl(out, t, alpha)
+        return out, None if speed is None else speed.amax(dim=0).cpu().numpy().astype(float)
 
     # -- time marching --------------------------------------------------------------------
-    def step(self, n: int = 1) -> StepOutput:
-        """Advance ``n`` time steps; returns the loads at the new time."""
-        for _ in range(n):
-            self._step_once()
-        return self.output()
+    def step(self, n: int = 1) -> None:
+        """Advance every plate that has not diverged by ``n`` time steps."""
+        self.advance(n)
+
+    def advance(self, n: int = 1, active: np.ndarray | None = None) -> None:
+        """Advance the plates selected by ``active`` (default all) by ``n`` time steps;
+        the others, and any that diverge (see `diverged`), keep their state. Never
+        raises for a diverged plate (`FlowSolver.step` does)."""
+        self._active = (np.ones(self.batch, dtype=bool) if active is None
+                        else np.asarray(active, dtype=bool))
+        with _flush_subnormals():
+            for _ in range(n):
+                self._step_once()
 
     def _step_once(self) -> None:
         if self.body is None:
             return self._step_unconstrained()
-        dt, t, h = self.dt, self.t, self.half_if.apply
-        cw = self._corr_win
-        y = self.omega
-        n0 = self._rates(y, self.psi, t, check=True)
+        dt, t, h = self.dt, self.times.copy(), self.half_if.apply
+        cw = (slice(None), *self._corr_win)
+        k_half, k_end = self._kinematics(t + 0.5 * dt), self._kinematics(t + dt)
+        y = self._omega
+        n0, speed = self._rates(y, self._psi, t, self._kinematics(t), check=True)
         p = h(y)
         q = h(n0)
-        y1 = p + (dt * _A11) * q
-        z1, corr1, psi1 = self._project(y1, t + 0.5 * dt, self.s_half_inv, self._hcr_win)
+        # (torch.add with alpha: one pass per term instead of a scale and an add)
+        y1 = torch.add(p, q, alpha=dt * _A11)
+        z1, corr1, psi1 = self._project(y1, k_half, self._s_half_inv_t, self._hcr)
         k1 = q
         k1[cw] += corr1 * (1.0 / (dt * _A11))
-        n1 = self._rates(y1, psi1, t + 0.5 * dt)
-        y2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
-        z2, _, psi2 = self._project(y2, t + dt, self.s_half_inv, self._hcr_win)
-        n2 = self._rates(y2, psi2, t + dt)
+        n1, _ = self._rates(y1, psi1, t + 0.5 * dt, k_half)
+        y2 = h(torch.add(p, k1, alpha=dt * _A21).add_(n1, alpha=dt * _A22))
+        z2, _, psi2 = self._project(y2, k_end, self._s_half_inv_t, self._hcr)
+        n2, _ = self._rates(y2, psi2, t + dt, k_end)
         k2 = n1
-        k2[cw] += np.tensordot(z2, self._cr_win, axes=1) * (1.0 / (dt * _A22))
-        y3 = h(p + (dt * _A31) * k1 + (dt * _A32) * k2)
-        y3 += (dt * _A33) * n2
-        self._damp(y3)
-        z3, _, psi3 = self._project(y3, t + dt, self.s_zero_inv, self._cr_win)
+        k2[cw] += self._correction(z2, self._cr) * (1.0 / (dt * _A22))
+        y3 = h(torch.add(p, k1, alpha=dt * _A31).add_(k2, alpha=dt * _A32))
+        y3.add_(n2, alpha=dt * _A33)
+        removed = self._damp(y3)
+        z3, _, psi3 = self._project(y3, k_end, self._s_zero_inv_t, self._cr)
         f = self._step_force(z1, z2, z3, t)
-        if not (np.isfinite(f).all() and np.isfinite(y3.sum())):
-            raise SolverDivergedError(self.step_count + 1, t + dt, "non-finite vorticity or force")
-        self.omega, self.psi, self.f = y3, psi3, f
-        self.t = t + dt
-        self.step_count += 1
+        finite = (torch.isfinite(f).all(dim=1) & torch.isfinite(y3.sum(dim=(-2, -1)))).cpu()
+        self._commit(y3, psi3, f, removed, speed, finite.numpy())
 
-    def _step_force(self, z1: np.ndarray, z2: np.ndarray, z3: np.ndarray,
-                    t: float) -> np.ndarray:
-        """Constraint force of the step just taken (body components at its end).
+    def _commit(self, omega: torch.Tensor, psi: torch.Tensor, f: torch.Tensor | None,
+                removed: np.ndarray, speed: np.ndarray, finite: np.ndarray) -> None:
+        """Take the new fields of the plates that are still good; freeze the others at
+        their last good step and record why (step index and the step's end time)."""
+        dt = self.dt
+        for b in range(self.batch):
+            if b in self.diverged or not self._active[b]:
+                continue
+            courant = speed[b] * dt / self.grid.dx
+            if not courant < _BLOWUP_CFL:
+                reason = f"local Courant number {courant:.3g} (max speed {speed[b]:.3g})"
+            elif not finite[b]:
+                reason = "non-finite vorticity or force"
+            else:
+                continue
+            self.diverged[b] = SolverDivergedError(int(self.step_counts[b]) + 1,
+                                                   float(self.times[b] + dt), reason)
+        keep = self._active.copy()
+        keep[list(self.diverged)] = False
+        if keep.all():
+            self._omega, self._psi = omega, psi
+            if f is not None:
+                self._f = f
+        else:
+            sel = torch.as_tensor(keep, device=self.device)
+            self._omega = torch.where(sel[:, None, None], omega, self._omega)
+            self._psi = torch.where(sel[:, None, None], psi, self._psi)
+            if f is not None:
+                self._f = torch.where(sel[:, None], f, self._f)
+        self.removed[keep] += removed[keep]
+        self.times[keep] += dt
+        self.step_counts[keep] += 1
+
+    def _correction(self, z: torch.Tensor, op: torch.Tensor) -> torch.Tensor:
+        """The vorticity of multipliers ``z`` (B, 2n) on the correction window."""
+        return (z.to(self.dtype) @ op).reshape(-1, *self._corr_shape)
+
+    def _step_force(self, z1: torch.Tensor, z2: torch.Tensor, z3: torch.Tensor,
+                    t: np.ndarray) -> torch.Tensor:
+        """Constraint force of the step just taken (body components at its end), (B, 2n).
 
         Each stage's multiplier enters the new vorticity with its weight in the last row
         of the tableau, and the integrating factor conserves the vorticity impulse, so
@@ -386,57 +622,293 @@ class FlowSolver:
         z1 = self._stage1_in_end_frame(z1, t)
         return ((_A31 / _A11) * z1 + (_A32 / _A22) * z2 + z3) * (1.0 / self.dt)
 
-    def _stage1_in_end_frame(self, z1: np.ndarray, t: float) -> np.ndarray:
+    def _stage1_in_end_frame(self, z1: torch.Tensor, t: np.ndarray) -> torch.Tensor:
         """Stage 1 acted in the body frame of half a step earlier; its components in
         the frame at the end of the step."""
-        a1, a3 = self.motion(t + 0.5 * self.dt)[0], self.motion(t + self.dt)[0]
-        if a1 == a3:
+        a1 = self._kinematics(t + 0.5 * self.dt)[0]
+        a3 = self._kinematics(t + self.dt)[0]
+        if np.array_equal(a1, a3):
             return z1
-        c, s = math.cos(a1 - a3), math.sin(a1 - a3)
+        c = self._tensor(np.cos(a1 - a3), torch.float64)[:, None]
+        s = self._tensor(np.sin(a1 - a3), torch.float64)[:, None]
         nb = self.body.n
-        return np.concatenate([c * z1[:nb] - s * z1[nb:], s * z1[:nb] + c * z1[nb:]])
+        zx, zy = z1[:, :nb], z1[:, nb:]
+        return torch.cat([c * zx - s * zy, s * zx + c * zy], dim=1)
 
-    def _damp(self, y: np.ndarray) -> None:
+    def _damp(self, y: torch.Tensor) -> np.ndarray:
         # before the last projection, so the step still ends with exact no slip
-        if self._sponge is not None:
-            self.removed_circulation += self._sponge.apply(y)
+        if self._sponge is None:
+            return np.zeros(self.batch)
+        return self._sponge.apply(y).cpu().numpy().astype(float)
 
-    def _project(self, y: np.ndarray, t: float, s_inv: np.ndarray, corr_op: np.ndarray):
+    def _project(self, y: torch.Tensor, kin: tuple[np.ndarray, np.ndarray],
+                 s_inv_t: torch.Tensor, corr_op: torch.Tensor):
         """Enforce no slip on the candidate ``y`` (in place); return (z, correction, psi).
 
-        One forward transform serves twice: its partial inverse at the body gives the
-        slip of ``y``, and after adding the (windowed) transform of the correction its
+        The multipliers z come from the float64 pseudo-inverse of the Schur complement
+        in either precision. With the streamfunction table (small grids) the slip is
+        read off psi of ``y`` and the correction's streamfunction added from the table;
+        otherwise one forward transform serves twice: its partial inverse at the body
+        gives the slip, and after adding the (windowed) transform of the correction its
         full inverse is the streamfunction of the corrected field.
         """
-        psi_hat = self.poisson.forward(y)
-        slip = self._ec_win @ self._psi_window(psi_hat).ravel()
-        z = s_inv @ (self._constraint_rhs(t) - slip)
-        corr = np.tensordot(z, corr_op, axes=1)
-        y[self._corr_win] += corr
+        b = y.shape[0]
+        table = "half" if corr_op is self._hcr else "zero"
+        if self._psi_table is not None:
+            psi = self.poisson.solve(y)
+            slip = psi.reshape(b, -1)[:, self._read_idx] @ self._ec_win_t
+        else:
+            psi_hat = self.poisson.forward(y)
+            slip = self._psi_window(psi_hat).reshape(b, -1) @ self._ec_win_t
+        z = (self._constraint_rhs(*kin) - slip.to(torch.float64)) @ s_inv_t
+        corr = self._correction(z, corr_op)
+        y[(slice(None), *self._corr_win)] += corr
+        if self._psi_table is not None:
+            psi += (z.to(self.dtype) @ self._psi_table[table]).reshape(psi.shape)
+            return z, corr, psi
         psi_hat += self._corr_forward(corr)
         return z, corr, self.poisson.inverse(psi_hat)
 
-    def slip(self) -> np.ndarray:
-        """E u - u_body at the body points now ([u..., v...]); zero to round-off."""
-        return self._ec @ self.psi.ravel() - self._constraint_rhs(self.t)
-
     def _step_unconstrained(self) -> None:
         """The same scheme with no body (no constraint force)."""
-        dt, t, h = self.dt, self.t, self.half_if.apply
-        y = self.omega
+        dt, t, h = self.dt, self.times.copy(), self.half_if.apply
+        k_half, k_end = self._kinematics(t + 0.5 * dt), self._kinematics(t + dt)
+        y = self._omega
         p = h(y)
-        k1 = h(self._rates(y, self.psi, t, check=True))
+        n0, speed = self._rates(y, self._psi, t, self._kinematics(t), check=True)
+        k1 = h(n0)
         y1 = p + (dt * _A11) * k1
-        n1 = self._rates(y1, self.poisson.solve(y1), t + 0.5 * dt)
+        n1, _ = self._rates(y1, self.poisson.solve(y1), t + 0.5 * dt, k_half)
         y2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
-        n2 = self._rates(y2, self.poisson.solve(y2), t + dt)
+        n2, _ = self._rates(y2, self.poisson.solve(y2), t + dt, k_end)
         y3 = h(p + (dt * _A31) * k1 + (dt * _A32) * n1) + (dt * _A33) * n2
-        self._damp(y3)
-        if not np.isfinite(y3.sum()):
-            raise SolverDivergedError(self.step_count + 1, t + dt, "non-finite vorticity")
-        self.omega, self.psi = y3, self.poisson.solve(y3)
-        self.t = t + dt
-        self.step_count += 1
+        removed = self._damp(y3)
+        finite = torch.isfinite(y3.sum(dim=(-2, -1))).cpu().numpy()
+        self._commit(y3, self.poisson.solve(y3), None, removed, speed, finite)
+
+    # -- outputs, whole batch -------------------------------------------------------------
+    def angles(self) -> tuple[np.ndarray, np.ndarray]:
+        """Pitch angle and rate of every plate now."""
+        return self._kinematics(self.times)
+
+    def body_forces(self) -> np.ndarray:
+        """Force on each body (per unit span), lab components (B, 2): the momentum the
+        last step gave the fluid, per unit time (equal to minus the rate of change of
+        the vorticity impulse; see `_step_force`)."""
+        if self.body is None:
+            return np.zeros((self.batch, 2))
+        nb = self.body.n
+        fb = -torch.stack([self._f[:, :nb] @ self._ds, self._f[:, nb:] @ self._ds], dim=1)
+        fb = fb.cpu().numpy()
+        alpha = self.angles()[0]
+        c, s = np.cos(alpha), np.sin(alpha)
+        return np.stack([c * fb[:, 0] - s * fb[:, 1], s * fb[:, 0] + c * fb[:, 1]], axis=1)
+
+    def circulations(self) -> np.ndarray:
+        """Total circulation on each grid (wake plus the bound vortex sheet), (B,)."""
+        total = self._omega.sum(dim=(-2, -1), dtype=torch.float64)
+        return total.cpu().numpy() * self.grid.dx**2
+
+    def loads(self) -> dict[str, np.ndarray]:
+        """Time, lift and drag coefficients, angle, rate and circulation per plate."""
+        force = self.body_forces()
+        q = 0.5 * self.u_ref**2
+        alpha, rate = self.angles()
+        return {"t": self.times.copy(), "cl": force[:, 1] / q, "cd": force[:, 0] / q,
+                "alpha": alpha, "alpha_dot": rate, "circulation": self.circulations()}
+
+    def tractions(self, filtered: bool = True) -> torch.Tensor:
+        """Traction jump at the body points in body components, (B, N, 2): force per
+        length by the fluid (point by point the same stage combination as the force)."""
+        nb = self.body.n
+        t = -torch.stack([self._f[:, :nb], self._f[:, nb:]], dim=2)
+        if filtered:
+            t = self._traction_filter_t @ t
+        return t
+
+    def pressure_jumps(self, x: np.ndarray, filtered: bool = True) -> np.ndarray:
+        """C_dp = (p_lower - p_upper)/(0.5 rho U^2) of every plate at chord positions
+        ``x`` (from mid-chord, linear between body points), shape (B, len(x))."""
+        if self.body is None or self.body.kind != "plate":
+            raise ValueError("pressure_jump is defined for a plate body")
+        x = np.asarray(x, dtype=float)
+        half = 0.5 * self.body.params["chord"]
+        if np.any(np.abs(x) > half):
+            raise ValueError(f"sensor positions must lie on the plate, |x| <= {half}")
+        key = tuple(x.ravel().tolist())
+        m = self._sensor_maps.get(key)
+        if m is None:
+            # linear interpolation as a matrix: the interpolant of each unit vector
+            xs = self.body.points[:, 0]
+            eye = np.eye(self.body.n)
+            m = self._tensor(np.stack([np.interp(x.ravel(), xs, e) for e in eye]),
+                             torch.float64)
+            self._sensor_maps[key] = m
+        cdp = self.tractions(filtered)[:, :, 1] @ m / (0.5 * self.u_ref**2)
+        return cdp.cpu().numpy().reshape(self.batch, *x.shape)
+
+    # -- per-slot state -------------------------------------------------------------------
+    def get_state(self, index: int = 0) -> FlowState:
+        """The flow state of plate ``index`` (float64 numpy arrays)."""
+        return FlowState(
+            omega=self._omega[index].cpu().numpy().astype(float),
+            t=float(self.times[index]),
+            step=int(self.step_counts[index]),
+            f=self._f[index].cpu().numpy().astype(float),
+            motion=self.motions[index].get_state(),
+            meta={**self.describe(), "removed_circulation": float(self.removed[index])},
+            psi=self._psi[index].cpu().numpy().astype(float),
+        )
+
+    def set_state(self, state: FlowState, check: bool = True, index: int = 0) -> None:
+        """Put ``state`` into plate ``index`` (and clear its divergence record)."""
+        self.set_states(state, [index], check)
+
+    def set_states(self, state: FlowState, indices: Sequence[int], check: bool = True) -> None:
+        """Put the same ``state`` into the plates ``indices`` (e.g. the developed flow at
+        the reset of several runs)."""
+        if state.omega.shape != self.grid.node_shape:
+            raise ValueError(
+                f"state vorticity has shape {state.omega.shape}, grid needs {self.grid.node_shape}"
+            )
+        if check:
+            mine = self.describe()
+            check_description(state.meta, {k: mine[k] for k in STATE_KEYS})
+        idx = list(indices)
+        omega = self._tensor(state.omega)
+        psi = (self._tensor(state.psi) if state.psi is not None
+               and state.psi.shape == self.grid.node_shape else self.poisson.solve(omega))
+        self._omega[idx] = omega
+        self._psi[idx] = psi
+        if self.n_points:
+            self._f[idx] = self._tensor(state.f, torch.float64)
+        self.times[idx] = float(state.t)
+        self.step_counts[idx] = int(state.step)
+        self.removed[idx] = float(state.meta.get("removed_circulation", 0.0))
+        for b in idx:
+            self.diverged.pop(b, None)
+            motion = self.motions[b]
+            if state.motion.get("type") == motion.get_state().get("type"):
+                motion.set_state(state.motion)
+
+    def snapshot(self) -> dict:
+        """A copy of every plate's flow, times and counters (see `restore`)."""
+        return {"omega": self._omega.clone(), "psi": self._psi.clone(), "f": self._f.clone(),
+                "times": self.times.copy(), "steps": self.step_counts.copy(),
+                "removed": self.removed.copy(), "diverged": dict(self.diverged)}
+
+    def restore(self, snap: dict, indices: Sequence[int] | None = None) -> None:
+        """Return the plates ``indices`` (default all) to a `snapshot`."""
+        idx = list(range(self.batch)) if indices is None else list(indices)
+        if not idx:
+            return
+        self._omega[idx] = snap["omega"][idx]
+        self._psi[idx] = snap["psi"][idx]
+        self._f[idx] = snap["f"][idx]
+        self.times[idx] = snap["times"][idx]
+        self.step_counts[idx] = snap["steps"][idx]
+        self.removed[idx] = snap["removed"][idx]
+        for b in idx:
+            self.diverged.pop(b, None)
+            if b in snap["diverged"]:
+                self.diverged[b] = snap["diverged"][b]
+
+    def describe(self) -> dict:
+        return {
+            "grid": self.grid.to_dict(),
+            "Re": self.Re,
+            "dt": self.dt,
+            "body": None if self.body is None else self.body.to_dict(),
+            "pivot": self.pivot,
+            "freestream": self.freestream,
+            "kernel": self.kernel,
+            "sponge": None if self.sponge is None else self.sponge.to_dict(),
+        }
+
+
+class FlowSolver(BatchedFlowSolver):
+    """Viscous flow past one rigid body, in the body-fixed frame: the B = 1 case of
+    `BatchedFlowSolver`, with numpy-facing accessors.
+
+    Takes the parameters of `BatchedFlowSolver` except ``batch``, with one ``motion``
+    (default: fixed at alpha = 0) and one ``forcing`` list instead of the per-plate
+    sequences. ``omega``, ``psi`` and ``f`` are numpy arrays (views of the fields in
+    float64 on the CPU, the default); a step that blows up raises
+    `SolverDivergedError` and leaves the state at the last good step.
+    """
+
+    def __init__(
+        self,
+        grid: Grid = PAPER_GRID,
+        body: Body | str | None = "plate",
+        Re: float = 200.0,
+        dt: float = 0.006,
+        motion: Motion | None = None,
+        pivot: float = 0.0,
+        forcing: Sequence | None = None,
+        freestream: float = 1.0,
+        kernel: str = "roma3",
+        cfl_limit: float = CFL_LIMIT,
+        use_cache: bool = True,
+        sponge: OutflowSponge | None = None,
+        dtype: str | torch.dtype = "float64",
+        device: str | torch.device = "cpu",
+    ):
+        super().__init__(grid, body, Re, dt, 1, [motion if motion is not None else
+                                                  FixedAngle(0.0)], pivot, [forcing],
+                         freestream, kernel, cfl_limit, use_cache, sponge, dtype, device)
+
+    # -- the single plate's state as attributes -------------------------------------------
+    @property
+    def motion(self) -> Motion:
+        return self.motions[0]
+
+    @motion.setter
+    def motion(self, value: Motion) -> None:
+        self.motions[0] = value
+
+    @property
+    def forcing(self) -> list:
+        return self.forcings[0]
+
+    @forcing.setter
+    def forcing(self, value) -> None:
+        self.forcings[0] = _flatten_forcing(value)
+
+    @property
+    def omega(self) -> np.ndarray:
+        return self._omega[0].cpu().numpy()
+
+    @property
+    def psi(self) -> np.ndarray:
+        return self._psi[0].cpu().numpy()
+
+    @property
+    def f(self) -> np.ndarray:
+        return self._f[0].cpu().numpy()
+
+    @property
+    def t(self) -> float:
+        return float(self.times[0])
+
+    @property
+    def step_count(self) -> int:
+        return int(self.step_counts[0])
+
+    @property
+    def removed_circulation(self) -> float:
+        return float(self.removed[0])
+
+    # -- time marching --------------------------------------------------------------------
+    def step(self, n: int = 1) -> StepOutput:
+        """Advance ``n`` time steps; returns the loads at the new time."""
+        self._active = np.ones(1, dtype=bool)
+        with _flush_subnormals():
+            for _ in range(n):
+                self._step_once()
+                if self.diverged:
+                    raise self.diverged.pop(0)
+        return self.output()
 
     def set_vorticity(self, omega: np.ndarray, t: float | None = None) -> None:
         """Replace the vorticity (body-frame nodes; boundary nodes are zeroed)."""
@@ -447,37 +919,34 @@ class FlowSolver:
             raise ValueError("omega must be finite")
         omega[0, :] = omega[-1, :] = 0.0
         omega[:, 0] = omega[:, -1] = 0.0
-        self.omega = omega
-        self.psi = self.poisson.solve(omega)
+        self._omega[0] = self._tensor(omega)
+        self._psi[0] = self.poisson.solve(self._omega[0])
         if t is not None:
-            self.t = float(t)
+            self.times[0] = float(t)
 
     # -- outputs --------------------------------------------------------------------------
+    def slip(self) -> np.ndarray:
+        """E u - u_body at the body points now ([u..., v...]); zero to round-off."""
+        rhs = self._constraint_rhs(*self.angles())[0].cpu().numpy()
+        return self._ec @ self.psi.ravel().astype(float) - rhs
+
+    def to_lab(self, x: np.ndarray, y: np.ndarray, alpha: float | None = None):
+        """Lab coordinates of body-frame points (the pivot is fixed in both frames)."""
+        return super().to_lab(x, y, self.motion(self.t)[0] if alpha is None else alpha)
+
     def body_force(self) -> np.ndarray:
-        """Force on the body (per unit span), lab components (Fx, Fy): the momentum the
-        last step gave the fluid, per unit time (equal to minus the rate of change of the
-        vorticity impulse; see `_step_force`)."""
-        if self.body is None:
-            return np.zeros(2)
-        nb = self.body.n
-        fb = -np.array([self.f[:nb] @ self.body.ds, self.f[nb:] @ self.body.ds])
-        alpha = self.motion(self.t)[0]
-        c, s = math.cos(alpha), math.sin(alpha)
-        return np.array([c * fb[0] - s * fb[1], s * fb[0] + c * fb[1]])
+        """Force on the body (per unit span), lab components (Fx, Fy) (see `body_forces`)."""
+        return self.body_forces()[0]
 
     def output(self) -> StepOutput:
-        fx, fy = self.body_force()
-        q = 0.5 * self.u_ref**2
-        alpha, alpha_dot, _ = self.motion(self.t)
-        return StepOutput(self.t, fy / q, fx / q, alpha, alpha_dot, self.circulation())
+        loads = self.loads()
+        return StepOutput(*(float(loads[k][0]) for k in
+                            ("t", "cl", "cd", "alpha", "alpha_dot", "circulation")))
 
     def traction(self, filtered: bool = True, frame: str = "lab") -> np.ndarray:
         """Traction jump on the body at its points, (N, 2): force per length by the fluid
         (point by point the same stage combination as `body_force`)."""
-        nb = self.body.n
-        t = -np.column_stack([self.f[:nb], self.f[nb:]])
-        if filtered:
-            t = self._traction_filter[:nb, :nb] @ t
+        t = self.tractions(filtered)[0].cpu().numpy()
         if frame == "body":
             return t
         alpha = self.motion(self.t)[0]
@@ -492,28 +961,20 @@ class FlowSolver:
         """
         if self.body is None or self.body.kind != "plate":
             raise ValueError("pressure_jump is defined for a plate body")
-        tb = self.traction(filtered=filtered, frame="body")
-        cdp = tb[:, 1] / (0.5 * self.u_ref**2)
-        xs = self.body.points[:, 0]
         if x is None:
-            return cdp
-        x = np.asarray(x, dtype=float)
-        half = 0.5 * self.body.params["chord"]
-        if np.any(np.abs(x) > half):
-            raise ValueError(f"sensor positions must lie on the plate, |x| <= {half}")
-        return np.interp(x, xs, cdp)
+            return self.traction(filtered=filtered, frame="body")[:, 1] / (0.5 * self.u_ref**2)
+        return self.pressure_jumps(x, filtered)[0]
 
     def circulation(self) -> float:
         """Total circulation on the grid (wake plus the bound vortex sheet)."""
-        return float(self.omega.sum() * self.grid.dx**2)
+        return float(self.circulations()[0])
 
     def velocity(self, frame: str = "lab") -> tuple[np.ndarray, np.ndarray]:
         """Face velocities. ``lab``: lab velocity in lab components interpolated to nodes."""
         alpha = self.motion(self.t)[0]
-        u, v = self.grid.velocity(self.psi)
-        ub, vb = self._freestream_body(alpha)
-        u = u + ub
-        v = v + vb
+        u, v = self.grid.velocity(self.psi.astype(float))
+        u = u + self.freestream * math.cos(alpha)
+        v = v - self.freestream * math.sin(alpha)
         if frame == "body-faces":
             return u, v
         un = np.zeros(self.grid.node_shape)
@@ -532,49 +993,6 @@ class FlowSolver:
         x, y = self.grid.node_coords()
         return self.to_lab(x, y)
 
-    # -- state ----------------------------------------------------------------------------
-    def get_state(self) -> FlowState:
-        return FlowState(
-            omega=self.omega.copy(),
-            t=self.t,
-            step=self.step_count,
-            f=self.f.copy(),
-            motion=self.motion.get_state(),
-            meta={**self.describe(), "removed_circulation": self.removed_circulation},
-            psi=self.psi.copy(),
-        )
-
-    def set_state(self, state: FlowState, check: bool = True) -> None:
-        if state.omega.shape != self.grid.node_shape:
-            raise ValueError(
-                f"state vorticity has shape {state.omega.shape}, grid needs {self.grid.node_shape}"
-            )
-        if check:
-            mine = self.describe()
-            check_description(state.meta, {k: mine[k] for k in STATE_KEYS})
-        self.omega = state.omega.copy()
-        self.f = state.f.copy()
-        self.t, self.step_count = float(state.t), int(state.step)
-        self.removed_circulation = float(state.meta.get("removed_circulation", 0.0))
-        if state.motion.get("type") == self.motion.get_state().get("type"):
-            self.motion.set_state(state.motion)
-        if state.psi is not None and state.psi.shape == self.grid.node_shape:
-            self.psi = state.psi.copy()
-        else:
-            self.psi = self.poisson.solve(self.omega)
-
-    def describe(self) -> dict:
-        return {
-            "grid": self.grid.to_dict(),
-            "Re": self.Re,
-            "dt": self.dt,
-            "body": None if self.body is None else self.body.to_dict(),
-            "pivot": self.pivot,
-            "freestream": self.freestream,
-            "kernel": self.kernel,
-            "sponge": None if self.sponge is None else self.sponge.to_dict(),
-        }
-
 
 # the parts of `FlowSolver.describe` a stored flow state must share with the solver that
 # takes it up (freestream and kernel may differ: the state is the vorticity)
@@ -587,6 +1005,23 @@ def check_description(saved: dict, expected: dict) -> None:
     for key, value in expected.items():
         if key in saved and saved[key] != value:
             raise ValueError(f"state was saved with {key} = {saved[key]}, solver has {value}")
+
+
+class _flush_subnormals:
+    """Flush subnormal numbers to zero while the solver steps.
+
+    The integrating factor's tails and the far field of a gust leave values below the
+    smallest normal number (1e-38 in float32), far below the round-off of the fields,
+    and x86 arithmetic on them is tens of times slower: without this a float32 batch is
+    no faster than float64. The previous setting cannot be read back, so it is left
+    off afterwards (its default).
+    """
+
+    def __enter__(self) -> None:
+        torch.set_flush_denormal(True)
+
+    def __exit__(self, *exc) -> None:
+        torch.set_flush_denormal(False)
 
 
 def _flatten_forcing(forcing) -> list:

@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from gustctrl.flow.grid import Grid
 
@@ -67,14 +68,16 @@ class OutflowSponge:
 class SpongeApplier:
     """The sponge bound to one grid and time step (the precomputed decay factors)."""
 
-    def __init__(self, sponge: OutflowSponge, grid: Grid, speed: float, dt: float):
+    def __init__(self, sponge: OutflowSponge, grid: Grid, speed: float, dt: float,
+                 dtype: torch.dtype = torch.float64, device: str | torch.device = "cpu"):
         self.cols, sigma = sponge.sigma(grid, speed)
-        self._loss = -np.expm1(-sigma * dt)
+        self._loss = torch.as_tensor(-np.expm1(-sigma * dt), dtype=dtype, device=device)
         self._area = grid.dx**2
 
-    def apply(self, omega: np.ndarray) -> float:
-        """Damp ``omega`` in place; returns the circulation removed."""
+    def apply(self, omega: torch.Tensor) -> torch.Tensor:
+        """Damp a batch of node fields ``(B, nx+1, ny+1)`` in place; returns the
+        circulation removed from each, shape ``(B,)``."""
         band = omega[..., self.cols, :]
         removed = band * self._loss
         band -= removed
-        return float(removed.sum() * self._area)
+        return removed.sum(dim=(-2, -1)) * self._area

@@ -3,19 +3,21 @@
 On the infinite lattice the heat semigroup of the 5-point Laplacian is separable,
 E(m, n) = e^{-4a} I_m(2a) I_n(2a) with a = nu tau / dx^2 (modified Bessel functions),
 so it is applied as two short 1-D convolutions. Its support is truncated where the
-kernel falls below machine precision; values that spread past the box are dropped,
-which is how vorticity diffuses out of the computational domain.
+kernel falls below the round-off of the precision it is applied in; values that spread
+past the box are dropped, which is how vorticity diffuses out of the computational
+domain. The convolutions are torch operations, so the same code serves a batch of
+fields in float32 or float64, on the CPU or a GPU.
 """
 
 from __future__ import annotations
 
 import numpy as np
-import scipy.ndimage as ndi
+import torch
 from scipy.special import ive
 
 from gustctrl.flow.grid import Grid
 
-__all__ = ["IntegratingFactor"]
+__all__ = ["CPU_BLOCK", "IntegratingFactor", "cache_blocks"]
 
 
 class IntegratingFactor:
@@ -28,7 +30,7 @@ class IntegratingFactor:
         Viscosity times the time interval, nu * tau (>= 0).
     tol : float
         Relative cut-off of the 1-D kernel; 1e-14 of the centre weight is below the
-        round-off of the convolution itself.
+        round-off of the convolution itself in float64 (a float32 solver passes 1e-8).
     """
 
     def __init__(self, grid: Grid, nu_tau: float, tol: float = 1e-14):
@@ -55,13 +57,52 @@ class IntegratingFactor:
         """Half-width of the kernel in cells."""
         return len(self.kernel) // 2
 
-    def apply(self, omega: np.ndarray) -> np.ndarray:
+    def apply(self, omega):
+        """exp(nu tau L_h) omega for a tensor ``(..., nx+1, ny+1)`` (or a numpy array,
+        float64 in and out)."""
+        if not isinstance(omega, torch.Tensor):
+            x = torch.as_tensor(np.asarray(omega, dtype=float))
+            return self.apply(x).numpy()
         if self.identity:
-            return omega.copy()
-        out = ndi.convolve1d(omega, self.kernel, axis=-2, mode="constant")
-        out = ndi.convolve1d(out, self.kernel, axis=-1, mode="constant", output=out)
-        out[..., 0, :] = 0.0
-        out[..., -1, :] = 0.0
-        out[..., :, 0] = 0.0
-        out[..., :, -1] = 0.0
+            return omega.clone()
+        out = torch.empty_like(omega)
+        for part in cache_blocks(omega):
+            # the second pass reads the first's output while it is still in cache
+            res = _convolve(_convolve(omega[part], self.kernel, -2), self.kernel, -1,
+                            out=out[part])
+            res[..., 0, :] = 0.0
+            res[..., -1, :] = 0.0
+            res[..., :, 0] = 0.0
+            res[..., :, -1] = 0.0
         return out
+
+
+#: Fields per block of a batched operator on the CPU: four float32 fields of the paper
+#: grid and their temporaries stay in the 2 MB core cache, where a whole batch of 24
+#: would stream every pass from memory (the multi-pass operators run 2x faster so).
+CPU_BLOCK = 4
+
+
+def cache_blocks(x: torch.Tensor) -> list:
+    """Index blocks over the leading (batch) axis of ``x`` for cache-sized work on the
+    CPU; one block for unbatched arrays and on a GPU."""
+    if x.ndim < 3 or x.device.type != "cpu" or x.shape[0] <= CPU_BLOCK:
+        return [Ellipsis]
+    n = x.shape[0]
+    return [slice(i, min(i + CPU_BLOCK, n)) for i in range(0, n, CPU_BLOCK)]
+
+
+def _convolve(x: torch.Tensor, kernel: np.ndarray, dim: int,
+              out: torch.Tensor | None = None) -> torch.Tensor:
+    """Linear convolution with a short symmetric kernel along ``dim``, zero outside.
+
+    Shifted fused multiply-adds: for kernels of a few taps this is cheaper than an FFT
+    and than conv1d, and it keeps the batch and both precisions on one code path.
+    """
+    half = len(kernel) // 2
+    n = x.shape[dim]
+    out = torch.mul(x, float(kernel[half]), out=out)
+    for s in range(1, min(half, n - 1) + 1):
+        out.narrow(dim, s, n - s).add_(x.narrow(dim, 0, n - s), alpha=float(kernel[half + s]))
+        out.narrow(dim, 0, n - s).add_(x.narrow(dim, s, n - s), alpha=float(kernel[half - s]))
+    return out

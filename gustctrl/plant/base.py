@@ -18,7 +18,7 @@ import numpy as np
 from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "PIVOTS", "Measurement", "PitchLimitReached", "Plant",
-           "pivot_offset"]
+           "SensorLayout", "pivot_offset"]
 
 #: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
 #: five on each half of the plate, at the centres of five equal segments between
@@ -94,7 +94,22 @@ class Measurement:
         }
 
 
-class Plant(ABC):
+class SensorLayout:
+    """Sizes that follow from ``sensor_positions`` (shared by plants and plant batches)."""
+
+    sensor_positions: np.ndarray
+
+    @property
+    def n_sensors(self) -> int:
+        return len(self.sensor_positions)
+
+    @property
+    def observation_size(self) -> int:
+        """Length of the observation vector [C_dp(1..n), C_L, alpha]."""
+        return self.n_sensors + 2
+
+
+class Plant(SensorLayout, ABC):
     """A sampled pitching-plate plant.
 
     Subclasses set the attributes below and implement `reset`, `step`, `snapshot` and
@@ -111,14 +126,6 @@ class Plant(ABC):
     pivot: float
     #: Pitch-angle limit; the run ends when |alpha| exceeds it.
     alpha_limit: float = math.pi / 4
-
-    @property
-    def n_sensors(self) -> int:
-        return len(self.sensor_positions)
-
-    @property
-    def observation_size(self) -> int:
-        return self.n_sensors + 2
 
     @abstractmethod
     def reset(self, gusts: GustSequence | None = None) -> Measurement:

@@ -23,17 +23,23 @@ from gustctrl import __version__
 from gustctrl.flow import FlowSolver, FlowState, Grid, SolverDivergedError, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.flow.lgf import cache_dir
-from gustctrl.flow.solver import SOLVER_REVISION
+from gustctrl.flow.solver import (
+    SOLVER_REVISION,
+    BatchedFlowSolver,
+    resolve_device,
+    resolve_dtype,
+)
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import (
     DEFAULT_SENSORS,
     Measurement,
     PitchLimitReached,
     Plant,
+    SensorLayout,
     pivot_offset,
 )
 
-__all__ = ["IBPMPlant", "IBPMPlantState", "developed_flow"]
+__all__ = ["BatchStep", "BatchedIBPMPlant", "IBPMPlant", "IBPMPlantState", "developed_flow"]
 
 _REST = {"type": "zoh", "t0": 0.0, "alpha0": 0.0, "alpha_dot0": 0.0, "alpha_ddot": 0.0}
 
@@ -107,8 +113,233 @@ class IBPMPlantState:
         )
 
 
+@dataclass
+class BatchStep:
+    """What `BatchedIBPMPlant.step` reports for the stepped slots.
+
+    Attributes
+    ----------
+    measurements : dict[int, Measurement]
+        The new measurement of every slot that stepped (diverged slots excluded).
+    cut : numpy.ndarray of bool
+        Per slot: the run ended at the pitch limit in this step.
+    diverged : dict[int, SolverDivergedError]
+        Slots whose flow blew up in this step; each is back at its state before the step.
+    """
+
+    measurements: dict[int, Measurement]
+    cut: np.ndarray
+    diverged: dict[int, SolverDivergedError]
+
+
+class BatchedIBPMPlant(SensorLayout):
+    """B independent IBPM gust plants marched together by one `BatchedFlowSolver`.
+
+    Every slot is a plant with the semantics of `IBPMPlant` (zero-order hold of the
+    saturated command over ``substeps`` solver steps, pitch limit, the cached developed
+    flow at reset, snapshot and restore) with its own gusts, kinematics, time and flow;
+    the slots share the grid and every precomputed operator, so a control step of the
+    whole batch is one batched solver call. `IBPMPlant` is the one-slot case.
+
+    Parameters
+    ----------
+    batch : int
+        Number of slots.
+    pivot, grid, Re, dt, substeps, action_limits, sensor_positions, alpha_limit, kernel,
+    warmup_time, use_cache
+        As for `IBPMPlant`.
+    dtype : "float64" or "float32"
+        Precision of the flow fields (see `BatchedFlowSolver`).
+    device : "cpu", "cuda" or "cuda:N"
+        Where the flow fields live; CUDA only when asked for and present.
+    """
+
+    def __init__(
+        self,
+        batch: int = 1,
+        pivot: str | float = "mid",
+        grid: Grid = PAPER_GRID,
+        Re: float = 200.0,
+        dt: float = 0.006,
+        substeps: int = 5,
+        action_limits: tuple[float, float] = (-10.0, 10.0),
+        sensor_positions: Sequence[float] | None = None,
+        alpha_limit: float = math.pi / 4,
+        kernel: str = "roma3",
+        warmup_time: float = 8.0,
+        use_cache: bool = True,
+        dtype: str = "float64",
+        device: str = "cpu",
+        _single: bool = False,
+    ):
+        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
+        lo, hi = (float(v) for v in action_limits)
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ValueError(f"action_limits must be finite with low < high, got {action_limits}")
+        if not (0 < alpha_limit < math.pi / 2):
+            raise ValueError(f"alpha_limit must lie in (0, pi/2), got {alpha_limit}")
+        sensors = DEFAULT_SENSORS if sensor_positions is None else sensor_positions
+        self.sensor_positions = np.asarray(sensors, dtype=float)
+        if self.sensor_positions.ndim != 1 or np.any(np.abs(self.sensor_positions) > 0.5):
+            raise ValueError("sensor_positions must be chord positions within [-0.5, 0.5]")
+        self.pivot = pivot_offset(pivot)
+        self.substeps = substeps
+        self.action_limits = (lo, hi)
+        self.alpha_limit = float(alpha_limit)
+        self.dt_control = substeps * dt
+        resolve_dtype(dtype)  # refuse a bad precision before the expensive set-up
+        resolve_device(device)
+        self.dtype, self.device = str(dtype), str(device)
+        options = {"Re": Re, "dt": dt, "pivot": self.pivot, "kernel": kernel,
+                   "use_cache": use_cache, "dtype": dtype, "device": device}
+        if _single:
+            self._motions = [ZeroOrderHoldPitch()]
+            self.solver: BatchedFlowSolver = FlowSolver(grid, motion=self._motions[0],
+                                                        **options)
+        else:
+            self._motions = [ZeroOrderHoldPitch() for _ in range(int(batch))]
+            self.solver = BatchedFlowSolver(grid, batch=batch, motions=self._motions,
+                                            **options)
+        self.batch = self.solver.batch
+        self._initial, self.warmup_report = developed_flow(
+            grid, Re, dt, kernel, warmup_time, use_cache=use_cache
+        )
+        self._gusts = [GustSequence() for _ in range(self.batch)]
+        self._ended = np.ones(self.batch, dtype=bool)
+        self._steps = np.zeros(self.batch, dtype=np.int64)
+        self._last: list[Measurement | None] = [None] * self.batch
+        self._settings = {"Re": Re, "dt": dt, "kernel": kernel, "warmup_time": warmup_time}
+
+    @property
+    def ended(self) -> np.ndarray:
+        """Per slot: no run in progress (never reset, or ended at the pitch limit)."""
+        return self._ended.copy()
+
+    # -- the batch ------------------------------------------------------------------------
+    def reset(self, gusts: Sequence[GustSequence | Sequence[Gust] | None],
+              indices: Sequence[int] | None = None) -> list[Measurement]:
+        """Start new runs in the slots ``indices`` (default all) from the developed flow,
+        each with its gusts; return their first measurements."""
+        idx = list(range(self.batch)) if indices is None else [int(i) for i in indices]
+        if len(gusts) != len(idx):
+            raise ValueError(f"give one gust sequence per slot reset ({len(idx)}), "
+                             f"got {len(gusts)}")
+        seqs = [as_gust_sequence(g) for g in gusts]
+        grid = self.solver.grid
+        for seq in seqs:  # all checked before any slot changes
+            seq.validate_in_box(grid.xlim, grid.ylim)
+        for b, seq in zip(idx, seqs, strict=True):
+            self.solver.forcings[b] = list(seq.gusts)
+            self._motions[b].set_state(_REST)
+            self._gusts[b] = seq
+        self.solver.set_states(self._initial, idx, check=False)
+        self._ended[idx] = False
+        self._steps[idx] = 0
+        return list(self._measure(idx, np.zeros(self.batch)).values())
+
+    def step(self, alpha_ddot: Sequence[float] | np.ndarray,
+             active: Sequence[bool] | np.ndarray | None = None) -> BatchStep:
+        """Hold each slot's pitch acceleration (saturated) for one control step.
+
+        ``active`` (default: every slot with a run in progress) selects the slots that
+        step; the others keep their state. A slot that diverges is returned to its state
+        before the step and reported in `BatchStep.diverged`; the others go on.
+        """
+        mask = ~self._ended if active is None else np.asarray(active, dtype=bool).copy()
+        if mask.shape != (self.batch,):
+            raise ValueError(f"active must hold one flag per slot ({self.batch})")
+        if np.any(mask & self._ended):
+            raise RuntimeError(f"slots {np.flatnonzero(mask & self._ended).tolist()} have no "
+                               "run in progress; reset them first")
+        applied = self.saturate(alpha_ddot, mask)
+        idx = np.flatnonzero(mask).tolist()
+        before = self.solver.snapshot()
+        motions_before = [m.get_state() for m in self._motions]
+        for b in idx:
+            self._motions[b].hold(float(self.solver.times[b]), float(applied[b]))
+        self.solver.advance(self.substeps, active=mask)
+        diverged = {b: self.solver.diverged[b] for b in idx if b in self.solver.diverged}
+        if diverged:
+            bad = sorted(diverged)
+            self.solver.restore(before, bad)
+            for b in bad:
+                self._motions[b].set_state(motions_before[b])
+        ok = [b for b in idx if b not in diverged]
+        self._steps[ok] += 1
+        measured = self._measure(ok, applied)
+        cut = np.zeros(self.batch, dtype=bool)
+        for b, m in measured.items():
+            cut[b] = abs(m.alpha) > self.alpha_limit
+        self._ended |= cut
+        return BatchStep(measured, cut, diverged)
+
+    def saturate(self, alpha_ddot, mask: np.ndarray | None = None) -> np.ndarray:
+        """The commands after saturation; refuses non-finite or non-numeric ones (in the
+        slots of ``mask``) before anything changes."""
+        try:
+            a = np.asarray(alpha_ddot, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise TypeError(f"alpha_ddot must be real numbers, got {alpha_ddot!r}") from None
+        if a.shape != (self.batch,):
+            raise ValueError(f"alpha_ddot must hold one command per slot ({self.batch}), "
+                             f"got shape {np.shape(alpha_ddot)}")
+        check = np.ones(self.batch, dtype=bool) if mask is None else mask
+        if not np.isfinite(a[check]).all():
+            bad = np.flatnonzero(check & ~np.isfinite(a)).tolist()
+            raise ValueError(f"alpha_ddot must be finite (slots {bad}); the plant state is "
+                             "unchanged")
+        lo, hi = self.action_limits
+        return np.where(check, np.clip(np.nan_to_num(a), lo, hi), 0.0)
+
+    def _measure(self, idx: list[int], applied: np.ndarray) -> dict[int, Measurement]:
+        if not idx:
+            return {}
+        loads = self.solver.loads()
+        cdp = self.solver.pressure_jumps(self.sensor_positions)
+        out = {}
+        for b in idx:
+            out[b] = self._last[b] = Measurement(
+                t=float(loads["t"][b]), cdp=cdp[b], cl=float(loads["cl"][b]),
+                cd=float(loads["cd"][b]), alpha=float(loads["alpha"][b]),
+                alpha_dot=float(loads["alpha_dot"][b]), action=float(applied[b]))
+        return out
+
+    # -- one slot --------------------------------------------------------------------------
+    def slot_state(self, index: int) -> IBPMPlantState:
+        """A copy of slot ``index``'s complete state (restorable with `set_slot_state`)."""
+        return IBPMPlantState(
+            self.solver.get_state(index), self._motions[index].get_state(),
+            self._gusts[index], bool(self._ended[index]), int(self._steps[index]),
+            self._last[index],
+        )
+
+    def set_slot_state(self, index: int, state: IBPMPlantState) -> None:
+        self.solver.forcings[index] = list(state.gusts.gusts)
+        self._motions[index].set_state(state.motion)
+        self.solver.set_state(state.flow, check=False, index=index)
+        self._gusts[index], self._ended[index] = state.gusts, state.ended
+        self._steps[index], self._last[index] = state.steps, state.last
+
+    def config(self) -> dict[str, Any]:
+        return {
+            "kind": "ibpm",
+            "pivot": self.pivot,
+            "grid": self.solver.grid.to_dict(),
+            **self._settings,
+            "substeps": self.substeps,
+            "dt_control": self.dt_control,
+            "action_limits": list(self.action_limits),
+            "sensor_positions": [float(v) for v in self.sensor_positions],
+            "alpha_limit": self.alpha_limit,
+            "dtype": self.dtype,
+            "version": __version__,
+        }
+
+
 class IBPMPlant(Plant):
-    """Pitching plate in the viscous IBPM solver, sampled every ``substeps`` solver steps.
+    """Pitching plate in the viscous IBPM solver, sampled every ``substeps`` solver steps
+    (the one-slot `BatchedIBPMPlant`, with `FlowSolver` as its solver).
 
     Parameters
     ----------
@@ -126,6 +357,8 @@ class IBPMPlant(Plant):
         The run ends when |alpha| exceeds it.
     warmup_time : float
         Length of the warm-up that develops the undisturbed flow.
+    dtype, device
+        Precision and place of the flow fields (default float64 on the CPU).
     """
 
     def __init__(
@@ -141,120 +374,65 @@ class IBPMPlant(Plant):
         kernel: str = "roma3",
         warmup_time: float = 8.0,
         use_cache: bool = True,
+        dtype: str = "float64",
+        device: str = "cpu",
     ):
-        if not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-        lo, hi = (float(v) for v in action_limits)
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(f"action_limits must be finite with low < high, got {action_limits}")
-        if not (0 < alpha_limit < math.pi / 2):
-            raise ValueError(f"alpha_limit must lie in (0, pi/2), got {alpha_limit}")
-        sensors = DEFAULT_SENSORS if sensor_positions is None else sensor_positions
-        self.sensor_positions = np.asarray(sensors, dtype=float)
-        if self.sensor_positions.ndim != 1 or np.any(np.abs(self.sensor_positions) > 0.5):
-            raise ValueError("sensor_positions must be chord positions within [-0.5, 0.5]")
-        self.pivot = pivot_offset(pivot)
-        self.substeps = substeps
-        self.action_limits = (lo, hi)
-        self.alpha_limit = float(alpha_limit)
-        self.dt_control = substeps * dt
-        self._motion = ZeroOrderHoldPitch()
-        self.solver = FlowSolver(
-            grid, Re=Re, dt=dt, motion=self._motion, pivot=self.pivot, kernel=kernel,
-            use_cache=use_cache,
-        )
-        self._initial, self.warmup_report = developed_flow(
-            grid, Re, dt, kernel, warmup_time, use_cache=use_cache
-        )
-        self._gusts = GustSequence()
-        self._ended = True
-        self._steps = 0
-        self._last: Measurement | None = None
-        self._settings = {"Re": Re, "dt": dt, "kernel": kernel, "warmup_time": warmup_time}
+        self._batch = BatchedIBPMPlant(
+            1, pivot, grid, Re, dt, substeps, action_limits, sensor_positions, alpha_limit,
+            kernel, warmup_time, use_cache, dtype, device, _single=True)
+        b = self._batch
+        self.sensor_positions, self.pivot, self.substeps = b.sensor_positions, b.pivot, substeps
+        self.action_limits, self.alpha_limit = b.action_limits, b.alpha_limit
+        self.dt_control, self.warmup_report = b.dt_control, b.warmup_report
+        self.solver: FlowSolver = b.solver
 
     # -- Plant interface ------------------------------------------------------------------
     def reset(self, gusts: GustSequence | Sequence[Gust] | None = None) -> Measurement:
-        seq = as_gust_sequence(gusts)
-        grid = self.solver.grid
-        seq.validate_in_box(grid.xlim, grid.ylim)
-        self.solver.forcing = list(seq.gusts)
-        self._motion.set_state(_REST)
-        self.solver.set_state(self._initial, check=False)
-        self._gusts = seq
-        self._ended = False
-        self._steps = 0
-        self._last = self._measure(0.0)
-        return self._last
+        return self._batch.reset([gusts])[0]
 
     def step(self, alpha_ddot: float) -> tuple[Measurement, bool]:
-        if self._ended:
-            if self._last is not None and abs(self._last.alpha) > self.alpha_limit:
+        b = self._batch
+        if b.ended[0]:
+            last = b._last[0]
+            if last is not None and abs(last.alpha) > self.alpha_limit:
                 raise PitchLimitReached(
-                    f"the run ended at the pitch limit (|alpha| = {abs(self._last.alpha):.3f} "
+                    f"the run ended at the pitch limit (|alpha| = {abs(last.alpha):.3f} "
                     f"> {self.alpha_limit:.3f}); call reset() first"
                 )
             raise RuntimeError("call reset() before step()")
         _, applied = self._check_action(alpha_ddot)
-        before = self.snapshot()
-        try:
-            self._motion.hold(self.solver.t, applied)
-            self.solver.step(self.substeps)
-        except SolverDivergedError:
-            self.restore(before)
-            raise
-        self._steps += 1
-        self._last = self._measure(applied)
-        cut = abs(self._last.alpha) > self.alpha_limit
-        self._ended = cut
-        return self._last, cut
+        res = b.step([applied])
+        if res.diverged:
+            raise res.diverged[0]
+        return res.measurements[0], bool(res.cut[0])
 
     def snapshot(self) -> IBPMPlantState:
-        return IBPMPlantState(
-            self.solver.get_state(), self._motion.get_state(), self._gusts, self._ended,
-            self._steps, self._last,
-        )
+        return self._batch.slot_state(0)
 
     def restore(self, state: IBPMPlantState) -> None:
-        self.solver.forcing = list(state.gusts.gusts)
-        self._motion.set_state(state.motion)
-        self.solver.set_state(state.flow, check=False)
-        self._gusts, self._ended = state.gusts, state.ended
-        self._steps, self._last = state.steps, state.last
+        self._batch.set_slot_state(0, state)
 
     def config(self) -> dict[str, Any]:
-        return {
-            "kind": "ibpm",
-            "pivot": self.pivot,
-            "grid": self.solver.grid.to_dict(),
-            **self._settings,
-            "substeps": self.substeps,
-            "dt_control": self.dt_control,
-            "action_limits": list(self.action_limits),
-            "sensor_positions": [float(v) for v in self.sensor_positions],
-            "alpha_limit": self.alpha_limit,
-            "version": __version__,
-        }
+        cfg = self._batch.config()
+        if cfg["dtype"] == "float64":
+            # the reference precision keeps the configuration (and cache keys) of the
+            # plant before precision became an option
+            del cfg["dtype"]
+        return cfg
 
     # -- helpers ----------------------------------------------------------------------------
     @property
     def gusts(self) -> GustSequence:
-        return self._gusts
+        return self._batch._gusts[0]
 
     @property
     def time(self) -> float:
         return self.solver.t
 
-    def _measure(self, applied: float) -> Measurement:
-        out = self.solver.output()
-        return Measurement(
-            t=out.t,
-            cdp=self.solver.pressure_jump(self.sensor_positions),
-            cl=float(out.cl),
-            cd=float(out.cd),
-            alpha=float(out.alpha),
-            alpha_dot=float(out.alpha_dot),
-            action=float(applied),
-        )
+    @property
+    def steps(self) -> int:
+        """Control steps taken in the current run."""
+        return int(self._batch._steps[0])
 
     def added_mass_jump(self, alpha_ddot: float = 4.0) -> float:
         """Lift jump per unit alpha_ddot when a step in alpha_ddot starts from rest.
