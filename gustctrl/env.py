@@ -25,7 +25,10 @@ Info
 
 Importing this module registers the environment as ``"gustctrl/GustLift-v0"``, so
 ``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` works after ``import
-gustctrl.env`` (or, without the import, ``gymnasium.make("gustctrl.env:gustctrl/GustLift-v0")``).
+gustctrl.env`` (or, without the import, ``gymnasium.make("gustctrl.env:gustctrl/GustLift-v0")``);
+``gymnasium.make_vec(..., num_envs=24, vectorization_mode="vector_entry_point")`` builds
+`gustctrl.vector_env.GustLiftVectorEnv`, which marches all IBPM plates in one batched
+solver.
 """
 
 from __future__ import annotations
@@ -48,8 +51,10 @@ __all__ = [
     "ENV_ID",
     "GustLiftEnv",
     "ObservationWindow",
+    "check_task",
     "default_episode_steps",
     "make_plant",
+    "plant_meta",
 ]
 
 ENV_ID = "gustctrl/GustLift-v0"
@@ -88,6 +93,36 @@ def make_plant(plant: str | PlantFactory = "linear", pivot: str | float = "mid",
     if not math.isclose(made.pivot, pivot_offset(pivot), abs_tol=1e-12):
         raise ValueError(f"plant {plant!r} built pivot {made.pivot}, asked for {pivot!r}")
     return made
+
+
+def check_task(pivot: str | float, n_gusts: int, episode_steps: int | None, window: int,
+               render_mode: str | None) -> None:
+    """Refuse bad task arguments before a possibly expensive plant is built."""
+    if not isinstance(n_gusts, int | np.integer) or n_gusts < 0:
+        raise ValueError(f"n_gusts must be a non-negative integer, got {n_gusts!r}")
+    if episode_steps is not None and (
+            not isinstance(episode_steps, int | np.integer) or episode_steps < 1):
+        raise ValueError(f"episode_steps must be a positive integer, got {episode_steps!r}")
+    if not isinstance(window, int | np.integer) or window < 1:
+        raise ValueError(f"window must be a positive integer, got {window!r}")
+    if render_mode is not None:
+        raise ValueError(
+            f"render_mode must be None (this environment does not render), got {render_mode!r}")
+    pivot_offset(pivot)
+
+
+def plant_meta(plant: Any, window: int) -> dict[str, Any]:
+    """What a policy trained on ``plant`` with observation ``window`` must know about it
+    to be deployed on another one (a plant or a batch of plants)."""
+    return {
+        "dt_control": float(plant.dt_control),
+        "action_limits": [float(v) for v in plant.action_limits],
+        "pivot": float(plant.pivot),
+        "sensor_positions": [float(v) for v in plant.sensor_positions],
+        "observation_size": int(plant.observation_size),
+        "window": int(window),
+        "alpha_limit": float(plant.alpha_limit),
+    }
 
 
 class ObservationWindow:
@@ -193,17 +228,7 @@ class GustLiftEnv(gym.Env):
                  sensor_positions: Sequence[float] | None = None,
                  reward: RewardConfig | Mapping[str, float] | None = None,
                  cl_ref: float | None = None, render_mode: str | None = None) -> None:
-        if not isinstance(n_gusts, int | np.integer) or n_gusts < 0:
-            raise ValueError(f"n_gusts must be a non-negative integer, got {n_gusts!r}")
-        if episode_steps is not None and (
-                not isinstance(episode_steps, int | np.integer) or episode_steps < 1):
-            raise ValueError(f"episode_steps must be a positive integer, got {episode_steps!r}")
-        if not isinstance(window, int | np.integer) or window < 1:
-            raise ValueError(f"window must be a positive integer, got {window!r}")
-        if render_mode is not None:
-            raise ValueError(
-                f"render_mode must be None (this environment does not render), got {render_mode!r}")
-        pivot_offset(pivot)  # validates before a possibly expensive plant is built
+        check_task(pivot, n_gusts, episode_steps, window, render_mode)
         self.pivot = pivot
         self.n_gusts = int(n_gusts)
         self.reward_config = _reward_config(reward, cl_ref)
@@ -248,16 +273,7 @@ class GustLiftEnv(gym.Env):
     @property
     def plant_meta(self) -> dict[str, Any]:
         """What a trained policy must know about the plant to be deployed on another one."""
-        p = self.plant
-        return {
-            "dt_control": float(p.dt_control),
-            "action_limits": [float(v) for v in p.action_limits],
-            "pivot": float(p.pivot),
-            "sensor_positions": [float(v) for v in p.sensor_positions],
-            "observation_size": int(p.observation_size),
-            "window": int(self._window.shape[0]),
-            "alpha_limit": float(p.alpha_limit),
-        }
+        return plant_meta(self.plant, self._window.shape[0])
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None,
@@ -313,4 +329,5 @@ class GustLiftEnv(gym.Env):
 
 
 if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="gustctrl.env:GustLiftEnv")
+    gym.register(id=ENV_ID, entry_point="gustctrl.env:GustLiftEnv",
+                 vector_entry_point="gustctrl.vector_env:GustLiftVectorEnv")

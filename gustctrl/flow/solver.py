@@ -250,7 +250,9 @@ class BatchedFlowSolver:
         self.diverged: dict[int, SolverDivergedError] = {}
         self._active = np.ones(self.batch, dtype=bool)
         self._omega = torch.zeros((b, *shape), dtype=self.dtype, device=self.device)
+        # psi is held relative to a reference flow (`set_reference`; none by default)
         self._psi = torch.zeros_like(self._omega)
+        self._ref = None
         self._f = torch.zeros((b, 2 * self.n_points), dtype=torch.float64, device=self.device)
 
     @property
@@ -520,6 +522,9 @@ class BatchedFlowSolver:
             u, v = self.grid.velocity(psi[part])
             u += ub[part] + r[part] * self._y_xf
             v += vb[part] - r[part] * self._x_yf
+            if self._ref is not None:
+                u += self._ref["u"]
+                v += self._ref["v"]
             if check:
                 for k, w in enumerate((u, v)):
                     speed[k, part] = w.reshape(w.shape[0], -1).abs().amax(dim=1)
@@ -604,6 +609,50 @@ class BatchedFlowSolver:
         self.times[keep] += dt
         self.step_counts[keep] += 1
 
+    def set_reference(self, omega: np.ndarray | None) -> None:
+        """March the streamfunction relative to the flow of vorticity ``omega`` (None:
+        absolute, the default).
+
+        The velocities are differences of psi over dx, so in float32 their round-off is
+        that of psi magnified by about |psi| / (dx |u|): 70 times on the paper grid, and
+        the constraint multipliers amplify it once more. Written as psi = psi_ref + psi',
+        with psi_ref, its velocities and its slip at the body computed once in float64,
+        only the perturbation psi' (of omega - omega_ref) carries float32 round-off. The
+        IBPM plant uses its developed flow as the reference; the flow is unchanged.
+        """
+        full = None if self._ref is None else self._psi_full()
+        if omega is None:
+            self._ref = None
+        else:
+            omega = np.asarray(omega, dtype=float)
+            if omega.shape != self.grid.node_shape:
+                raise ValueError(f"reference vorticity must have shape {self.grid.node_shape}")
+            psi = LGFPoisson(self.grid).solve(omega)
+            u, v = self.grid.velocity(psi)
+            self._ref = {
+                "omega": self._tensor(omega), "psi": self._tensor(psi, torch.float64),
+                "u": self._tensor(u), "v": self._tensor(v),
+                "slip": (None if self.body is None else
+                         self._tensor(self._ec @ psi.ravel(), torch.float64)),
+            }
+        if full is not None:
+            self._psi = self._relative_psi(full)
+
+    def _psi_of(self, y: torch.Tensor) -> torch.Tensor:
+        """The (relative) streamfunction of vorticity ``y``."""
+        if self._ref is None:
+            return self.poisson.solve(y)
+        return self.poisson.solve(y - self._ref["omega"])
+
+    def _psi_full(self) -> torch.Tensor:
+        """The absolute streamfunction of every plate, float64."""
+        psi = self._psi.to(torch.float64)
+        return psi if self._ref is None else psi + self._ref["psi"]
+
+    def _relative_psi(self, psi: torch.Tensor) -> torch.Tensor:
+        psi = psi.to(torch.float64)
+        return (psi if self._ref is None else psi - self._ref["psi"]).to(self.dtype)
+
     def _correction(self, z: torch.Tensor, op: torch.Tensor) -> torch.Tensor:
         """The vorticity of multipliers ``z`` (B, 2n) on the correction window."""
         return (z.to(self.dtype) @ op).reshape(-1, *self._corr_shape)
@@ -655,12 +704,15 @@ class BatchedFlowSolver:
         b = y.shape[0]
         table = "half" if corr_op is self._hcr else "zero"
         if self._psi_table is not None:
-            psi = self.poisson.solve(y)
+            psi = self._psi_of(y)
             slip = psi.reshape(b, -1)[:, self._read_idx] @ self._ec_win_t
         else:
-            psi_hat = self.poisson.forward(y)
+            psi_hat = self.poisson.forward(y if self._ref is None else y - self._ref["omega"])
             slip = self._psi_window(psi_hat).reshape(b, -1) @ self._ec_win_t
-        z = (self._constraint_rhs(*kin) - slip.to(torch.float64)) @ s_inv_t
+        slip = slip.to(torch.float64)
+        if self._ref is not None:
+            slip = slip + self._ref["slip"]
+        z = (self._constraint_rhs(*kin) - slip) @ s_inv_t
         corr = self._correction(z, corr_op)
         y[(slice(None), *self._corr_win)] += corr
         if self._psi_table is not None:
@@ -678,13 +730,13 @@ class BatchedFlowSolver:
         n0, speed = self._rates(y, self._psi, t, self._kinematics(t), check=True)
         k1 = h(n0)
         y1 = p + (dt * _A11) * k1
-        n1, _ = self._rates(y1, self.poisson.solve(y1), t + 0.5 * dt, k_half)
+        n1, _ = self._rates(y1, self._psi_of(y1), t + 0.5 * dt, k_half)
         y2 = h(p + (dt * _A21) * k1 + (dt * _A22) * n1)
-        n2, _ = self._rates(y2, self.poisson.solve(y2), t + dt, k_end)
+        n2, _ = self._rates(y2, self._psi_of(y2), t + dt, k_end)
         y3 = h(p + (dt * _A31) * k1 + (dt * _A32) * n1) + (dt * _A33) * n2
         removed = self._damp(y3)
         finite = torch.isfinite(y3.sum(dim=(-2, -1))).cpu().numpy()
-        self._commit(y3, self.poisson.solve(y3), None, removed, speed, finite)
+        self._commit(y3, self._psi_of(y3), None, removed, speed, finite)
 
     # -- outputs, whole batch -------------------------------------------------------------
     def angles(self) -> tuple[np.ndarray, np.ndarray]:
@@ -757,7 +809,7 @@ class BatchedFlowSolver:
             f=self._f[index].cpu().numpy().astype(float),
             motion=self.motions[index].get_state(),
             meta={**self.describe(), "removed_circulation": float(self.removed[index])},
-            psi=self._psi[index].cpu().numpy().astype(float),
+            psi=self._psi_full()[index].cpu().numpy(),
         )
 
     def set_state(self, state: FlowState, check: bool = True, index: int = 0) -> None:
@@ -776,8 +828,9 @@ class BatchedFlowSolver:
             check_description(state.meta, {k: mine[k] for k in STATE_KEYS})
         idx = list(indices)
         omega = self._tensor(state.omega)
-        psi = (self._tensor(state.psi) if state.psi is not None
-               and state.psi.shape == self.grid.node_shape else self.poisson.solve(omega))
+        psi = (self._relative_psi(self._tensor(state.psi, torch.float64))
+               if state.psi is not None and state.psi.shape == self.grid.node_shape
+               else self._psi_of(omega))
         self._omega[idx] = omega
         self._psi[idx] = psi
         if self.n_points:
@@ -881,7 +934,9 @@ class FlowSolver(BatchedFlowSolver):
 
     @property
     def psi(self) -> np.ndarray:
-        return self._psi[0].cpu().numpy()
+        if self._ref is None:
+            return self._psi[0].cpu().numpy()
+        return self._psi_full()[0].cpu().numpy()
 
     @property
     def f(self) -> np.ndarray:
@@ -920,7 +975,7 @@ class FlowSolver(BatchedFlowSolver):
         omega[0, :] = omega[-1, :] = 0.0
         omega[:, 0] = omega[:, -1] = 0.0
         self._omega[0] = self._tensor(omega)
-        self._psi[0] = self.poisson.solve(self._omega[0])
+        self._psi[0] = self._psi_of(self._omega[0])
         if t is not None:
             self.times[0] = float(t)
 

@@ -15,10 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.flow.errors import SolverDivergedError
 from gustctrl.gusts import GustSequence
 
-__all__ = ["DEFAULT_SENSORS", "PIVOTS", "Measurement", "PitchLimitReached", "Plant",
-           "SensorLayout", "pivot_offset"]
+__all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached",
+           "Plant", "PlantList", "SensorLayout", "pivot_offset"]
 
 #: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
 #: five on each half of the plate, at the centres of five equal segments between
@@ -159,3 +160,70 @@ class Plant(SensorLayout, ABC):
             )
         lo, hi = self.action_limits
         return a, min(max(a, lo), hi)
+
+
+@dataclass
+class BatchStep:
+    """What a batch of plants reports for one control step of its stepped slots.
+
+    Attributes
+    ----------
+    measurements : dict[int, Measurement]
+        The new measurement of every slot that stepped (diverged slots excluded).
+    cut : numpy.ndarray of bool
+        Per slot: the run ended at the pitch limit in this step.
+    diverged : dict[int, Exception]
+        Slots whose flow blew up in this step; each is back at its state before the step.
+    """
+
+    measurements: dict[int, Measurement]
+    cut: np.ndarray
+    diverged: dict[int, Exception]
+
+
+class PlantList(SensorLayout):
+    """Independent plants behind the batch interface of
+    `gustctrl.plant.ibpm.BatchedIBPMPlant` (``reset(gusts, indices)``,
+    ``step(commands, active) -> BatchStep``), stepped one after another: the batch for
+    plants that have no batched implementation of their own (the linear plants, whose
+    step costs microseconds)."""
+
+    def __init__(self, plants: list[Plant]) -> None:
+        if not plants:
+            raise ValueError("PlantList needs at least one plant")
+        self.plants = list(plants)
+        first = self.plants[0]
+        self.batch = len(self.plants)
+        self.sensor_positions = first.sensor_positions
+        self.pivot, self.dt_control = first.pivot, first.dt_control
+        self.action_limits, self.alpha_limit = first.action_limits, first.alpha_limit
+        self._ended = np.ones(self.batch, dtype=bool)
+
+    @property
+    def ended(self) -> np.ndarray:
+        return self._ended.copy()
+
+    def reset(self, gusts, indices=None) -> list[Measurement]:
+        idx = list(range(self.batch)) if indices is None else [int(i) for i in indices]
+        if len(gusts) != len(idx):
+            raise ValueError(f"give one gust sequence per slot reset ({len(idx)}), "
+                             f"got {len(gusts)}")
+        out = [self.plants[b].reset(g) for b, g in zip(idx, gusts, strict=True)]
+        self._ended[idx] = False
+        return out
+
+    def step(self, alpha_ddot, active=None) -> BatchStep:
+        mask = ~self._ended if active is None else np.asarray(active, dtype=bool)
+        a = np.asarray(alpha_ddot, dtype=float).reshape(-1)
+        measured, diverged = {}, {}
+        cut = np.zeros(self.batch, dtype=bool)
+        for b in np.flatnonzero(mask).tolist():
+            try:
+                measured[b], cut[b] = self.plants[b].step(float(a[b]))
+            except SolverDivergedError as exc:
+                diverged[b] = exc
+        self._ended |= cut
+        return BatchStep(measured, cut, diverged)
+
+    def config(self) -> dict[str, Any]:
+        return self.plants[0].config()

@@ -18,9 +18,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import torch
 
 from gustctrl import __version__
-from gustctrl.flow import FlowSolver, FlowState, Grid, SolverDivergedError, ZeroOrderHoldPitch
+from gustctrl.flow import FlowSolver, FlowState, Grid, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.flow.lgf import cache_dir
 from gustctrl.flow.solver import (
@@ -32,6 +33,7 @@ from gustctrl.flow.solver import (
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import (
     DEFAULT_SENSORS,
+    BatchStep,
     Measurement,
     PitchLimitReached,
     Plant,
@@ -39,7 +41,7 @@ from gustctrl.plant.base import (
     pivot_offset,
 )
 
-__all__ = ["BatchStep", "BatchedIBPMPlant", "IBPMPlant", "IBPMPlantState", "developed_flow"]
+__all__ = ["BatchedIBPMPlant", "IBPMPlant", "IBPMPlantState", "developed_flow"]
 
 _REST = {"type": "zoh", "t0": 0.0, "alpha0": 0.0, "alpha_dot0": 0.0, "alpha_ddot": 0.0}
 
@@ -111,25 +113,6 @@ class IBPMPlantState:
         return IBPMPlantState(
             self.flow.copy(), dict(self.motion), self.gusts, self.ended, self.steps, self.last
         )
-
-
-@dataclass
-class BatchStep:
-    """What `BatchedIBPMPlant.step` reports for the stepped slots.
-
-    Attributes
-    ----------
-    measurements : dict[int, Measurement]
-        The new measurement of every slot that stepped (diverged slots excluded).
-    cut : numpy.ndarray of bool
-        Per slot: the run ended at the pitch limit in this step.
-    diverged : dict[int, SolverDivergedError]
-        Slots whose flow blew up in this step; each is back at its state before the step.
-    """
-
-    measurements: dict[int, Measurement]
-    cut: np.ndarray
-    diverged: dict[int, SolverDivergedError]
 
 
 class BatchedIBPMPlant(SensorLayout):
@@ -205,6 +188,9 @@ class BatchedIBPMPlant(SensorLayout):
         self._initial, self.warmup_report = developed_flow(
             grid, Re, dt, kernel, warmup_time, use_cache=use_cache
         )
+        if self.solver.dtype != torch.float64:
+            # float32 keeps only the perturbation of the developed flow in its round-off
+            self.solver.set_reference(self._initial.omega)
         self._gusts = [GustSequence() for _ in range(self.batch)]
         self._ended = np.ones(self.batch, dtype=bool)
         self._steps = np.zeros(self.batch, dtype=np.int64)

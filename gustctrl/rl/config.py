@@ -160,7 +160,7 @@ class PPOConfig:
     gae_lambda: float = 0.95
     norm_adv: bool = True
     target_kl: float | None = None
-    vector: str = "sync"
+    vector: str | None = None
     update_obs_norm: bool = True
 
     def validate(self) -> None:
@@ -177,8 +177,9 @@ class PPOConfig:
             _in_range("ppo", name, getattr(self, name), 0.0, 1.0)
         if self.target_kl is not None:
             _in_range("ppo", "target_kl", self.target_kl, 0.0, 1e3, lo_open=True)
-        _require(self.vector in ("sync", "async"),
-                 f"ppo.vector must be 'sync' or 'async', got {self.vector!r}")
+        _require(self.vector in (None, "batched", "sync", "async"),
+                 f"ppo.vector must be 'batched', 'sync' or 'async' (or absent: batched on "
+                 f"the IBPM plant, sync otherwise), got {self.vector!r}")
 
 
 @dataclass(frozen=True)

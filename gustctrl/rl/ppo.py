@@ -47,6 +47,7 @@ from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_ch
 from gustctrl.rl.config import EnvConfig, PPOConfig, TrainConfig
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.seeding import env_seeds, stream_seed
+from gustctrl.vector_env import GustLiftVectorEnv
 
 __all__ = [
     "Rollout",
@@ -62,15 +63,20 @@ CURVE_NAME = "learning_curve.csv"
 
 
 def make_vector_env(env_config: EnvConfig, num_envs: int,
-                    mode: str = "sync") -> gym.vector.VectorEnv:
-    """``num_envs`` copies of the environment, in this process or one process each."""
+                    mode: str | None = None) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of the environment: ``"batched"`` (one batched plant, the
+    default for the IBPM plant), ``"sync"`` (one after another in this process, the
+    default otherwise) or ``"async"`` (one process each)."""
+    mode = mode or ("batched" if env_config.plant == "ibpm" else "sync")
+    if mode == "batched":
+        return GustLiftVectorEnv(num_envs, **env_config.env_kwargs())
     fns = [functools.partial(GustLiftEnv, **env_config.env_kwargs()) for _ in range(num_envs)]
     autoreset = gym.vector.AutoresetMode.NEXT_STEP
     if mode == "sync":
         return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset)
     if mode == "async":
         return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset)
-    raise ValueError(f"vector mode must be 'sync' or 'async', got {mode!r}")
+    raise ValueError(f"vector mode must be 'batched', 'sync' or 'async', got {mode!r}")
 
 
 @dataclass

@@ -1,0 +1,229 @@
+"""The gust lift-regulation task for ``num_envs`` plates at once, as a gymnasium VectorEnv.
+
+`GustLiftVectorEnv` is what ``gymnasium.make_vec("gustctrl/GustLift-v0", num_envs=N,
+vectorization_mode="vector_entry_point", ...)`` builds. Every sub-environment is the task
+of `gustctrl.env.GustLiftEnv` (same observation window, action scaling, reward,
+termination, truncation and info keys); on the IBPM plant the N plates are marched by
+one `gustctrl.plant.ibpm.BatchedIBPMPlant`, so one control step of the whole vector is
+one batched solver call (optionally float32, optionally on a GPU through
+``plant_kwargs={"dtype": "float32", "device": "cuda"}``). Other plant kinds are stepped
+one after another (`gustctrl.plant.base.PlantList`).
+
+Seeding and autoreset follow gymnasium's `SyncVectorEnv` over `GustLiftEnv`, so that
+sub-environment i of this vector and a single environment seeded alike see the same
+gusts and return the same observations and rewards (tested step for step):
+
+- ``reset(seed=s)`` seeds sub-environment i with ``s + i`` (an int) or ``s[i]`` (a list);
+  without a seed each keeps its generator (or draws a fresh one the first time);
+- autoreset is NEXT_STEP: the step after an episode ends resets that sub-environment
+  with gusts from its own generator, ignores its action and returns its first
+  observation with reward 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+
+from gustctrl.env import (
+    ObservationWindow,
+    _reward_config,
+    check_task,
+    default_episode_steps,
+    make_plant,
+    plant_meta,
+)
+from gustctrl.gusts import sample_gusts
+from gustctrl.plant.base import Measurement, PlantList
+from gustctrl.reward import RewardConfig, step_reward
+
+__all__ = ["GustLiftVectorEnv", "make_plant_batch"]
+
+
+def make_plant_batch(plant: str, pivot: str | float, num_envs: int,
+                     sensor_positions: Sequence[float] | None = None,
+                     plant_kwargs: Mapping[str, Any] | None = None):
+    """``num_envs`` plants behind the batch interface: one `BatchedIBPMPlant` for
+    ``"ibpm"``, otherwise a `PlantList` of plants built by `gustctrl.env.make_plant`."""
+    if plant == "ibpm":
+        from gustctrl.plant.ibpm import BatchedIBPMPlant
+
+        kwargs = dict(plant_kwargs or {})
+        if sensor_positions is not None:
+            kwargs["sensor_positions"] = np.asarray(sensor_positions, dtype=float)
+        return BatchedIBPMPlant(batch=num_envs, pivot=pivot, **kwargs)
+    return PlantList([make_plant(plant, pivot, sensor_positions, plant_kwargs)
+                      for _ in range(num_envs)])
+
+
+class GustLiftVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` copies of the gust task on one batched plant (see the module docstring).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-environments.
+    pivot, n_gusts, episode_steps, plant, plant_kwargs, window, sensor_positions, reward,
+    cl_ref, render_mode
+        As for `gustctrl.env.GustLiftEnv`; the default plant here is ``"ibpm"``.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {
+        "render_modes": [], "autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, pivot: str | float = "mid", n_gusts: int = 1,
+                 episode_steps: int | None = None, plant: str = "ibpm",
+                 plant_kwargs: Mapping[str, Any] | None = None, window: int = 20,
+                 sensor_positions: Sequence[float] | None = None,
+                 reward: RewardConfig | Mapping[str, float] | None = None,
+                 cl_ref: float | None = None, render_mode: str | None = None) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
+                or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        check_task(pivot, n_gusts, episode_steps, window, render_mode)
+        if not isinstance(plant, str):
+            raise TypeError(f"plant must be a kind string, got {plant!r}")
+        self.num_envs = int(num_envs)
+        self.pivot, self.n_gusts = pivot, int(n_gusts)
+        self.reward_config = _reward_config(reward, cl_ref)
+        self.render_mode = render_mode
+        self.plants = make_plant_batch(plant, pivot, self.num_envs, sensor_positions,
+                                       plant_kwargs)
+        p = self.plants
+        self.episode_steps = int(episode_steps or default_episode_steps(self.n_gusts,
+                                                                        p.dt_control))
+        lo, hi = (float(v) for v in p.action_limits)
+        self._action_mid, self._action_half = 0.5 * (hi + lo), 0.5 * (hi - lo)
+        self._windows = [ObservationWindow(int(window), p.observation_size)
+                         for _ in range(self.num_envs)]
+        self.single_observation_space = gym.spaces.Box(
+            -np.inf, np.inf, shape=self._windows[0].shape, dtype=np.float32)
+        self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = gym.vector.utils.batch_space(
+            self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(
+            self.single_action_space, self.num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._obs = np.zeros((self.num_envs, *self._windows[0].shape), dtype=np.float32)
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._prev_applied = np.zeros(self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._started = False
+
+    # -- what the trainer reads -----------------------------------------------------------
+    @property
+    def plant_meta(self) -> dict[str, Any]:
+        """What a trained policy must know about the plant (`GustLiftEnv.plant_meta`)."""
+        return plant_meta(self.plants, self._windows[0].shape[0])
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """The attribute ``name`` of every sub-environment (they share it)."""
+        return (getattr(self, name),) * self.num_envs
+
+    def to_physical(self, action: np.ndarray) -> np.ndarray:
+        """Physical pitch accelerations of normalised actions (clipped to [-1, 1] first)."""
+        return self._action_mid + self._action_half * np.clip(action, -1.0, 1.0)
+
+    # -- gymnasium API ----------------------------------------------------------------------
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode in every sub-environment (``options`` is not supported)."""
+        if options:
+            raise ValueError(f"reset options are not supported by the vector environment, "
+                             f"got {sorted(options)}")
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, int | np.integer):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"give one seed per sub-environment ({self.num_envs}), "
+                                 f"got {len(seeds)}")
+        for i, s in enumerate(seeds):
+            if s is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(s)
+        every = list(range(self.num_envs))
+        infos = self._start(every)
+        self._autoreset[:] = False
+        self._started = True
+        return self._obs.copy(), infos
+
+    def step(self, actions: np.ndarray):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = np.asarray(actions, dtype=float)
+        if a.size != self.num_envs:
+            raise ValueError(f"actions must hold one value per sub-environment "
+                             f"({self.num_envs}), got shape {np.shape(actions)}")
+        a = a.reshape(self.num_envs)
+        stepping = ~self._autoreset
+        bad = np.flatnonzero(stepping & ~np.isfinite(a))
+        if len(bad):
+            raise ValueError(f"actions must be finite (sub-environments {bad.tolist()}); "
+                             "the environment is unchanged")
+        rewards = np.zeros(self.num_envs)
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        infos: dict[str, Any] = {}
+        restart = np.flatnonzero(self._autoreset).tolist()
+        commanded = self.to_physical(np.where(stepping, a, 0.0))
+        res = self.plants.step(commanded, active=stepping)
+        if res.diverged:
+            i, exc = min(res.diverged.items())
+            raise RuntimeError(f"sub-environment {i}: {exc}; the plants that diverged are back "
+                               "at their state before this step, reset the environment")
+        for i, m in sorted(res.measurements.items()):
+            cut = bool(res.cut[i])
+            rewards[i] = step_reward(m.cl, m.action, self._prev_applied[i], cut,
+                                     self.reward_config)
+            self._prev_applied[i] = float(m.action)
+            self._steps[i] += 1
+            terminated[i] = cut
+            truncated[i] = not cut and self._steps[i] >= self.episode_steps
+            self._obs[i] = self._windows[i].push(m.observation())
+            infos = self._add_info(infos, self._info(m, i, float(commanded[i])), i)
+        if restart:
+            infos = self._merge(infos, self._start(restart))
+        self._autoreset = terminated | truncated
+        return self._obs.copy(), rewards, terminated, truncated, infos
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _start(self, idx: list[int]) -> dict[str, Any]:
+        """New episodes in sub-environments ``idx``: gusts from each one's generator."""
+        gusts = [sample_gusts(self.n_gusts, self._rngs[i]) for i in idx]
+        infos: dict[str, Any] = {}
+        for i, g, m in zip(idx, gusts, self.plants.reset(gusts, idx), strict=True):
+            self._steps[i] = 0
+            self._prev_applied[i] = 0.0
+            self._obs[i] = self._windows[i].reset(m.observation())
+            info = self._info(m, i, 0.0)
+            info["gusts"] = g.to_list()
+            infos = self._add_info(infos, info, i)
+        return infos
+
+    def _merge(self, a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
+        for key, value in b.items():
+            if key.startswith("_"):
+                continue
+            for i in np.flatnonzero(b[f"_{key}"]).tolist():
+                a = self._add_info(a, {key: value[i]}, i)
+        return a
+
+    def _info(self, m: Measurement, i: int, commanded: float) -> dict[str, Any]:
+        info = m.to_dict()
+        info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
+        info["step"] = int(self._steps[i])
+        info["commanded_action"] = float(commanded)
+        return info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        pass
+
+    def __repr__(self) -> str:
+        return (f"GustLiftVectorEnv(num_envs={self.num_envs}, pivot={self.pivot!r}, "
+                f"n_gusts={self.n_gusts}, plant={type(self.plants).__name__})")
