@@ -28,6 +28,7 @@ Studies
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import hashlib
 import importlib
 import json
@@ -35,6 +36,7 @@ import math
 import multiprocessing
 import os
 import pickle
+import platform
 import re
 import time
 import warnings
@@ -45,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl import __version__
+from gustctrl import __version__, cache
 from gustctrl.controllers.base import Controller
 from gustctrl.controllers.spec import (
     canonical_spec,
@@ -78,6 +80,7 @@ __all__ = [
     "evaluate",
     "make_plant",
     "parse_cases",
+    "runtime_key",
     "sweep",
     "sweep_kp",
     "training_rng",
@@ -406,6 +409,45 @@ def _hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
+_RECORD_METRICS = ("reward", "cl_norm", "action_norm", "n_steps", "cut")
+
+
+def _decode_record(payload: bytes, key: str) -> dict[str, Any]:
+    """The metrics of a cache record, after a schema check (raises on a foreign record)."""
+    record = cache.decode_json(payload)
+    if not isinstance(record, Mapping) or record.get("key") != key:
+        raise ValueError("the record belongs to another key")
+    metrics = record.get("metrics")
+    if not isinstance(metrics, Mapping):
+        raise ValueError("no 'metrics' object")
+    bad = [k for k in _RECORD_METRICS
+           if not isinstance(metrics.get(k), int | float) or not math.isfinite(metrics[k])]
+    if bad:
+        raise ValueError(f"metric(s) {bad} missing or not finite numbers")
+    return dict(metrics)
+
+
+def runtime_key(plant: Plant | None = None) -> dict[str, Any]:
+    """What besides the inputs a result's last bits depend on (part of every cache key).
+
+    Runs are bit-identical only on the same machine type with the same thread counts
+    (BLAS and torch reductions split work by thread), and IBPM runs also depend on the
+    exact developed flow they start from (a rebuilt one may differ by ~1e-13). The key
+    therefore holds the CPU architecture, the thread-count settings and, for a plant
+    with a developed flow, that flow's sha256.
+    """
+    threads = {v: os.environ.get(v) for v in _THREAD_VARS}
+    key: dict[str, Any] = {"machine": platform.machine(), "system": platform.system(),
+                           "cpus": os.cpu_count(), "threads": threads}
+    report = getattr(plant, "warmup_report", None)
+    if isinstance(report, Mapping) and report.get("state_sha256"):
+        key["initial_flow"] = report["state_sha256"]
+    return key
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _file_digests(spec: Any) -> dict[str, str]:
     """sha256 of every existing file a spec names, so a changed checkpoint misses the cache."""
     out: dict[str, str] = {}
@@ -455,6 +497,7 @@ class Evaluator:
         self.plant = self.factory()
         self.plant_config = json.loads(json.dumps(self.plant.config(), default=str))
         self.plant_key = _hash(self.plant_config)
+        self.runtime_key = runtime_key(self.plant)
         self.n_workers = n_workers
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self.reward = RewardConfig() if reward is None else reward
@@ -493,23 +536,20 @@ class Evaluator:
     def _cache_path(self, key: str) -> Path | None:
         return None if self.cache_dir is None else self.cache_dir / key[:2] / f"{key}.json"
 
-    def _cache_get(self, key: str) -> dict[str, Any] | None:
-        path = self._cache_path(key)
-        if path is None or not path.is_file():
-            return None
-        try:
-            return json.loads(path.read_text())["metrics"]
-        except (json.JSONDecodeError, KeyError, OSError):
-            return None  # a torn or foreign file: simulate again and overwrite it
-
-    def _cache_put(self, key: str, record: dict[str, Any]) -> None:
+    def _cache_get(self, key: str, quiet: bool = False) -> dict[str, Any] | None:
         path = self._cache_path(key)
         if path is None:
-            return
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(record, sort_keys=True))
-        os.replace(tmp, path)  # atomic, so concurrent evaluations never read half a file
+            return None
+        with warnings.catch_warnings():
+            if quiet:  # a re-read under the lock: any damage was reported by the first read
+                warnings.simplefilter("ignore", cache.CacheWarning)
+            return cache.read_entry(path, lambda payload: _decode_record(payload, key))
+
+    def _cache_put(self, key: str, metrics: dict[str, Any]) -> None:
+        path = self._cache_path(key)
+        if path is not None:
+            cache.write_entry(path, cache.encode_json(
+                {"key": key, "metrics": metrics, "version": __version__}))
 
     # -- evaluation --------------------------------------------------------------------
     def evaluate(self, controller: Any, cases: Any, n_steps: int | None = None
@@ -548,7 +588,7 @@ class Evaluator:
                 n = resolve_steps(dt, len(case.gusts), None, case.n_steps or n_steps)
                 gusts = case.gusts.to_list()
                 key = _hash({"version": __version__, "solver": SOLVER_REVISION,
-                             "plant": self.plant_config,
+                             "plant": self.plant_config, "runtime": self.runtime_key,
                              "controller": spec, "files": files, "gusts": gusts,
                              "n_steps": n, "reward": reward})
                 hit = self._cache_get(key)
@@ -559,11 +599,23 @@ class Evaluator:
                 tasks[key] = (self.factory, self.plant_key, factories[i], spec, ctrl_key,
                               gusts, n, reward)
         simulated = {i: 0 for i in range(len(specs))}
-        for key, metrics in self._run(tasks, label=", ".join(format_spec(s) for s in specs)):
-            self._cache_put(key, {"metrics": metrics, "version": __version__})
-            for i, j in pending[key]:
-                grid[i][j] = metrics
-            simulated[pending[key][0][0]] += 1
+        with contextlib.ExitStack() as locks:
+            if self.cache_dir is not None and tasks:
+                # Hold the lock of every entry this batch computes (in sorted order, so two
+                # evaluations cannot deadlock); an entry another evaluation finished while
+                # this one waited is read instead of simulated again.
+                for key in sorted(tasks):
+                    locks.enter_context(cache.entry_lock(self._cache_path(key)))
+                    hit = self._cache_get(key, quiet=True)
+                    if hit is not None:
+                        del tasks[key]
+                        for i, j in pending.pop(key):
+                            grid[i][j] = hit
+            for key, metrics in self._run(tasks, label=", ".join(format_spec(s) for s in specs)):
+                self._cache_put(key, metrics)
+                for i, j in pending[key]:
+                    grid[i][j] = metrics
+                simulated[pending[key][0][0]] += 1
         self.n_simulated += len(tasks)
         wall = time.perf_counter() - t_start
         return [EvaluationResult(controller=spec, plant=self.plant_config,

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from gustctrl.cache import CacheWarning
 from gustctrl.flow import Grid
 from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature, lgf_table
 from gustctrl.flow.validation import case_lgf, case_poisson
@@ -32,10 +33,11 @@ def test_lgf_cache_roundtrip(tmp_path, monkeypatch):
     assert any(tmp_path.iterdir())
     b = lgf_table(30, 20)
     np.testing.assert_array_equal(a, b)
-    # a corrupt cache file is recomputed, not trusted
-    for f in tmp_path.iterdir():
-        f.write_bytes(b"garbage")
-    np.testing.assert_allclose(lgf_table(30, 20), a, atol=1e-14)
+    # a corrupt cache file is recomputed with a warning naming it, not trusted
+    (entry,) = (tmp_path / "lgf").glob("*.npz")
+    entry.write_bytes(b"garbage")
+    with pytest.warns(CacheWarning, match=entry.name):
+        np.testing.assert_allclose(lgf_table(30, 20), a, atol=1e-14)
 
 
 def test_poisson_second_order_convergence():

@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gustctrl.cache import CacheWarning
 from gustctrl.gusts import PAPER_GUST_STRENGTH, Gust, GustSequence
 from gustctrl.linear import analysis, fit
 from gustctrl.linear.compare import comparison_inputs, p_loop_growth
@@ -121,7 +122,8 @@ def test_record_caches_by_plant_actions_and_gusts(tmp_path, monkeypatch):
     record(plant, 2 * a, GUST, use_cache=True)
     assert len(list((tmp_path / "responses").glob("*.npz"))) == 2
     files[0].write_bytes(b"garbage")
-    np.testing.assert_array_equal(record(plant, a, GUST, use_cache=True).cl, first.cl)
+    with pytest.warns(CacheWarning, match=files[0].name):
+        np.testing.assert_array_equal(record(plant, a, GUST, use_cache=True).cl, first.cl)
     with pytest.raises(ValueError, match="finite"):
         record(plant, [0.0, math.nan])
     with pytest.raises(ValueError, match="n_steps"):

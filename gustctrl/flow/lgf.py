@@ -7,17 +7,18 @@ Laplacian L on the infinite lattice. Convolving node vorticity with -dx^2 G give
 streamfunction of the unbounded flow (nabla^2 psi = -omega), evaluated only where it is
 needed. The convolution is linear (not periodic): both arrays are zero-padded to at
 least twice the grid in each direction, and the FFT sizes are rounded up to 5-smooth
-numbers. Tables are cached on disk, keyed by their size.
+numbers. Tables are cached on disk (`gustctrl.cache`, subfolder ``lgf``), keyed by their
+size, with a checksum: a damaged table is recomputed with a warning, never used.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 import scipy.fft as sfft
 
+from gustctrl import cache
 from gustctrl.flow.grid import Grid
 
 __all__ = ["LGFPoisson", "cache_dir", "lgf_table"]
@@ -26,13 +27,8 @@ _TABLE_VERSION = 1
 
 
 def cache_dir() -> Path:
-    """Directory for cached solver tables (``$GUSTCTRL_CACHE`` or ``~/.cache/gustctrl``)."""
-    root = os.environ.get("GUSTCTRL_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "gustctrl"
-    )
-    path = Path(root)
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    """The gustctrl cache root (`gustctrl.cache.cache_dir`), kept here for older imports."""
+    return cache.cache_dir()
 
 
 def _lgf_quadrature(m_max: int, n_max: int) -> np.ndarray:
@@ -58,24 +54,22 @@ def _lgf_quadrature(m_max: int, n_max: int) -> np.ndarray:
 
 
 def lgf_table(m_max: int, n_max: int, use_cache: bool = True) -> np.ndarray:
-    """Table of G(m, n), 0 <= m <= m_max, 0 <= n <= n_max (cached on disk)."""
+    """Table of G(m, n), 0 <= m <= m_max, 0 <= n <= n_max (cached on disk, checksummed)."""
     size = max(m_max, n_max)
-    path = cache_dir() / f"lgf_v{_TABLE_VERSION}_{size}.npy"
-    table = None
-    if use_cache and path.exists():
-        try:
-            table = np.load(path)
-            if table.shape != (size + 1, size + 1) or not np.isfinite(table).all():
-                table = None
-        except (OSError, ValueError):
-            table = None
-    if table is None:
+
+    def compute() -> np.ndarray:
         table = _lgf_quadrature(size, size)
-        table = 0.5 * (table + table.T)  # G is symmetric; average away quadrature noise
-        if use_cache:
-            tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
-            np.save(tmp, table)
-            os.replace(tmp, path)
+        return 0.5 * (table + table.T)  # G is symmetric; average away quadrature noise
+
+    def decode(payload: bytes) -> np.ndarray:
+        table = cache.decode_arrays(payload, ("table",))["table"]
+        if table.shape != (size + 1, size + 1) or not np.isfinite(table).all():
+            raise ValueError(f"table of shape {table.shape}, expected {(size + 1, size + 1)}")
+        return table
+
+    path = cache.cache_dir("lgf") / f"lgf_v{_TABLE_VERSION}_{size}.npz" if use_cache else None
+    table = cache.cached(path, compute, lambda t: cache.encode_arrays({"table": t}), decode,
+                         use_cache=use_cache)
     return table[: m_max + 1, : n_max + 1]
 
 

@@ -12,8 +12,10 @@ record.
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,24 +55,42 @@ class FlowState:
             path = path.with_suffix(".npz")
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        header = {"format": FORMAT_VERSION, "motion": self.motion, "meta": self.meta}
         with open(tmp, "wb") as fh:
-            extra = {} if self.psi is None else {"psi": self.psi}
-            extra.update({f"history_{k}": np.asarray(v) for k, v in self.history.items()})
-            np.savez(
-                fh,
-                **extra,
-                omega=self.omega,
-                f=self.f,
-                t=np.float64(self.t),
-                step=np.int64(self.step),
-                meta=np.array(json.dumps(header)),
-            )
+            self._write(fh)
         os.replace(tmp, path)
         return path
 
+    def to_bytes(self) -> bytes:
+        """The file format of `save`, in memory (what a cache entry stores)."""
+        buf = io.BytesIO()
+        self._write(buf)
+        return buf.getvalue()
+
     @classmethod
-    def load(cls, path: str | os.PathLike) -> FlowState:
+    def from_bytes(cls, data: bytes, source: str = "flow state") -> FlowState:
+        """The state `to_bytes` gave; ValueError naming ``source`` if it is unreadable."""
+        return cls.load(io.BytesIO(data), source=source)
+
+    def _write(self, fh) -> None:
+        header = {"format": FORMAT_VERSION, "motion": self.motion, "meta": self.meta}
+        extra = {} if self.psi is None else {"psi": self.psi}
+        extra.update({f"history_{k}": np.asarray(v) for k, v in self.history.items()})
+        np.savez(
+            fh,
+            **extra,
+            omega=self.omega,
+            f=self.f,
+            t=np.float64(self.t),
+            step=np.int64(self.step),
+            meta=np.array(json.dumps(header)),
+        )
+
+    @classmethod
+    def load(cls, path: str | os.PathLike | io.BytesIO, source: str | None = None) -> FlowState:
+        """Read a state written by `save`; ValueError (one line, naming the file) otherwise."""
+        source = str(path) if source is None else source
+        if not isinstance(path, io.BytesIO) and not Path(path).is_file():
+            raise ValueError(f"{source}: no such flow-state file")
         try:
             with np.load(path, allow_pickle=False) as data:
                 header = json.loads(str(data["meta"]))
@@ -89,5 +109,7 @@ class FlowState:
                     psi,
                     history,
                 )
-        except (OSError, KeyError, ValueError, EOFError) as exc:
-            raise ValueError(f"{path}: not a readable gustctrl flow state ({exc})") from exc
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            # zipfile.BadZipFile is what a truncated or bit-flipped .npz raises
+            raise ValueError(f"{source}: not a readable gustctrl flow state "
+                             f"({type(exc).__name__}: {exc})") from None

@@ -4,15 +4,15 @@ compared against.
 A `Response` is one run from the plant's reset state under a prescribed alpha_ddot sequence
 and a gust sequence, recorded with `gustctrl.sim.simulate` so the timing is that of every
 other run (measurement 0 at reset, measurement k+1 at the end of step k). IBPM runs cost
-seconds to minutes, so `record` can cache them on disk (in `gustctrl.flow.lgf.cache_dir`),
-keyed by the plant's full configuration (grid, Re, dt, kernel, pivot, sensors, version),
-the actions and the gusts: a refit or a rerun of a comparison then costs milliseconds.
+seconds to minutes, so `record` can cache them on disk (`gustctrl.cache`, subfolder
+``responses``, checksummed: a damaged entry is recomputed with a warning), keyed by the
+plant's full configuration (grid, Re, dt, kernel, pivot, sensors, version), the actions,
+the gusts and the solver revision: a refit or a rerun of a comparison then costs
+milliseconds.
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl.flow.solver import SOLVER_REVISION
+from gustctrl import cache
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import Plant
 
@@ -83,16 +83,9 @@ def relative_error(cl_model: np.ndarray, cl_ref: np.ndarray) -> float:
 
 
 def _cache_path(plant: Plant, actions: np.ndarray, gusts: GustSequence, n_steps: int) -> Path:
-    from gustctrl.flow.lgf import cache_dir
-
-    key = json.dumps({"plant": plant.config(), "actions": [float(a) for a in actions],
-                      "gusts": gusts.to_list(), "n": n_steps, "v": _CACHE_VERSION,
-                      "solver": SOLVER_REVISION},
-                     sort_keys=True)
-    digest = hashlib.sha256(key.encode()).hexdigest()[:20]
-    folder = cache_dir() / "responses"
-    folder.mkdir(parents=True, exist_ok=True)
-    return folder / f"{type(plant).__name__.lower()}_{digest}.npz"
+    key = cache.cache_key({"plant": plant.config(), "actions": [float(a) for a in actions],
+                           "gusts": gusts.to_list(), "n": n_steps, "v": _CACHE_VERSION})
+    return cache.cache_dir("responses") / f"{type(plant).__name__.lower()}_{key}.npz"
 
 
 def record(plant: Plant, actions: Sequence[float] | np.ndarray,
@@ -129,19 +122,20 @@ def record(plant: Plant, actions: Sequence[float] | np.ndarray,
         raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
     seq = as_gust_sequence(gusts)
     path = _cache_path(plant, a, seq, int(n)) if use_cache else None
-    if path is not None and path.exists():
-        try:
-            with np.load(path) as z:
-                return Response(label, float(plant.pivot), seq, z["t"], z["cl"], z["alpha"],
-                                z["applied"], bool(z["cut"]), plant.config())
-        except (OSError, ValueError, KeyError):
-            pass  # a damaged cache entry is recomputed
-    traj = simulate(plant, OpenLoop(a), seq, n_steps=int(n), progress=progress)
-    resp = Response(label, float(plant.pivot), seq, traj.t, traj.cl, traj.alpha, traj.applied,
-                    traj.cut, plant.config())
-    if path is not None:
-        tmp = path.with_name(path.stem + ".tmp.npz")
-        np.savez(tmp, t=resp.t, cl=resp.cl, alpha=resp.alpha, applied=resp.applied,
-                 cut=resp.cut)
-        tmp.replace(path)  # atomic: a concurrent reader never sees a half-written file
+    fields = ("t", "cl", "alpha", "applied", "cut")
+
+    def compute() -> dict[str, np.ndarray]:
+        traj = simulate(plant, OpenLoop(a), seq, n_steps=int(n), progress=progress)
+        return {"t": traj.t, "cl": traj.cl, "alpha": traj.alpha, "applied": traj.applied,
+                "cut": np.bool_(traj.cut)}
+
+    def decode(payload: bytes) -> dict[str, np.ndarray]:
+        z = cache.decode_arrays(payload, fields)
+        if z["applied"].shape != (len(z["t"]) - 1,) or not np.isfinite(z["cl"]).all():
+            raise ValueError("inconsistent response arrays")
+        return z
+
+    z = cache.cached(path, compute, cache.encode_arrays, decode, use_cache=use_cache)
+    resp = Response(label, float(plant.pivot), seq, z["t"], z["cl"], z["alpha"], z["applied"],
+                    bool(z["cut"]), plant.config())
     return resp

@@ -4,7 +4,8 @@ Each control step holds the commanded pitch acceleration (after saturation) for
 ``substeps`` solver steps, integrating the kinematics exactly, and then reads the
 pressure taps, lift, drag and pitch state at the end of the step. Every run starts from
 the fully developed undisturbed flow at alpha = alpha_dot = 0, computed once per
-(grid, Re, dt, kernel) by a warm-up from an impulsive start and cached on disk.
+(grid, Re, dt, kernel) by a warm-up from an impulsive start and cached on disk
+(`gustctrl.cache`, subfolder ``developed``; a damaged entry is recomputed with a warning).
 Gusts are body forces fixed in the inertial frame.
 """
 
@@ -19,11 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl import __version__
+from gustctrl import __version__, cache
 from gustctrl.flow import FlowSolver, FlowState, Grid, SolverDivergedError, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
-from gustctrl.flow.lgf import cache_dir
-from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import (
     DEFAULT_SENSORS,
@@ -52,42 +51,50 @@ def developed_flow(
     Returns the state (with t reset to 0) and a report of how settled the loads are:
     the change of C_D over the last time unit of the warm-up.
     """
-    key = json.dumps(
-        {"grid": grid.to_dict(), "Re": Re, "dt": dt, "kernel": kernel, "T": warmup_time,
-         "v": 1, "solver": SOLVER_REVISION},
-        sort_keys=True,
-    )
-    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
-    path = cache_dir() / f"developed_{digest}.npz"
-    report_path = path.with_suffix(".json")
-    if use_cache and path.exists() and report_path.exists():
-        try:
-            return FlowState.load(path), json.loads(report_path.read_text())
-        except ValueError:
-            pass  # a damaged cache entry is recomputed
-    solver = FlowSolver(grid, Re=Re, dt=dt, kernel=kernel, motion=ZeroOrderHoldPitch())
-    n = round(warmup_time / dt)
-    last_unit = round(1.0 / dt)
-    cd = np.empty(n)
-    steps = range(n)
-    if progress:
-        from tqdm import tqdm
+    key = cache.cache_key({"grid": grid.to_dict(), "Re": Re, "dt": dt, "kernel": kernel,
+                           "T": warmup_time, "v": 2})
+    path = cache.cache_dir("developed") / f"developed_{key}.npz" if use_cache else None
 
-        steps = tqdm(steps, desc="developing the undisturbed flow", unit="step")
-    for k in steps:
-        cd[k] = solver.step().cd
-    state = solver.get_state()
-    state.t, state.step, state.motion = 0.0, 0, dict(_REST)
-    report = {
-        "warmup_time": warmup_time,
-        "cd_final": float(cd[-1]),
-        "cd_change_last_unit": float(abs(cd[-1] - cd[-last_unit])),
-        "cl_final": float(solver.output().cl),
-    }
-    if use_cache:
-        state.save(path)
-        report_path.write_text(json.dumps(report))
-    return state, report
+    def compute() -> tuple[FlowState, dict]:
+        solver = FlowSolver(grid, Re=Re, dt=dt, kernel=kernel, motion=ZeroOrderHoldPitch())
+        n = round(warmup_time / dt)
+        last_unit = round(1.0 / dt)
+        cd = np.empty(n)
+        steps = range(n)
+        if progress:
+            from tqdm import tqdm
+
+            steps = tqdm(steps, desc="developing the undisturbed flow", unit="step")
+        for k in steps:
+            cd[k] = solver.step().cd
+        state = solver.get_state()
+        state.t, state.step, state.motion = 0.0, 0, dict(_REST)
+        report = {
+            "warmup_time": warmup_time,
+            "cd_final": float(cd[-1]),
+            "cd_change_last_unit": float(abs(cd[-1] - cd[-last_unit])),
+            "cl_final": float(solver.output().cl),
+            # Which developed flow a run started from: a locally rebuilt one may differ in
+            # the last bits (thread count), so evaluation cache keys include this digest.
+            "state_sha256": hashlib.sha256(state.to_bytes()).hexdigest(),
+        }
+        return state, report
+
+    def encode(value: tuple[FlowState, dict]) -> bytes:
+        state, report = value
+        return cache.encode_arrays({"state": np.frombuffer(state.to_bytes(), dtype=np.uint8),
+                                    "report": np.array(json.dumps(report))})
+
+    def decode(payload: bytes) -> tuple[FlowState, dict]:
+        arrays = cache.decode_arrays(payload, ("state", "report"))
+        raw = arrays["state"].tobytes()
+        report = json.loads(str(arrays["report"]))
+        if report.get("state_sha256") != hashlib.sha256(raw).hexdigest():
+            raise ValueError("the stored flow state does not match its report")
+        return FlowState.from_bytes(raw, source=str(path)), report
+
+    state, report = cache.cached(path, compute, encode, decode, use_cache=use_cache)
+    return state, dict(report)
 
 
 @dataclass
