@@ -194,15 +194,10 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
 
     Strings: ``"single-15"``; ``"single-15:3"`` or ``"single-15:0,4"`` (0-based subset);
     ``"train:single-30"`` or ``"train@7:single-30"`` (training split, seed 7);
-    ``"a+b"`` (concatenation); or a path to a JSON file holding a list of gust lists.
+    ``"a+b"`` (concatenation); or a path to a JSON file (see `_cases_from_json`).
     """
     if isinstance(text, Path) or (isinstance(text, str) and text.endswith(".json")):
-        data = json.loads(Path(text).read_text())
-        if isinstance(data, Mapping):
-            data = data.get("cases", [data])
-        return [Case(f"{Path(text).stem}:{i}", GustSequence.from_list(
-                    item["gusts"] if isinstance(item, Mapping) else item))
-                for i, item in enumerate(data)]
+        return _cases_from_json(Path(text))
     if not isinstance(text, str):
         out = []
         for i, c in enumerate(text):
@@ -237,6 +232,39 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
         raise ValueError(f"case indices {bad or subset!r} out of range 0..{len(cases) - 1} "
                          f"for {name}")
     return [cases[i] for i in idx]
+
+
+_CASES_FORMAT = ("expected a list of cases (each a list of gust objects or an object with "
+                 "'gusts'), an object with 'cases', or one case: a list of gust objects (as "
+                 "`gustctrl simulate --gusts-json` takes) or an object with 'gusts' (as its "
+                 "summary.json)")
+
+
+def _cases_from_json(path: Path) -> list[Case]:
+    """The cases of a JSON file, in any of the layouts `_CASES_FORMAT` names.
+
+    A flat list of gust objects is ONE case with those gusts, as ``simulate --gusts-json``
+    reads it (not one single-gust case per entry).
+    """
+    data = json.loads(path.read_text())
+    if isinstance(data, Mapping):
+        data = data["cases"] if "cases" in data else [data]
+    if not isinstance(data, list) or not data:
+        raise ValueError(f"{path}: {_CASES_FORMAT}")
+    if all(isinstance(item, Mapping) and "gusts" not in item for item in data):
+        data = [data]  # one case given as its list of gusts
+
+    def gusts_of(i: int, item: Any) -> GustSequence:
+        if isinstance(item, Mapping) and isinstance(item.get("gusts"), list):
+            item = item["gusts"]
+        if not isinstance(item, list) or not all(isinstance(g, Mapping) for g in item):
+            raise ValueError(f"{path}: case {i} is {type(item).__name__}; {_CASES_FORMAT}")
+        try:
+            return GustSequence.from_list(item)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{path}: case {i}: {exc}") from None
+
+    return [Case(f"{path.stem}:{i}", gusts_of(i, item)) for i, item in enumerate(data)]
 
 
 _DRAWN = ("Dy", "y0", "sigma_x", "sigma_y", "t0")  # the Table I parameters that are random

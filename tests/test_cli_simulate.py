@@ -43,5 +43,7 @@ def test_simulate_flow_mode_with_a_gust_and_a_ramp(tmp_path):
     t = [float(r.split(",")[0]) for r in (tmp_path / "again" / "forces.csv").read_text()
          .splitlines()[1:]]
     assert abs(t[0] - 0.132) < 1e-9
+    # the CLI reports the mismatch in one line (exit 2); --debug re-raises it
+    assert main([*again, "--pivot", "mid"]) == 2
     with pytest.raises(ValueError, match="pivot"):
-        main([*again, "--pivot", "mid"])
+        main([*again, "--pivot", "mid", "--debug"])

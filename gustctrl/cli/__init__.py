@@ -1,11 +1,32 @@
-"""The ``gustctrl`` command line: one module per sub-command, each with a ``register``."""
+"""The ``gustctrl`` command line: one module per sub-command, each with a ``register``.
+
+Error policy (the same for every sub-command): an expected failure (a bad argument, a
+missing or damaged file, a diverging flow, see `EXPECTED_ERRORS`) is printed as one line,
+``gustctrl <command>: error: <what, naming the option or file>``, and the exit status is
+2, as for argparse's own errors. ``--debug`` (anywhere on the command line) or the
+environment variable ``GUSTCTRL_DEBUG=1`` shows the traceback instead. Warnings are
+printed as one line ``gustctrl <command>: warning: <message>``.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
+import warnings
+
+from gustctrl.errors import GustctrlError
+
+#: Exceptions reported in one line; anything else is a bug and keeps its traceback.
+EXPECTED_ERRORS: tuple[type[BaseException], ...] = (GustctrlError, ValueError, TypeError,
+                                                    OSError, RuntimeError)
+# RuntimeError covers the solver's divergence, checkpoint and export errors; these two
+# subclasses are programming errors, not something the user can fix.
+_BUGS: tuple[type[BaseException], ...] = (NotImplementedError, RecursionError)
+
+DEBUG_ENV = "GUSTCTRL_DEBUG"
 
 
 def _command_modules() -> list[str]:
@@ -22,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     from gustctrl import __version__
 
     parser.add_argument("--version", action="version", version=f"gustctrl {__version__}")
+    parser.add_argument("--debug", action="store_true",
+                        help=f"show tracebacks of errors (also: {DEBUG_ENV}=1); may be given "
+                        "anywhere on the command line")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _command_modules():
         module = importlib.import_module(f"gustctrl.cli.{name}")
@@ -30,13 +54,53 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(exc: BaseException) -> str:
+    """The message of ``exc`` on one line (an OSError keeps its file name)."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror}"
+    else:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+    if isinstance(exc, KeyError):
+        text = text.strip("'\"")  # str(KeyError('x')) is "'x'"
+    return text
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    # --debug is taken from anywhere, so it can follow the sub-command's own options.
+    debug = "--debug" in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
-    return int(args.func(args) or 0)
+    prog = f"gustctrl {args.command}"
+    shown = warnings.showwarning
+    if not debug:
+        _one_line_warnings(prog)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        if debug:
+            raise
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130
+    except EXPECTED_ERRORS as exc:
+        if debug or isinstance(exc, _BUGS):
+            raise
+        print(f"{prog}: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    finally:
+        warnings.showwarning = shown  # main() may be called in-process (tests, notebooks)
+
+
+def _one_line_warnings(prog: str) -> None:
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"{prog}: warning: {' '.join(str(message).split())}",
+              file=sys.stderr if file is None else file)
+
+    warnings.showwarning = show
 
 
 if __name__ == "__main__":

@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-from gustctrl.cli.evaluate import add_common_args, plant_from_args
+from gustctrl.cli import _args
+from gustctrl.cli.evaluate import add_common_args, cases_from_args, plant_from_args
+from gustctrl.errors import UsageError
 
 __all__ = ["DEFAULT_CASES", "register", "split_pivot"]
 
@@ -35,9 +36,13 @@ def split_pivot(spec: str) -> tuple[str, str | float | None]:
     if tail in ("mid", "quarter"):
         return head, tail
     try:
-        return head, float(tail)
+        float(tail)
     except ValueError:
-        return spec, None
+        return spec, None  # an '@' that is part of the spec (e.g. a file name)
+    try:
+        return head, _args.pivot(tail)
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"controller {spec!r}: pivot @{tail}: {exc}") from None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -68,8 +73,6 @@ def _builtin_specs(pivot: str) -> tuple[list[str], list[str]]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gustctrl.evaluation import parse_cases
-
     builtin = not args.controllers
     if args.plant is None:
         args.plant = "ibpm" if builtin else "linear"
@@ -78,20 +81,15 @@ def run(args: argparse.Namespace) -> int:
     specs, labels = (_builtin_specs(args.pivot) if builtin else (args.controllers, None))
     if args.labels:
         labels = args.labels.split(",")
-    try:
-        cases = parse_cases(args.case)
-        if labels is not None and len(labels) != len(specs):
-            raise ValueError(f"--labels gives {len(labels)} labels for {len(specs)} controllers")
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl compare: error: {exc}", file=sys.stderr)
-        return 2
+    cases = cases_from_args(args.case, "--case")
+    if labels is not None and len(labels) != len(specs):
+        raise UsageError(f"--labels gives {len(labels)} labels for {len(specs)} controllers")
+    _args.output_dir(args.out, "--out")
     rows = []
     plants: dict[str, object] = {}
     for case in cases:
         out = args.out / case.name.replace(":", "_") if len(cases) > 1 else args.out
         got = _compare_case(args, case, specs, labels, plants, out)
-        if got is None:
-            return 2
         rows.extend({"case": case.name, **r} for r in got)
     _write_tables(rows, args.out, args.json, args.plant)
     return 0
@@ -103,23 +101,19 @@ def _compare_case(args, case, specs, labels, plants, out: Path):
     from gustctrl.sim import simulate
 
     runs = {}
-    try:
-        for i, text in enumerate(specs):
-            spec, pivot = split_pivot(text)
-            plant_spec = plant_from_args(args, pivot)
-            key = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
-            if key not in plants:
-                plants[key] = plant_spec()
-            controller = controller_from_spec(spec)
-            traj = simulate(plants[key], controller, case.gusts, n_steps=args.steps,
-                            progress=not args.no_progress)
-            label = labels[i] if labels else describe(traj.meta["controller"])
-            if pivot is not None and not labels:
-                label += f" @{pivot}"
-            runs[label] = traj
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl compare: error: {exc}", file=sys.stderr)
-        return None
+    for i, text in enumerate(specs):
+        spec, pivot = split_pivot(text)
+        plant_spec = plant_from_args(args, pivot)
+        key = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
+        if key not in plants:
+            plants[key] = plant_spec()
+        controller = controller_from_spec(spec)
+        traj = simulate(plants[key], controller, case.gusts, n_steps=args.steps,
+                        progress=not args.no_progress)
+        label = labels[i] if labels else describe(traj.meta["controller"])
+        if pivot is not None and not labels:
+            label += f" @{pivot}"
+        runs[label] = traj
     out.mkdir(parents=True, exist_ok=True)
     plot_histories(runs, title=f"{case.name}, plant {args.plant}", path=out / "compare.png")
     rows = []

@@ -7,43 +7,43 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from gustctrl.cli import _args
 from gustctrl.controllers.spec import parse_value
+from gustctrl.errors import UsageError
 
-__all__ = ["add_common_args", "cache_dir_from_args", "plant_from_args", "register"]
+__all__ = ["add_common_args", "cache_dir_from_args", "cases_from_args", "plant_from_args",
+           "register"]
 
 
 def default_cache_dir() -> Path:
-    """``$GUSTCTRL_CACHE``, else ``~/.cache/gustctrl/evaluation``."""
-    env = os.environ.get("GUSTCTRL_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "gustctrl" / "evaluation"
+    """The ``evaluation`` subfolder of the gustctrl cache root (`gustctrl.cache`)."""
+    from gustctrl import cache
+
+    return cache.cache_dir("evaluation", create=False)
 
 
 def add_common_args(p: argparse.ArgumentParser,
-                    pivot_help: str = "pitch axis: mid, quarter, or an offset d from mid-chord"
-                    ) -> None:
+                    pivot_help: str = "pitch axis: mid, quarter, or an offset d from mid-chord",
+                    pivot_type: Callable[[str], Any] = _args.pivot) -> None:
     """Plant, parallelism and cache options."""
     g = p.add_argument_group("plant and run")
     g.add_argument("--plant", default="linear",
                    help="plant kind: linear, ibpm, or module:factory (default linear)")
-    g.add_argument("--pivot", default="mid", help=pivot_help)
+    g.add_argument("--pivot", default="mid", type=pivot_type, help=pivot_help)
     g.add_argument("--plant-opt", action="append", default=[], metavar="KEY=VALUE",
                    help="extra plant constructor option (repeatable), e.g. model=br")
-    g.add_argument("--steps", type=int, default=None,
+    g.add_argument("--steps", type=_args.positive_int, default=None,
                    help="control steps per episode (default: 100 up to 3 gusts, 200 for 8)")
-    g.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    g.add_argument("--workers", type=_args.positive_int, default=2,
+                   help="worker processes (default 2)")
     g.add_argument("--cache", type=Path, default=None,
                    help=f"results cache folder (default {default_cache_dir()})")
     g.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-
-
-def _pivot(text: str) -> str | float:
-    return text if text in ("mid", "quarter") else float(text)
 
 
 def plant_from_args(args: argparse.Namespace, pivot: str | float | None = None):
@@ -54,16 +54,30 @@ def plant_from_args(args: argparse.Namespace, pivot: str | float | None = None):
     for item in args.plant_opt:
         key, eq, value = item.partition("=")
         if not eq:
-            raise SystemExit(f"--plant-opt expects KEY=VALUE, got {item!r}")
+            raise UsageError(f"--plant-opt expects KEY=VALUE, got {item!r}")
         options[key.strip()] = parse_value(value.strip())
-    piv = _pivot(args.pivot) if pivot is None else pivot
+    piv = args.pivot if pivot is None else pivot
     return PlantSpec(args.plant, piv, options)
 
 
 def cache_dir_from_args(args: argparse.Namespace) -> Path | None:
+    """The results cache folder (created now, so a bad ``--cache`` fails before any work)."""
     if args.no_cache:
         return None
-    return args.cache if args.cache is not None else default_cache_dir()
+    return _args.output_dir(args.cache if args.cache is not None else default_cache_dir(),
+                            "--cache")
+
+
+def cases_from_args(text: str, option: str = "--cases") -> list:
+    """The cases ``text`` names (`gustctrl.evaluation.parse_cases`); errors name ``option``."""
+    from gustctrl.evaluation import parse_cases
+
+    try:
+        return parse_cases(text)
+    except (ValueError, TypeError, OSError) as exc:
+        from gustctrl.cli import _one_line
+
+        raise UsageError(f"{option} {text}: {_one_line(exc)}") from None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -75,7 +89,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", "-c", action="append", required=True, metavar="SPEC",
                    help="controller spec, e.g. none, p:kp=60, 'pid:kp=60,ki=5,kd=0.5', "
                    "@file.json (repeatable)")
-    p.add_argument("--cases", default="single-15", help="case set (default single-15)")
+    p.add_argument("--cases", default="single-15",
+                   help="case set (default single-15), or a JSON file: a list of cases (each a "
+                   "list of gusts or an object with 'gusts'), an object with 'cases', or one "
+                   "case as `simulate` takes (--gusts-json) or writes (summary.json)")
     p.add_argument("--json", action="store_true", help="print the full results as JSON")
     p.add_argument("--out", type=Path, default=None, help="also write the JSON results here")
     add_common_args(p)
@@ -85,14 +102,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from gustctrl.evaluation import Evaluator
 
-    try:
-        with Evaluator(plant_from_args(args), n_workers=args.workers,
-                       cache_dir=cache_dir_from_args(args),
-                       progress=not args.no_progress) as ev:
-            results = ev.evaluate_many(args.controller, args.cases, n_steps=args.steps)
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl evaluate: error: {exc}", file=sys.stderr)
-        return 2
+    cases = cases_from_args(args.cases)
+    if args.out is not None:
+        _args.output_file(args.out, "--out")  # before simulating, not after
+    with Evaluator(plant_from_args(args), n_workers=args.workers,
+                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress) as ev:
+        results = ev.evaluate_many(args.controller, cases, n_steps=args.steps)
     payload = [r.to_dict() for r in results]
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -18,6 +18,9 @@ import json
 import math
 from pathlib import Path
 
+from gustctrl.cli import _args
+from gustctrl.errors import UsageError
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -28,50 +31,59 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--plant", default="ibpm", choices=["ibpm", "linear"],
                    help="episode mode: which plant (default ibpm)")
-    p.add_argument("--pivot", default="mid",
+    p.add_argument("--pivot", default="mid", type=_args.pivot,
                    help="'mid', 'quarter' or the distance d from mid-chord (chords)")
     p.add_argument("--controller", default="none", metavar="SPEC",
                    help="controller spec, e.g. 'none', 'p:kp=60', 'pid:kp=40,ki=5,kd=1' or a "
                    "JSON file (episode mode)")
-    p.add_argument("--gusts", type=int, default=1, metavar="N",
+    p.add_argument("--gusts", type=_args.non_negative_int, default=1, metavar="N",
                    help="number of Table I gusts to draw (episode mode; default 1)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the gust draw")
-    p.add_argument("--gusts-json", default=None, metavar="FILE",
+    p.add_argument("--seed", type=_args.non_negative_int, default=0,
+                   help="seed of the gust draw")
+    p.add_argument("--gusts-json", default=None, metavar="FILE", type=_args.existing_file,
                    help="explicit gusts: a JSON list of {Dx, Dy, x0, y0, sigma_x, sigma_y, t0, "
-                   "sigma_t, strength}; replaces the random draw")
+                   "sigma_t, strength} (strength defaults to the calibrated "
+                   "PAPER_GUST_STRENGTH, as for drawn gusts); replaces the random draw")
     p.add_argument("--gust", action="append", default=[], metavar="K=V,...",
                    help="one explicit gust as comma-separated parameters (repeatable), e.g. "
                    "'Dy=0.5,y0=0.1,sigma_x=0.07,sigma_y=0.07'")
-    p.add_argument("--duration", type=float, default=None,
+    p.add_argument("--duration", type=_args.positive_float, default=None,
                    help="episode length (default: 3 time units, 6 for more than four gusts)")
     p.add_argument("--animate", action="store_true", help="also write animation.gif (ibpm)")
     p.add_argument("--flow", action="store_true",
                    help="raw flow mode: prescribed kinematics instead of a control loop")
-    p.add_argument("--time", type=float, default=3.0, help="flow mode: simulated time")
-    p.add_argument("--alpha", type=float, default=0.0,
+    p.add_argument("--time", type=_args.positive_float, default=3.0,
+                   help="flow mode: simulated time")
+    p.add_argument("--alpha", type=_args.finite_float, default=0.0,
                    help="flow mode: fixed angle in degrees (positive counter-clockwise = nose "
                    "down)")
     p.add_argument("--pitch", default=None, metavar="SPEC",
                    help="flow mode: 'ramp:accel=A,start=T' (constant alpha_ddot from rest) or "
                    "'sine:amp=DEG,freq=F' (alpha = amp sin(2 pi F t))")
-    p.add_argument("--initial-state", default=None, metavar="FILE",
+    p.add_argument("--initial-state", default=None, metavar="FILE", type=_args.existing_file,
                    help="flow mode: start from a saved flow state instead of an impulsive start")
-    p.add_argument("--Re", type=float, default=200.0, help="Reynolds number")
-    p.add_argument("--dx", type=float, default=0.015, help="grid spacing (paper: 0.015)")
-    p.add_argument("--dt", type=float, default=None,
+    p.add_argument("--Re", type=_args.positive_float, default=200.0, help="Reynolds number")
+    p.add_argument("--dx", type=_args.positive_float, default=0.015,
+                   help="grid spacing (paper: 0.015)")
+    p.add_argument("--dt", type=_args.positive_float, default=None,
                    help="solver time step (default 0.006 for the plant, 0.4 dx in flow mode)")
     p.add_argument("--out", default="gustctrl-out/simulate", help="output directory")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=run)
 
 
-def _parse_kv(text: str) -> dict[str, float]:
+def _parse_kv(text: str, option: str) -> dict[str, float]:
+    """``"k=v,k=v"`` as numbers; `UsageError` naming ``option`` otherwise."""
     out = {}
     for item in filter(None, text.split(",")):
-        if "=" not in item:
-            raise SystemExit(f"error: expected KEY=VALUE in {text!r}, got {item!r}")
-        k, v = item.split("=", 1)
-        out[k.strip()] = float(v)
+        k, eq, v = item.partition("=")
+        if not eq:
+            raise UsageError(f"{option} {text!r}: expected KEY=VALUE, got {item!r}")
+        try:
+            out[k.strip()] = float(v)
+        except ValueError:
+            raise UsageError(f"{option} {text!r}: {k.strip()} must be a number, got "
+                             f"{v!r}") from None
     return out
 
 
@@ -80,9 +92,32 @@ def _explicit_gusts(args):
 
     gusts = []
     if args.gusts_json:
-        gusts.extend(GustSequence.from_json(Path(args.gusts_json).read_text()).gusts)
-    gusts.extend(Gust.from_dict(_parse_kv(g)) for g in args.gust)
+        try:
+            gusts.extend(GustSequence.from_json(Path(args.gusts_json).read_text()).gusts)
+        except (ValueError, TypeError, KeyError, AttributeError, OSError) as exc:
+            from gustctrl.cli import _one_line
+
+            raise UsageError(f"--gusts-json {args.gusts_json}: {_one_line(exc)} (expected a "
+                             "JSON list of gust objects, or an object with 'gusts')") from None
+    for text in args.gust:
+        try:
+            gusts.append(Gust.from_dict(_parse_kv(text, "--gust")))
+        except (ValueError, TypeError) as exc:
+            if isinstance(exc, UsageError):
+                raise
+            raise UsageError(f"--gust {text!r}: {exc}") from None
     return GustSequence(tuple(gusts)) if (args.gusts_json or args.gust) else None
+
+
+def _controller(text: str):
+    from gustctrl.controllers import controller_from_spec
+
+    try:
+        return controller_from_spec(text)
+    except (ValueError, TypeError, KeyError, OSError) as exc:
+        from gustctrl.cli import _one_line
+
+        raise UsageError(f"--controller {text}: {_one_line(exc)}") from None
 
 
 def _grid(dx: float):
@@ -102,11 +137,12 @@ def run(args: argparse.Namespace) -> int:
 def run_episode(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from gustctrl.controllers import controller_from_spec
     from gustctrl.gusts import sample_gusts
     from gustctrl.plots import plot_histories, save_figure
     from gustctrl.sim import simulate
 
+    out = _args.output_dir(args.out, "--out")
+    controller = _controller(args.controller)
     gusts = _explicit_gusts(args)
     if gusts is None:
         gusts = sample_gusts(args.gusts, np.random.default_rng(args.seed))
@@ -124,11 +160,8 @@ def run_episode(args: argparse.Namespace) -> int:
         from gustctrl.viz import FrameRecorder
 
         runner = FrameRecorder(plant, every=2)
-    controller = controller_from_spec(args.controller)
     traj = simulate(runner, controller, gusts, duration=args.duration,
                     progress=not args.no_progress)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     traj.save(out / "trajectory.npz")
     (out / "trajectory.csv").write_text(traj.to_csv())
     summary = {"metrics": traj.metrics(), "gusts": gusts.to_list(), "plant": plant.config(),
@@ -157,7 +190,7 @@ def _motion(args):
     if args.pitch is None:
         return FixedAngle(math.radians(args.alpha))
     kind, _, rest = args.pitch.partition(":")
-    kv = _parse_kv(rest)
+    kv = _parse_kv(rest, "--pitch")
     if kind == "ramp":
         return PitchRamp(kv.get("accel", 1.0), t_start=kv.get("start", 0.0),
                          alpha0=math.radians(args.alpha))
@@ -166,7 +199,7 @@ def _motion(args):
         return PrescribedPitch(lambda t: amp * math.sin(w * t),
                                lambda t: amp * w * math.cos(w * t),
                                lambda t: -amp * w * w * math.sin(w * t))
-    raise SystemExit(f"error: --pitch must start with 'ramp:' or 'sine:', got {args.pitch!r}")
+    raise UsageError(f"--pitch must start with 'ramp:' or 'sine:', got {args.pitch!r}")
 
 
 def run_flow(args: argparse.Namespace) -> int:
@@ -177,15 +210,15 @@ def run_flow(args: argparse.Namespace) -> int:
     from gustctrl.plant.base import pivot_offset
     from gustctrl.viz import save_vorticity
 
+    out = _args.output_dir(args.out, "--out")
+    motion = _motion(args)
     seq = _explicit_gusts(args) or GustSequence()
     grid = _grid(args.dx)
     seq.validate_in_box(grid.xlim, grid.ylim)
-    solver = FlowSolver(grid, Re=args.Re, dt=args.dt or 0.4 * args.dx, motion=_motion(args),
+    solver = FlowSolver(grid, Re=args.Re, dt=args.dt or 0.4 * args.dx, motion=motion,
                         pivot=pivot_offset(args.pivot), forcing=seq)
     if args.initial_state:
         solver.set_state(FlowState.load(args.initial_state))
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     n = round(args.time / solver.dt)
     rows = []
     for _ in tqdm(range(n), desc="simulate", unit="step", disable=args.no_progress):

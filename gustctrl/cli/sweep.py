@@ -10,12 +10,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from gustctrl.cli.evaluate import add_common_args, cache_dir_from_args, plant_from_args
+from gustctrl.cli import _args
+from gustctrl.cli.evaluate import (
+    add_common_args,
+    cache_dir_from_args,
+    cases_from_args,
+    plant_from_args,
+)
 
 __all__ = ["parse_values", "register"]
 
@@ -42,8 +48,31 @@ def parse_values(text: str) -> list[float]:
 
 
 def _pivots(text: str) -> list[str | float]:
+    """``--pivot`` of ``sweep kp``: one pivot, a comma-separated list or ``both``."""
     names = ["mid", "quarter"] if text == "both" else [s.strip() for s in text.split(",")]
-    return [n if n in ("mid", "quarter") else float(n) for n in names]
+    return [_args.pivot(n) for n in names]
+
+
+def _arg_type(parse: Callable[[str], list[float]]) -> Callable[[str], list[float]]:
+    """``parse`` as an argparse type: its ValueError becomes argparse's one-line error."""
+    def convert(text: str) -> list[float]:
+        try:
+            return parse(text)
+        except ValueError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    convert.__name__ = parse.__name__
+    return convert
+
+
+def _values_text(text: str) -> list[float]:
+    try:
+        return parse_values(text)
+    except ValueError as exc:
+        if "could not convert" in str(exc):
+            raise ValueError(f"expected numbers or start:stop:step ranges, got {text!r}") \
+                from None
+        raise
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,12 +81,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sub = p.add_subparsers(dest="study", metavar="STUDY", required=True)
 
     kp = sub.add_parser("kp", help="sweep the P gain (paper Figs. eval_*_mid, Table III)")
-    kp.add_argument("--values", default="0:100:10", help="gains, e.g. 0,1,2 or 0:100:10")
+    kp.add_argument("--values", default="0:100:10", type=_arg_type(_values_text),
+                    help="gains, e.g. 0,1,2 or 0:100:10")
     kp.add_argument("--cases", default="single-15")
     kp.add_argument("--out", type=Path, default=None, help="folder for JSON, CSV and PNG")
-    kp.add_argument("--inset", default=None, metavar="LO,HI", help="zoomed inset range")
+    kp.add_argument("--inset", default=None, type=_arg_type(_values_text), metavar="LO,HI",
+                    help="zoomed inset range")
     kp.add_argument("--json", action="store_true")
-    add_common_args(kp, pivot_help="mid, quarter, an offset d, a list 'mid,quarter' or 'both'")
+    add_common_args(kp, pivot_help="mid, quarter, an offset d, a list 'mid,quarter' or 'both'",
+                    pivot_type=_arg_type(_pivots))
     kp.set_defaults(func=run_kp)
 
     pid = sub.add_parser("pid", help="tune PID gains on training cases")
@@ -65,12 +97,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="TRAINING case set the gains are tuned on")
     pid.add_argument("--eval-cases", default="single-15",
                      help="evaluation set to report the tuned PID on ('' to skip)")
-    pid.add_argument("--budget", type=int, default=60, help="objective evaluations")
+    pid.add_argument("--budget", type=_args.positive_int, default=60,
+                     help="objective evaluations")
     pid.add_argument("--method", choices=("nelder-mead", "random"), default="nelder-mead")
-    pid.add_argument("--x0", default=None, metavar="KP,KI,KD", help="start gains")
-    pid.add_argument("--tf", type=float, default=None, help="derivative filter time constant")
+    pid.add_argument("--x0", default=None, type=_arg_type(_gains), metavar="KP,KI,KD",
+                     help="start gains")
+    pid.add_argument("--tf", type=_args.positive_float, default=None,
+                     help="derivative filter time constant")
     pid.add_argument("--seed", type=int, default=0)
-    pid.add_argument("--compare-kp", default="0:100:5",
+    pid.add_argument("--compare-kp", default="0:100:5", type=_arg_type(_values_text),
                      help="P gains searched for the best-P baseline on the training set")
     pid.add_argument("--out", type=Path, default=None, help="write tune.json here")
     pid.add_argument("--json", action="store_true")
@@ -82,17 +117,15 @@ def run_kp(args: argparse.Namespace) -> int:
     from gustctrl.evaluation import PAPER, Evaluator, sweep_kp
     from gustctrl.plots import plot_sweep
 
-    try:
-        values = parse_values(args.values)
-        results = {}
-        for pivot in _pivots(args.pivot):
-            with Evaluator(plant_from_args(args, pivot), n_workers=args.workers,
-                           cache_dir=cache_dir_from_args(args),
-                           progress=not args.no_progress) as ev:
-                results[pivot] = sweep_kp(values, args.cases, evaluator=ev)
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl sweep kp: error: {exc}", file=sys.stderr)
-        return 2
+    cases = cases_from_args(args.cases)
+    cache = cache_dir_from_args(args)
+    if args.out is not None:
+        _args.output_dir(args.out, "--out")
+    results = {}
+    for pivot in args.pivot:
+        with Evaluator(plant_from_args(args, pivot), n_workers=args.workers, cache_dir=cache,
+                       progress=not args.no_progress) as ev:
+            results[pivot] = sweep_kp(args.values, cases, evaluator=ev)
     if args.json:
         print(json.dumps({str(k): r.to_dict() for k, r in results.items()}, indent=1))
     else:
@@ -113,7 +146,7 @@ def run_kp(args: argparse.Namespace) -> int:
         if "quarter" in results and args.cases.startswith("single"):
             p = PAPER["quarter_single_p"]
             reference = {"paper, quarter chord (IBPM)": (list(p), list(p.values()))}
-        inset = tuple(parse_values(args.inset)) if args.inset else None
+        inset = tuple(args.inset) if args.inset else None
         plot_sweep({f"P control, {k} pivot": r for k, r in results.items()},
                    reference=reference, inset=inset,
                    title=f"{args.cases}, plant {args.plant}", path=args.out / "sweep.png")
@@ -136,25 +169,22 @@ def run_pid(args: argparse.Namespace) -> int:
     from gustctrl.controllers.spec import describe_spec as describe
     from gustctrl.evaluation import Evaluator, sweep_kp, tune_pid
 
-    try:
-        x0 = _gains(args.x0) if args.x0 else None
-        with Evaluator(plant_from_args(args), n_workers=args.workers,
-                       cache_dir=cache_dir_from_args(args),
-                       progress=not args.no_progress) as ev:
-            tuned = tune_pid(args.cases, x0=x0, tf=args.tf, method=args.method,
-                             max_evals=args.budget, seed=args.seed, evaluator=ev)
-            best_p = sweep_kp(parse_values(args.compare_kp), args.cases, evaluator=ev)
-            kp_best, kp_train = best_p.best
-            report = {"tuned": tuned.to_dict(), "best_p_train": {"kp": kp_best,
-                                                                  "mean_reward": kp_train}}
-            if args.eval_cases:
-                on_eval = ev.evaluate_many([tuned.spec, {"type": "p", "kp": kp_best}],
-                                           args.eval_cases)
-                report["eval"] = {"cases": args.eval_cases,
-                                  "pid": on_eval[0].to_dict(), "best_p": on_eval[1].to_dict()}
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl sweep pid: error: {exc}", file=sys.stderr)
-        return 2
+    cases = cases_from_args(args.cases)
+    eval_cases = cases_from_args(args.eval_cases, "--eval-cases") if args.eval_cases else None
+    if args.out is not None:
+        _args.output_dir(args.out, "--out")
+    with Evaluator(plant_from_args(args), n_workers=args.workers,
+                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress) as ev:
+        tuned = tune_pid(cases, x0=args.x0, tf=args.tf, method=args.method,
+                         max_evals=args.budget, seed=args.seed, evaluator=ev)
+        best_p = sweep_kp(args.compare_kp, cases, evaluator=ev)
+        kp_best, kp_train = best_p.best
+        report = {"tuned": tuned.to_dict(), "best_p_train": {"kp": kp_best,
+                                                              "mean_reward": kp_train}}
+        if eval_cases:
+            on_eval = ev.evaluate_many([tuned.spec, {"type": "p", "kp": kp_best}], eval_cases)
+            report["eval"] = {"cases": args.eval_cases,
+                              "pid": on_eval[0].to_dict(), "best_p": on_eval[1].to_dict()}
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "tune.json").write_text(json.dumps(report, indent=1))

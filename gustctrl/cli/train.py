@@ -15,6 +15,8 @@ import json
 import sys
 from pathlib import Path
 
+from gustctrl.cli import _args
+
 
 def _out_dir(args: argparse.Namespace, cfg) -> Path:
     return Path(args.out) if args.out else Path("runs") / f"{cfg.name}-seed{cfg.seed}"
@@ -56,7 +58,7 @@ def run_train(args: argparse.Namespace) -> int:
             trainer = train(cfg, out, from_checkpoint=args.from_checkpoint,
                             iterations=args.iterations, progress=not args.quiet)
     except (ValueError, FileNotFoundError, FileExistsError, CheckpointError) as exc:
-        print(f"gustctrl train: {exc}", file=sys.stderr)
+        print(f"gustctrl train: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("gustctrl train: interrupted; the last finished iteration is checkpointed, "
@@ -83,7 +85,7 @@ def run_pretrain(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"gustctrl pretrain: {exc}", file=sys.stderr)
+        print(f"gustctrl pretrain: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(json.dumps({"out": str(out / "pretrained.pt"), **report.to_dict()}, indent=2))
     return 0
@@ -103,7 +105,7 @@ def run_curves(args: argparse.Namespace) -> int:
     try:
         path = plot_learning_curves(groups, args.out, window=args.window, title=args.title)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"gustctrl curves: {exc}", file=sys.stderr)
+        print(f"gustctrl curves: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(path)
     return 0
@@ -118,11 +120,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="continue the run in --out (or the config's default directory)")
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="CHECKPOINT",
                    help="start from this checkpoint's policy (transfer; see the config's init)")
-    p.add_argument("--iterations", type=int, default=None, metavar="N",
+    p.add_argument("--iterations", type=_args.positive_int, default=None, metavar="N",
                    help="stop when the run has done N iterations in all (default: the "
                    "config's ppo.iterations; the run's config is not changed)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
-    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--seed", type=_args.non_negative_int, default=None,
+                   help="override the config's seed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_train)
 
@@ -132,11 +135,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "pretrained.pt for `gustctrl train --from`.")
     p.add_argument("config", help="JSON or TOML training config")
     p.add_argument("--expert", default=None, metavar="SPEC", help="expert controller, e.g. p:kp=80")
-    p.add_argument("--episodes", type=int, default=None, help="expert episodes to collect")
-    p.add_argument("--eval-episodes", type=int, default=16,
+    p.add_argument("--episodes", type=_args.positive_int, default=None,
+                   help="expert episodes to collect")
+    p.add_argument("--eval-episodes", type=_args.positive_int, default=16,
                    help="episodes to compare the imitation with the expert on (default 16)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
-    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--seed", type=_args.non_negative_int, default=None,
+                   help="override the config's seed")
     p.set_defaults(func=run_pretrain)
 
     p = sub.add_parser("curves", help="plot learning curves (mean/std over seeds, moving average)")
@@ -144,6 +149,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="PNG")
     p.add_argument("--label", action="append", default=None,
                    help="label per CSV, in order; equal labels are averaged as seeds")
-    p.add_argument("--window", type=int, default=50, help="moving-average window (default 50)")
+    p.add_argument("--window", type=_args.positive_int, default=50,
+                   help="moving-average window (default 50)")
     p.add_argument("--title", default=None)
     p.set_defaults(func=run_curves)

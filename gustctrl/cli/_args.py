@@ -1,0 +1,122 @@
+"""Argument types and path checks shared by the sub-commands.
+
+The ``type=`` functions make argparse refuse a bad value at parse time with its own
+one-line ``argument --opt: ...`` message (exit status 2); the path checks run before any
+expensive work, so a run never computes for minutes and then fails to write its result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+
+from gustctrl.errors import UsageError
+
+__all__ = [
+    "existing_file",
+    "finite_float",
+    "non_negative_int",
+    "output_dir",
+    "output_file",
+    "pivot",
+    "positive_float",
+    "positive_int",
+]
+
+
+def _number(text: str, kind: type) -> float | int:
+    try:
+        value = kind(text)
+    except (TypeError, ValueError):
+        what = "an integer" if kind is int else "a number"
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+    if kind is float and not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1."""
+    value = _number(text, int)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def non_negative_int(text: str) -> int:
+    """An integer >= 0."""
+    value = _number(text, int)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
+def finite_float(text: str) -> float:
+    """Any finite number."""
+    return _number(text, float)
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    value = _number(text, float)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def pivot(text: str) -> str | float:
+    """``mid``, ``quarter`` or an offset d from mid-chord in [-0.5, 0.5]."""
+    from gustctrl.plant.base import pivot_offset
+
+    value: str | float = text if text in ("mid", "quarter") else _pivot_number(text)
+    try:
+        pivot_offset(value)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return value
+
+
+def _pivot_number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected 'mid', 'quarter' or an offset d from mid-chord in [-0.5, 0.5], got "
+            f"{text!r}") from None
+
+
+def existing_file(text: str) -> Path:
+    """A path that names an existing file."""
+    path = Path(text)
+    if not path.is_file():
+        raise argparse.ArgumentTypeError(f"no such file: {text!r}")
+    return path
+
+
+def output_dir(path: str | os.PathLike, option: str) -> Path:
+    """Create the output folder ``path`` now; `UsageError` naming ``option`` if impossible."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{option} {path}: exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"{option} {path}: cannot create this folder "
+                         f"({exc.strerror or exc})") from None
+    if not os.access(path, os.W_OK):
+        raise UsageError(f"{option} {path}: the folder is not writable")
+    return path
+
+
+def output_file(path: str | os.PathLike, option: str) -> Path:
+    """Check that the file ``path`` can be written (its folder is created now)."""
+    path = Path(path)
+    if path.is_dir():
+        raise UsageError(f"{option} {path}: is a folder, expected a file name")
+    try:
+        output_dir(path.parent, option)
+    except UsageError as exc:
+        raise UsageError(f"{option} {path}: cannot write this file ({exc})") from None
+    return path
