@@ -287,11 +287,19 @@ class GustLiftEnv(gym.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
             raise RuntimeError("the episode is over (terminated or truncated); call reset() first")
-        a = np.asarray(action, dtype=float).reshape(-1)
+        try:
+            # dtype=float alone would turn None into nan and "0.5" into 0.5
+            if action is None or isinstance(action, str | bytes):
+                raise TypeError
+            a = np.asarray(action, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise TypeError(f"action must be a number or an array of one number, got "
+                            f"{action!r}; the environment is unchanged") from None
         if a.shape != (1,):
             raise ValueError(f"action must hold exactly one value, got shape {np.shape(action)}")
         if not math.isfinite(a[0]):
-            raise ValueError(f"action must be finite, got {a[0]!r}; the environment is unchanged")
+            raise ValueError(f"action must be finite, got {float(a[0])}; the environment is "
+                             "unchanged")
         commanded = self.to_physical(a)
         m, cut = self.plant.step(commanded)
         self._steps += 1

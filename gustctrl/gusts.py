@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Iterator, Sequence
+import numbers
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 __all__ = [
+    "EDGE_FORCE_FRACTION",
     "PAPER_GUST_STRENGTH",
     "TABLE_I",
     "Gust",
@@ -44,6 +46,13 @@ TABLE_I = {
 # Beyond this many spreads the Gaussian is below 1e-16 of its peak (exp(-6^2) ~ 2e-16).
 _CUTOFF_SPREADS = 6.0
 
+#: Largest force at the domain edge, as a fraction of the gust's peak, that a plant accepts
+#: (`GustSequence.validate_in_box`). A force cut off by the box edge makes a boundary
+#: artefact; at 1e-4 the centre must lie sqrt(ln 1e4) = 3.03 spreads inside the box. The
+#: Table I gusts on the paper grid have at most 1.7e-7 (x0 = -1, sigma = 0.1, edge at
+#: x = -1.395: exp(-3.95^2)).
+EDGE_FORCE_FRACTION = 1e-4
+
 #: Factor on eq. 1 under which the Table I gusts reproduce the paper's uncontrolled
 #: episode rewards on the paper grid (calibration in docs/plant.md).
 PAPER_GUST_STRENGTH = 0.177
@@ -66,9 +75,14 @@ class Gust:
     sigma_t : float
         Temporal spread (> 0).
     strength : float
-        Factor on the whole force (>= 0): 1 is eq. 1 as printed, whose impulse is
-        exactly (Dx, Dy). The Table I sampler uses `PAPER_GUST_STRENGTH`, the factor that
-        reproduces the paper's uncontrolled rewards (see docs/plant.md).
+        Factor on the whole force (>= 0). The default, `PAPER_GUST_STRENGTH`, is the
+        factor that reproduces the paper's uncontrolled rewards (see docs/plant.md) and
+        the one `sample_gusts` and every case set use, so a gust written by hand is the
+        same physical gust as a drawn one; 1 is eq. 1 as printed, whose impulse is
+        exactly (Dx, Dy).
+
+    All parameters must be real numbers (Python or numpy; not bool) and are stored as
+    ``float``.
     """
 
     Dx: float = 1.2
@@ -79,12 +93,17 @@ class Gust:
     sigma_y: float = 0.075
     t0: float = 0.5
     sigma_t: float = 0.2
-    strength: float = 1.0
+    strength: float = PAPER_GUST_STRENGTH
 
     def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not isinstance(value, int | float) or not math.isfinite(value):
+        for name in self.__dataclass_fields__:
+            value = getattr(self, name)
+            # numbers.Real takes numpy scalars of every width (np.float32 too); bool is an
+            # int subclass, but True as a position or spread is a mistake, not a number.
+            if (not isinstance(value, numbers.Real) or isinstance(value, bool | np.bool_)
+                    or not math.isfinite(value)):
                 raise ValueError(f"Gust parameter {name} must be a finite number, got {value!r}")
+            object.__setattr__(self, name, float(value))
         for name in ("sigma_x", "sigma_y", "sigma_t"):
             if getattr(self, name) <= 0:
                 raise ValueError(f"Gust parameter {name} must be > 0, got {getattr(self, name)}")
@@ -118,11 +137,14 @@ class Gust:
         return {k: float(v) for k, v in asdict(self).items()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> Gust:
+    def from_dict(cls, d: Mapping) -> Gust:
+        if not isinstance(d, Mapping):
+            raise TypeError(f"a gust is an object of parameters, got {type(d).__name__}")
         unknown = set(d) - set(cls.__dataclass_fields__)
         if unknown:
-            raise ValueError(f"unknown gust parameter(s): {sorted(unknown)}")
-        return cls(**{k: float(v) for k, v in d.items()})
+            raise ValueError(f"unknown gust parameter(s): {sorted(unknown)}; known: "
+                             f"{list(cls.__dataclass_fields__)}")
+        return cls(**d)
 
 
 @dataclass(frozen=True)
@@ -159,16 +181,27 @@ class GustSequence:
         return fx, fy
 
     def validate_in_box(self, xlim: Sequence[float], ylim: Sequence[float]) -> None:
-        """Refuse gusts whose centre lies outside the lab-frame box ``xlim x ylim``."""
+        """Refuse gusts that the lab-frame box ``xlim x ylim`` would cut off.
+
+        A gust is accepted when its force at every edge of the box is at most
+        `EDGE_FORCE_FRACTION` of its peak, i.e. its centre lies at least
+        sqrt(-ln EDGE_FORCE_FRACTION) ~ 3.03 spreads inside each edge. Both plants call
+        this (the linear plant with the paper grid's box), so they refuse the same gusts.
+        """
+        need = math.sqrt(-math.log(EDGE_FORCE_FRACTION))
         for k, g in enumerate(self.gusts):
-            if not xlim[0] < g.x0 < xlim[1]:
-                raise ValueError(
-                    f"gust {k}: x0 = {g.x0} lies outside the domain x in [{xlim[0]}, {xlim[1]}]"
-                )
-            if not ylim[0] < g.y0 < ylim[1]:
-                raise ValueError(
-                    f"gust {k}: y0 = {g.y0} lies outside the domain y in [{ylim[0]}, {ylim[1]}]"
-                )
+            for axis, centre, spread, lim in (("x", g.x0, g.sigma_x, xlim),
+                                              ("y", g.y0, g.sigma_y, ylim)):
+                for edge in (float(lim[0]), float(lim[1])):
+                    gap = abs(centre - edge) if lim[0] < centre < lim[1] else 0.0
+                    if gap < need * spread:
+                        frac = math.exp(-((gap / spread) ** 2))
+                        raise ValueError(
+                            f"gust {k}: {axis}0 = {centre:g} with sigma_{axis} = {spread:g} "
+                            f"reaches the domain edge {axis} = {edge:g} (force there "
+                            f"{frac:.2g} of its peak, limit {EDGE_FORCE_FRACTION:g}); the "
+                            f"centre must lie at least {need:.2f} sigma_{axis} inside "
+                            f"{axis} in [{float(lim[0]):g}, {float(lim[1]):g}]")
 
     def to_list(self) -> list[dict[str, float]]:
         return [g.to_dict() for g in self.gusts]

@@ -63,7 +63,8 @@ def test_zero_acceleration_hold_equals_fixed_angle():
 def test_same_inputs_give_bit_identical_runs():
     def run():
         m = ZeroOrderHoldPitch()
-        s = FlowSolver(COARSE, dt=0.012, motion=m, forcing=[Gust(Dx=0.3, Dy=0.2, t0=0.1)])
+        s = FlowSolver(COARSE, dt=0.012, motion=m, forcing=[Gust(Dx=0.3, Dy=0.2, t0=0.1,
+                                                                      strength=1.0)])
         out = []
         for k in range(6):
             m.hold(s.t, [1.0, -2.0, 0.5, 3.0, 0.0, -1.0][k])
@@ -110,7 +111,8 @@ def test_unstable_time_step_is_refused_with_the_limit():
 
 def test_divergence_raises_with_step_and_time_and_keeps_last_good_state():
     huge = Gust(
-        Dx=50.0, Dy=50.0, x0=-0.2, y0=0.05, sigma_x=0.05, sigma_y=0.05, t0=0.3, sigma_t=0.05
+        Dx=50.0, Dy=50.0, x0=-0.2, y0=0.05, sigma_x=0.05, sigma_y=0.05, t0=0.3, sigma_t=0.05,
+        strength=1.0,
     )
     s = FlowSolver(COARSE, dt=0.012, forcing=[huge])
     with pytest.raises(SolverDivergedError) as info:
@@ -122,7 +124,7 @@ def test_divergence_raises_with_step_and_time_and_keeps_last_good_state():
 
 def test_gust_impulse_is_applied_in_the_inertial_frame():
     """The vorticity source of a gust carries its lab impulse whatever the plate angle."""
-    g = Gust(Dx=1.2, Dy=-0.7, x0=-0.6, y0=0.1, sigma_x=0.08, sigma_y=0.08, t0=0.0)
+    g = Gust(Dx=1.2, Dy=-0.7, x0=-0.6, y0=0.1, sigma_x=0.08, sigma_y=0.08, t0=0.0, strength=1.0)
     for alpha in (0.0, 0.4):
         s = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(alpha), pivot=-0.25, forcing=[g])
         src = s._forcing_curl(0.0, alpha)

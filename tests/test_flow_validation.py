@@ -111,7 +111,7 @@ def _wake_solver(dt=0.02, sponge_width=1.0):
     return FlowSolver(Grid((-1.0, 3.0), (-1.0, 1.0), 0.05), body=cylinder(0.5, dx=0.05),
                       Re=100.0, dt=dt, sponge=OutflowSponge(width=sponge_width),
                       forcing=[Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3,
-                                    sigma_y=0.3, t0=0.2, sigma_t=0.1)])
+                                    sigma_y=0.3, t0=0.2, sigma_t=0.1, strength=1.0)])
 
 
 def test_a_checkpointed_run_resumes_to_the_same_record(tmp_path):

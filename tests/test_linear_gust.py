@@ -57,7 +57,7 @@ def _reference(g, t, nu):
 
 @pytest.mark.parametrize("nu", [0.0, 1 / 200])
 def test_upwash_quadrature_against_adaptive_reference(nu):
-    g = Gust(Dx=1.2, Dy=0.8, y0=0.02, sigma_x=0.05, sigma_y=0.05, t0=0.5)
+    g = Gust(Dx=1.2, Dy=0.8, y0=0.02, sigma_x=0.05, sigma_y=0.05, t0=0.5, strength=1.0)
     t = np.linspace(0, 3, 61)
     w = gust_upwash(g, t, nu=nu)
     ref = np.array([_reference(g, tt, nu) for tt in t])
@@ -73,7 +73,7 @@ def test_upwash_causal_additive_and_sign():
     np.testing.assert_allclose(total, parts, atol=1e-14)
     assert np.all(gust_upwash(gs, np.array([-1.0, -0.6])) == 0.0)  # before any forcing
     # an upward impulse right at the leading edge blows upward there
-    up = Gust(Dx=0.0, Dy=0.5, x0=-0.5, y0=0.0, t0=0.5)
+    up = Gust(Dx=0.0, Dy=0.5, x0=-0.5, y0=0.0, t0=0.5, strength=1.0)
     assert gust_upwash(up, 0.5, nu=0.0) > 0
     assert gust_upwash(None, t).shape == t.shape
 

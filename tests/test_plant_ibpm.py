@@ -114,7 +114,7 @@ def test_out_of_box_gust_is_refused_naming_the_parameter(plants):
 def test_diverged_solver_raises_and_leaves_the_plant_state_untouched(plants):
     plant = plants["mid"]
     monster = Gust(Dx=300.0, Dy=300.0, x0=-0.6, y0=0.0, sigma_x=0.05, sigma_y=0.05, t0=0.05,
-                   sigma_t=0.05)
+                   sigma_t=0.05, strength=1.0)
     plant.reset(GustSequence((monster,)))
     with pytest.raises(SolverDivergedError):
         for _ in range(40):

@@ -219,7 +219,8 @@ def _cylinder_run(
     is resampled onto this one; ``keep`` maps times to files for the flow state then."""
     grid, body, dt = _cylinder_setup(dx, xlim, ylim, dt_factor, spacing)
     forcing = (
-        [Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3, sigma_y=0.3, t0=2.0, sigma_t=0.5)]
+        [Gust(Dx=0.0, Dy=0.3, x0=1.0, y0=0.3, sigma_x=0.3, sigma_y=0.3, t0=2.0, sigma_t=0.5,
+              strength=1.0)]
         if perturb
         else None
     )

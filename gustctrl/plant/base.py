@@ -9,6 +9,7 @@ already feels the command of step k (the quarter-chord added-mass feedthrough).
 from __future__ import annotations
 
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,7 +19,7 @@ import numpy as np
 from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "PIVOTS", "Measurement", "PitchLimitReached", "Plant",
-           "pivot_offset"]
+           "check_plant_kind", "pivot_offset", "plant_kind"]
 
 #: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
 #: five on each half of the plate, at the centres of five equal segments between
@@ -142,13 +143,40 @@ class Plant(ABC):
 
     def _check_action(self, alpha_ddot: float) -> tuple[float, float]:
         """Validate a command and return (commanded, applied-after-saturation)."""
-        try:
-            a = float(alpha_ddot)
-        except (TypeError, ValueError):
-            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r}") from None
+        value = alpha_ddot
+        if isinstance(value, np.ndarray) and value.size == 1:
+            value = value.reshape(()).item()  # a one-element array, as a policy returns it
+        # A string or a bool converts to float, but passing one is a mistake, not a command.
+        if not isinstance(value, numbers.Real) or isinstance(value, bool | np.bool_):
+            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r} "
+                            f"({type(alpha_ddot).__name__}); the plant state is unchanged")
+        a = float(value)
         if not math.isfinite(a):
             raise ValueError(
                 f"alpha_ddot must be finite, got {alpha_ddot!r}; the plant state is unchanged"
             )
         lo, hi = self.action_limits
         return a, min(max(a, lo), hi)
+
+
+def plant_kind(plant: Plant) -> str | None:
+    """The kind of a plant (``"ibpm"``, ``"linear"``...) as its `Plant.config` names it."""
+    config = plant.config()
+    kind = config.get("kind", config.get("plant"))
+    return None if kind is None else str(kind)
+
+
+def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
+    """Warn (once per message) when ``what`` was trained on another plant kind than ``plant``.
+
+    A policy trained on the linear plant does run on the IBPM plant (same observation,
+    limits and control step), and the built-in comparison does that on purpose; it is
+    nonetheless a transfer, so it is said, not silently done.
+    """
+    have = plant_kind(plant)
+    if trained_on and have and str(trained_on) != have:
+        import warnings
+
+        warnings.warn(f"{what} was trained on the {trained_on} plant and now runs on the "
+                      f"{have} plant (a transfer, not the plant it was trained for)",
+                      stacklevel=3)

@@ -4,8 +4,9 @@ model of gustctrl.linear.models behind the common `Plant` interface.
 The continuous model is sampled exactly at the control step (zero-order hold on the pitch
 acceleration, piecewise-linear upwash between samples at the solver's rate); the gust
 upwash of the sequence is precomputed at reset, in chunks, so a step is a few small
-matrix-vector products. Saturation, the pitch-limit ending and the end-of-step measurement
-timing are those of the IBPM plant.
+matrix-vector products. Saturation, the pitch-limit ending, the end-of-step measurement
+timing and the gusts accepted (inside the paper grid's box, `GustSequence.validate_in_box`)
+are those of the IBPM plant.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.gusts import Gust, GustSequence
 from gustctrl.linear.gust_upwash import gust_upwash
 from gustctrl.linear.models import (
@@ -160,6 +162,10 @@ class LinearPlant(Plant):
                 gusts = GustSequence(tuple(gusts))
             else:
                 raise TypeError(f"gusts must be a GustSequence or None, got {type(gusts).__name__}")
+        if gusts:
+            # The IBPM plant's box: both plants refuse the same gusts (the thin-airfoil
+            # upwash itself has no box, but a gust the flow solver cuts off is no Table I gust).
+            gusts.validate_in_box(PAPER_GRID.xlim, PAPER_GRID.ylim)
         forcing = (_GustForcing(gusts, self.sampled, self.nu, self.upwash_point)
                    if gusts else None)
         self._gusts = forcing

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from gustctrl.env import ObservationWindow
-from gustctrl.plant.base import Measurement, Plant
+from gustctrl.plant.base import Measurement, Plant, check_plant_kind
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
 
@@ -37,25 +37,33 @@ class PolicyController:
         sensor positions, action limits. `check_plant` compares a plant with it.
     checkpoint : str or Path, optional
         Where the policy came from (for `spec`).
+    trained_plant : str, optional
+        The plant kind it was trained on (``"linear"``, ``"ibpm"``); `check_plant` warns
+        when it runs on another kind.
     """
 
     type_name = "policy"
 
     def __init__(self, policy: ActorCritic, plant_meta: dict[str, Any] | None = None,
-                 checkpoint: str | Path | None = None) -> None:
+                 checkpoint: str | Path | None = None,
+                 trained_plant: str | None = None) -> None:
         self.policy = policy.eval()
         for p in self.policy.parameters():
             p.requires_grad_(False)
         self.plant_meta = dict(plant_meta or {})
         self.dt_control: float | None = self.plant_meta.get("dt_control")
         self.checkpoint = None if checkpoint is None else str(checkpoint)
+        self.trained_plant = trained_plant
         self._window = ObservationWindow(policy.window, policy.obs_size)
 
     @classmethod
     def from_checkpoint(cls, checkpoint: str | Path) -> PolicyController:
         """Load the policy of a training checkpoint or a policy-only file."""
         state = load_checkpoint(checkpoint)
-        return cls(load_policy(state), state.get("plant_meta"), checkpoint)
+        env = (state.get("config") or {}).get("env") or {}
+        plant = env.get("plant")
+        return cls(load_policy(state), state.get("plant_meta"), checkpoint,
+                   trained_plant=plant if isinstance(plant, str) else None)
 
     def reset(self) -> None:
         self._window.clear()
@@ -70,6 +78,8 @@ class PolicyController:
         if plant.observation_size != self.policy.obs_size:
             raise ValueError(f"the policy reads {self.policy.obs_size} observation entries, the "
                              f"plant gives {plant.observation_size}")
+        check_plant_kind(self.trained_plant, plant,
+                         f"the policy {self.checkpoint}" if self.checkpoint else "the policy")
         meta = self.plant_meta
         if not meta:
             return
