@@ -4,7 +4,8 @@ The graph is `ActorCritic.forward`, the deployable path: raw observation window 
 observation normalisation -> encoder -> policy mean -> clip to [-1, 1] -> physical
 alpha_ddot. Input ``observation_window`` is ``(batch, N, F)`` float32 with a symbolic
 batch axis, output ``alpha_ddot`` is ``(batch, 1)``. The metadata of
-`gustctrl.deploy.metadata` travels in ``metadata_props``.
+`gustctrl.deploy.metadata` travels in ``metadata_props``, with the sha256 of the weights
+(``weights_sha256``) that `OnnxController` checks on every load.
 
 How: torch's TorchScript exporter (``dynamo=False``). torch 2.x defaults to the dynamo
 exporter, which needs the optional ``onnxscript`` package and may write the weights to an
@@ -30,7 +31,13 @@ import onnx
 import torch
 
 from gustctrl import __version__
-from gustctrl.deploy.metadata import INPUT_NAME, OUTPUT_NAME, build_metadata
+from gustctrl.deploy.metadata import (
+    INPUT_NAME,
+    OUTPUT_NAME,
+    WEIGHTS_KEY,
+    build_metadata,
+    weights_sha256,
+)
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
 
@@ -88,7 +95,10 @@ def to_onnx(policy: ActorCritic, plant_meta: dict[str, Any],
     model.producer_version = __version__
     model.doc_string = ("gustctrl lift controller: raw observation window (batch, N, F) -> "
                         "alpha_ddot (batch, 1); see metadata_props")
-    for key, value in {**metadata, **(extra_metadata or {})}.items():
+    # The digest is taken over the weights as exported, so the runtime can refuse a file
+    # whose weights changed afterwards (onnx.checker and onnxruntime both accept those).
+    digest = {WEIGHTS_KEY: weights_sha256(model)}
+    for key, value in {**metadata, **(extra_metadata or {}), **digest}.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, str(value)
     _verify(model, policy)

@@ -4,8 +4,11 @@ An exported ``.onnx`` file is the whole deployable controller, so everything a u
 to wire it to a plate lives in its ``metadata_props`` (string key/value pairs): the input
 layout (window length, feature order and units), the plant it was trained for (pivot,
 control step, action limits, sensor positions) and where it came from (the training
-configuration, its hash, the gustctrl version). This module is the single definition of
-those keys; it imports neither torch nor onnx, so the runtime can use it.
+configuration, its hash, the gustctrl version), and ``weights_sha256``, a digest of the
+weights (`weights_sha256`) that the runtime recomputes on every load, so a file whose weights
+were damaged after export is refused even though it still parses and runs. This module is
+the single definition of those keys; it imports neither torch nor onnx at import time, so
+the runtime can use it.
 """
 
 from __future__ import annotations
@@ -22,11 +25,13 @@ __all__ = [
     "INPUT_NAME",
     "OUTPUT_NAME",
     "REQUIRED_KEYS",
+    "WEIGHTS_KEY",
     "MetadataError",
     "ModelInfo",
     "build_metadata",
     "config_hash",
     "feature_table",
+    "weights_sha256",
 ]
 
 #: Value of the ``gustctrl.format`` key; bumped when the layout below changes.
@@ -53,6 +58,10 @@ REQUIRED_KEYS = (
     "plant_meta",
 )
 
+#: Key of the weights digest. Not in `REQUIRED_KEYS`: files exported before it existed
+#: still load (with a warning).
+WEIGHTS_KEY = "weights_sha256"
+
 _UNITS = ("nondimensional: chord c = free-stream speed U = density rho = 1; time in c/U; "
           "angles in radians, alpha positive counter-clockwise with the flow along +x "
           "(nose down)")
@@ -68,6 +77,30 @@ def config_hash(config: Any) -> str:
     """sha256 of the canonical JSON of a training configuration (sorted keys, no spaces)."""
     text = json.dumps(config, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()
+
+
+def weights_sha256(model: Any) -> str:
+    """sha256 of the weights of an ONNX ``ModelProto``, independent of how they are stored.
+
+    Every initializer and every ``Constant`` node's tensor, in name order, contributes its
+    name, element type, shape and values (as little-endian C-order bytes), so the digest
+    does not depend on raw_data versus typed-field storage or on the order of the graph.
+    """
+    from onnx import numpy_helper  # lazy: the metadata keys themselves need no onnx
+
+    tensors = [(f"init:{t.name}", t) for t in model.graph.initializer]
+    for node in model.graph.node:
+        if node.op_type == "Constant":
+            for attr in node.attribute:
+                if attr.name == "value":
+                    tensors.append((f"const:{','.join(node.output)}", attr.t))
+    digest = hashlib.sha256()
+    for name, tensor in sorted(tensors, key=lambda item: item[0]):
+        values = numpy_helper.to_array(tensor)
+        values = values.astype(values.dtype.newbyteorder("<"), copy=False)
+        digest.update(f"{name}|{tensor.data_type}|{list(values.shape)}|".encode())
+        digest.update(values.tobytes(order="C"))
+    return digest.hexdigest()
 
 
 def feature_table(sensor_positions: Sequence[float]) -> list[dict[str, Any]]:

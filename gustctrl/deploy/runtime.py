@@ -8,22 +8,25 @@ keeps the observation window itself, padded exactly as in training
 `OnnxController` implements the `gustctrl.controllers.Controller` protocol and is
 registered as controller type ``"onnx"``, so ``controller_from_spec("onnx:path=m.onnx")``,
 `gustctrl.sim.simulate` and `gustctrl.evaluation.evaluate` run it like a P or PID law.
+Every load recomputes the digest of the weights and refuses a file whose weights differ
+from the ``weights_sha256`` written at export (`check_weights`).
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import onnxruntime as ort
 
-from gustctrl.deploy.metadata import MetadataError, ModelInfo
+from gustctrl.deploy.metadata import WEIGHTS_KEY, MetadataError, ModelInfo, weights_sha256
 from gustctrl.env import ObservationWindow
-from gustctrl.plant.base import Measurement, Plant
+from gustctrl.plant.base import Measurement, Plant, check_plant_kind
 
-__all__ = ["MetadataError", "OnnxController", "OnnxModelError", "open_session"]
+__all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_weights", "open_session"]
 
 
 class OnnxModelError(ValueError):
@@ -40,9 +43,21 @@ def open_session(path: str | Path, threads: int = 1) -> ort.InferenceSession:
     if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
         raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
     path = Path(path)
+    data = _read_model(path)
+    return _session(path, data, threads)
+
+
+def _read_model(path: Path) -> bytes:
     if not path.is_file():
         raise OnnxModelError(f"ONNX model {str(path)!r} does not exist")
-    data = path.read_bytes()
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise OnnxModelError(f"ONNX model {path}: cannot be read ({exc.strerror or exc})") \
+            from None
+
+
+def _session(path: Path, data: bytes, threads: int) -> ort.InferenceSession:
     options = ort.SessionOptions()
     options.intra_op_num_threads = threads
     options.inter_op_num_threads = 1
@@ -55,6 +70,34 @@ def open_session(path: str | Path, threads: int = 1) -> ort.InferenceSession:
             f"{path} is not a usable ONNX model ({len(data)} bytes; truncated or corrupt?): "
             f"{str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}"
         ) from None
+
+
+_WARNED_NO_DIGEST: set[str] = set()
+
+
+def check_weights(path: str | Path, data: bytes, meta: dict[str, str]) -> None:
+    """Refuse a model whose weights do not match the ``weights_sha256`` of its metadata.
+
+    A file exported before the digest existed is accepted with one warning per file (and
+    run); re-export it to get the check.
+    """
+    import onnx  # lazy: only the controller, not every user of this module, needs it
+
+    want = meta.get(WEIGHTS_KEY)
+    if want is None:
+        if str(path) not in _WARNED_NO_DIGEST:
+            _WARNED_NO_DIGEST.add(str(path))
+            warnings.warn(f"{path} carries no {WEIGHTS_KEY} (exported before gustctrl recorded "
+                          "it), so its weights cannot be checked; re-export it", stacklevel=3)
+        return
+    try:
+        have = weights_sha256(onnx.load_from_string(data))
+    except Exception as exc:  # protobuf's DecodeError and friends: the file is damaged
+        raise OnnxModelError(f"{path}: the weights cannot be read ({type(exc).__name__}); the "
+                             "file is damaged") from None
+    if have != want:
+        raise OnnxModelError(f"{path}: its weights do not match the {WEIGHTS_KEY} recorded at "
+                             "export (the file was damaged or edited); re-export it")
 
 
 class OnnxController:
@@ -81,10 +124,14 @@ class OnnxController:
     def __init__(self, path: str | Path, threads: int = 1) -> None:
         self.path = Path(path)
         self.threads = threads
-        self._session = open_session(self.path, threads)
-        self.info = ModelInfo.from_metadata(self._session.get_modelmeta().custom_metadata_map,
-                                            source=str(self.path))
+        if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+            raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+        data = _read_model(self.path)
+        self._session = _session(self.path, data, threads)
+        meta = self._session.get_modelmeta().custom_metadata_map
+        self.info = ModelInfo.from_metadata(meta, source=str(self.path))
         self._input, self._output = self._check_io()
+        check_weights(self.path, data, meta)
         self.dt_control: float | None = self.info.dt_control
         self._window = ObservationWindow(self.info.window, self.info.n_features)
 
@@ -151,7 +198,8 @@ class OnnxController:
         return self._session.run(self._output, {self._input: np.ascontiguousarray(x)})[0]
 
     def check_plant(self, plant: Plant) -> None:
-        """Refuse a plant whose features, control step, pivot or limits differ from training."""
+        """Refuse a plant whose features, control step, pivot or limits differ from training;
+        warn when it is another kind of plant (e.g. linear-trained, run on IBPM)."""
         name = self.path.name
         if plant.observation_size != self.n_features:
             raise ValueError(f"{name} reads {self.n_features} observation features "
@@ -173,6 +221,7 @@ class OnnxController:
             if len(have) != len(want) or not np.allclose(have, want, rtol=0.0, atol=1e-9):
                 raise ValueError(f"{name} was trained with {what} = {list(want)}, the plant "
                                  f"has {have}")
+        check_plant_kind(self.info.trained_on()["plant"], plant, name)
 
     def bind(self, plant: Plant) -> None:
         """`check_plant`; the model's clip already matches the plant's limits."""
