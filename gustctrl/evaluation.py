@@ -14,10 +14,13 @@ Case sets
 Evaluation
     `evaluate` (or an `Evaluator`, which keeps its worker pool across calls) runs every
     (controller, case) pair in a spawn-safe process pool; each worker builds its own plant
-    from a picklable `PlantSpec` or factory. Per-case metrics are cached on disk keyed by
-    a hash of (plant config, canonical controller spec and the content of files it names,
-    the case's gusts, number of steps, reward config, gustctrl version), so a rerun costs
-    nothing.
+    from a picklable `PlantSpec` or factory. Per-case metrics are cached on disk
+    (`gustctrl.cache`: checksummed, schema-checked, locked while computed) keyed by a hash
+    of (plant config, canonical controller spec and the content of files it names, the
+    case's gusts, number of steps, reward config, gustctrl version, solver revision and
+    `runtime_key`: machine, thread settings, developed flow), so a rerun costs nothing.
+    Determinism promised: same machine, same thread settings, same inputs give
+    bit-identical metrics; other thread counts agree to ~1e-12.
 
 Studies
     `sweep_kp` (the paper's ``fig:eval_single_mid``, ``fig:eval_three_mid``,
