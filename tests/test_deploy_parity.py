@@ -100,7 +100,10 @@ def test_parity_on_a_coarse_ibpm_plant(trained):
     # An early gust, so that it reaches the plate within the 20 steps (t = 0.6).
     gusts = sample_gusts(1, np.random.default_rng(2))
     gusts = GustSequence(tuple(dataclasses.replace(g, t0=0.1) for g in gusts.gusts))
-    _assert_same_run(IBPMPlant("mid", grid=COARSE), ckpt, onnx_path, gusts, 20)
+    # trained on the linear plant: both controllers say so when bound to the IBPM plant
+    with pytest.warns(UserWarning, match="trained on the linear plant") as caught:
+        _assert_same_run(IBPMPlant("mid", grid=COARSE), ckpt, onnx_path, gusts, 20)
+    assert len({str(w.message) for w in caught}) == 2  # the torch policy and the ONNX file
 
 
 def test_the_runtime_path_never_imports_torch(trained):
