@@ -14,10 +14,13 @@ Case sets
 Evaluation
     `evaluate` (or an `Evaluator`, which keeps its worker pool across calls) runs every
     (controller, case) pair in a spawn-safe process pool; each worker builds its own plant
-    from a picklable `PlantSpec` or factory. Per-case metrics are cached on disk keyed by
-    a hash of (plant config, canonical controller spec and the content of files it names,
-    the case's gusts, number of steps, reward config, gustctrl version), so a rerun costs
-    nothing.
+    from a picklable `PlantSpec` or factory. Per-case metrics are cached on disk
+    (`gustctrl.cache`: checksummed, schema-checked, locked while computed) keyed by a hash
+    of (plant config, canonical controller spec and the content of files it names, the
+    case's gusts, number of steps, reward config, gustctrl version, solver revision and
+    `runtime_key`: machine, thread settings, developed flow), so a rerun costs nothing.
+    Determinism promised: same machine, same thread settings, same inputs give
+    bit-identical metrics; other thread counts agree to ~1e-12.
 
 Studies
     `sweep_kp` (the paper's ``fig:eval_single_mid``, ``fig:eval_three_mid``,
@@ -28,6 +31,7 @@ Studies
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import hashlib
 import importlib
 import json
@@ -35,6 +39,7 @@ import math
 import multiprocessing
 import os
 import pickle
+import platform
 import re
 import time
 import warnings
@@ -45,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl import __version__
+from gustctrl import __version__, cache
 from gustctrl.controllers.base import Controller
 from gustctrl.controllers.spec import (
     canonical_spec,
@@ -78,6 +83,7 @@ __all__ = [
     "evaluate",
     "make_plant",
     "parse_cases",
+    "runtime_key",
     "sweep",
     "sweep_kp",
     "training_rng",
@@ -191,15 +197,10 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
 
     Strings: ``"single-15"``; ``"single-15:3"`` or ``"single-15:0,4"`` (0-based subset);
     ``"train:single-30"`` or ``"train@7:single-30"`` (training split, seed 7);
-    ``"a+b"`` (concatenation); or a path to a JSON file holding a list of gust lists.
+    ``"a+b"`` (concatenation); or a path to a JSON file (see `_cases_from_json`).
     """
     if isinstance(text, Path) or (isinstance(text, str) and text.endswith(".json")):
-        data = json.loads(Path(text).read_text())
-        if isinstance(data, Mapping):
-            data = data.get("cases", [data])
-        return [Case(f"{Path(text).stem}:{i}", GustSequence.from_list(
-                    item["gusts"] if isinstance(item, Mapping) else item))
-                for i, item in enumerate(data)]
+        return _cases_from_json(Path(text))
     if not isinstance(text, str):
         out = []
         for i, c in enumerate(text):
@@ -234,6 +235,39 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
         raise ValueError(f"case indices {bad or subset!r} out of range 0..{len(cases) - 1} "
                          f"for {name}")
     return [cases[i] for i in idx]
+
+
+_CASES_FORMAT = ("expected a list of cases (each a list of gust objects or an object with "
+                 "'gusts'), an object with 'cases', or one case: a list of gust objects (as "
+                 "`gustctrl simulate --gusts-json` takes) or an object with 'gusts' (as its "
+                 "summary.json)")
+
+
+def _cases_from_json(path: Path) -> list[Case]:
+    """The cases of a JSON file, in any of the layouts `_CASES_FORMAT` names.
+
+    A flat list of gust objects is ONE case with those gusts, as ``simulate --gusts-json``
+    reads it (not one single-gust case per entry).
+    """
+    data = json.loads(path.read_text())
+    if isinstance(data, Mapping):
+        data = data["cases"] if "cases" in data else [data]
+    if not isinstance(data, list) or not data:
+        raise ValueError(f"{path}: {_CASES_FORMAT}")
+    if all(isinstance(item, Mapping) and "gusts" not in item for item in data):
+        data = [data]  # one case given as its list of gusts
+
+    def gusts_of(i: int, item: Any) -> GustSequence:
+        if isinstance(item, Mapping) and isinstance(item.get("gusts"), list):
+            item = item["gusts"]
+        if not isinstance(item, list) or not all(isinstance(g, Mapping) for g in item):
+            raise ValueError(f"{path}: case {i} is {type(item).__name__}; {_CASES_FORMAT}")
+        try:
+            return GustSequence.from_list(item)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{path}: case {i}: {exc}") from None
+
+    return [Case(f"{path.stem}:{i}", gusts_of(i, item)) for i, item in enumerate(data)]
 
 
 _DRAWN = ("Dy", "y0", "sigma_x", "sigma_y", "t0")  # the Table I parameters that are random
@@ -406,6 +440,45 @@ def _hash(obj: Any) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
 
+_RECORD_METRICS = ("reward", "cl_norm", "action_norm", "n_steps", "cut")
+
+
+def _decode_record(payload: bytes, key: str) -> dict[str, Any]:
+    """The metrics of a cache record, after a schema check (raises on a foreign record)."""
+    record = cache.decode_json(payload)
+    if not isinstance(record, Mapping) or record.get("key") != key:
+        raise ValueError("the record belongs to another key")
+    metrics = record.get("metrics")
+    if not isinstance(metrics, Mapping):
+        raise ValueError("no 'metrics' object")
+    bad = [k for k in _RECORD_METRICS
+           if not isinstance(metrics.get(k), int | float) or not math.isfinite(metrics[k])]
+    if bad:
+        raise ValueError(f"metric(s) {bad} missing or not finite numbers")
+    return dict(metrics)
+
+
+def runtime_key(plant: Plant | None = None) -> dict[str, Any]:
+    """What besides the inputs a result's last bits depend on (part of every cache key).
+
+    Runs are bit-identical only on the same machine type with the same thread counts
+    (BLAS and torch reductions split work by thread), and IBPM runs also depend on the
+    exact developed flow they start from (a rebuilt one may differ by ~1e-13). The key
+    therefore holds the CPU architecture, the thread-count settings and, for a plant
+    with a developed flow, that flow's sha256.
+    """
+    threads = {v: os.environ.get(v) for v in _THREAD_VARS}
+    key: dict[str, Any] = {"machine": platform.machine(), "system": platform.system(),
+                           "cpus": os.cpu_count(), "threads": threads}
+    report = getattr(plant, "warmup_report", None)
+    if isinstance(report, Mapping) and report.get("state_sha256"):
+        key["initial_flow"] = report["state_sha256"]
+    return key
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _file_digests(spec: Any) -> dict[str, str]:
     """sha256 of every existing file a spec names, so a changed checkpoint misses the cache."""
     out: dict[str, str] = {}
@@ -455,6 +528,7 @@ class Evaluator:
         self.plant = self.factory()
         self.plant_config = json.loads(json.dumps(self.plant.config(), default=str))
         self.plant_key = _hash(self.plant_config)
+        self.runtime_key = runtime_key(self.plant)
         self.n_workers = n_workers
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self.reward = RewardConfig() if reward is None else reward
@@ -493,23 +567,20 @@ class Evaluator:
     def _cache_path(self, key: str) -> Path | None:
         return None if self.cache_dir is None else self.cache_dir / key[:2] / f"{key}.json"
 
-    def _cache_get(self, key: str) -> dict[str, Any] | None:
-        path = self._cache_path(key)
-        if path is None or not path.is_file():
-            return None
-        try:
-            return json.loads(path.read_text())["metrics"]
-        except (json.JSONDecodeError, KeyError, OSError):
-            return None  # a torn or foreign file: simulate again and overwrite it
-
-    def _cache_put(self, key: str, record: dict[str, Any]) -> None:
+    def _cache_get(self, key: str, quiet: bool = False) -> dict[str, Any] | None:
         path = self._cache_path(key)
         if path is None:
-            return
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(record, sort_keys=True))
-        os.replace(tmp, path)  # atomic, so concurrent evaluations never read half a file
+            return None
+        with warnings.catch_warnings():
+            if quiet:  # a re-read under the lock: any damage was reported by the first read
+                warnings.simplefilter("ignore", cache.CacheWarning)
+            return cache.read_entry(path, lambda payload: _decode_record(payload, key))
+
+    def _cache_put(self, key: str, metrics: dict[str, Any]) -> None:
+        path = self._cache_path(key)
+        if path is not None:
+            cache.write_entry(path, cache.encode_json(
+                {"key": key, "metrics": metrics, "version": __version__}))
 
     # -- evaluation --------------------------------------------------------------------
     def evaluate(self, controller: Any, cases: Any, n_steps: int | None = None
@@ -548,7 +619,7 @@ class Evaluator:
                 n = resolve_steps(dt, len(case.gusts), None, case.n_steps or n_steps)
                 gusts = case.gusts.to_list()
                 key = _hash({"version": __version__, "solver": SOLVER_REVISION,
-                             "plant": self.plant_config,
+                             "plant": self.plant_config, "runtime": self.runtime_key,
                              "controller": spec, "files": files, "gusts": gusts,
                              "n_steps": n, "reward": reward})
                 hit = self._cache_get(key)
@@ -559,11 +630,23 @@ class Evaluator:
                 tasks[key] = (self.factory, self.plant_key, factories[i], spec, ctrl_key,
                               gusts, n, reward)
         simulated = {i: 0 for i in range(len(specs))}
-        for key, metrics in self._run(tasks, label=", ".join(format_spec(s) for s in specs)):
-            self._cache_put(key, {"metrics": metrics, "version": __version__})
-            for i, j in pending[key]:
-                grid[i][j] = metrics
-            simulated[pending[key][0][0]] += 1
+        with contextlib.ExitStack() as locks:
+            if self.cache_dir is not None and tasks:
+                # Hold the lock of every entry this batch computes (in sorted order, so two
+                # evaluations cannot deadlock); an entry another evaluation finished while
+                # this one waited is read instead of simulated again.
+                for key in sorted(tasks):
+                    locks.enter_context(cache.entry_lock(self._cache_path(key)))
+                    hit = self._cache_get(key, quiet=True)
+                    if hit is not None:
+                        del tasks[key]
+                        for i, j in pending.pop(key):
+                            grid[i][j] = hit
+            for key, metrics in self._run(tasks, label=", ".join(format_spec(s) for s in specs)):
+                self._cache_put(key, metrics)
+                for i, j in pending[key]:
+                    grid[i][j] = metrics
+                simulated[pending[key][0][0]] += 1
         self.n_simulated += len(tasks)
         wall = time.perf_counter() - t_start
         return [EvaluationResult(controller=spec, plant=self.plant_config,

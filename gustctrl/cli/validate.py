@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from gustctrl.cli import _args
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -16,6 +18,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "non-zero when any check fails.",
     )
     p.add_argument("--full", action="store_true", help="run at full resolution")
+    p.add_argument("--dtype", choices=["float64", "float32"], default="float64",
+                   help="precision of every solver the cases build (default float64)")
+    p.add_argument("--device", type=_args.torch_device, default="cpu",
+                   help="cpu (default), cuda or cuda:N")
     p.add_argument(
         "--cases",
         default=None,
@@ -54,16 +60,19 @@ def format_table(rows) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gustctrl.flow.solver import precision
     from gustctrl.flow.validation import run_cases
 
     names = args.cases.split(",") if args.cases else None
     level = "full" if args.full else "coarse"
-    rows = run_cases(
-        names,
-        level,
-        progress=lambda n: print(f"running {n} ({level}) ...", file=sys.stderr, flush=True),
-        checkpoint_dir=args.checkpoint_dir,
-    )
+    with precision(args.dtype, args.device):
+        rows = run_cases(
+            names,
+            level,
+            progress=lambda n: print(f"running {n} ({level}, {args.dtype}) ...",
+                                     file=sys.stderr, flush=True),
+            checkpoint_dir=args.checkpoint_dir,
+        )
     print(format_table(rows))
     if args.json:
         with open(args.json, "w") as fh:

@@ -1,29 +1,48 @@
 """The flow solver: grid operators and lattice Green's functions, integrating-factor
-time marching, immersed bodies, and the IBPM solver that ties them together."""
+time marching, immersed bodies, and the IBPM solver that ties them together.
 
-from gustctrl.flow.bodies import Body, cylinder, plate, point_body
-from gustctrl.flow.errors import SolverDivergedError, StabilityError
-from gustctrl.flow.grid import PAPER_GRID, Grid
-from gustctrl.flow.motion import FixedAngle, PitchRamp, PrescribedPitch, ZeroOrderHoldPitch
-from gustctrl.flow.solver import FlowSolver, StepOutput
-from gustctrl.flow.sponge import OutflowSponge
-from gustctrl.flow.state import FlowState
+The names below load their modules on first use, so that importing a light part
+(``gustctrl.flow.grid`` for the paper's box, ``gustctrl.flow.errors``) does not bring in
+torch: the deployment path of a linear plant with an ONNX controller runs without it.
+"""
 
-__all__ = [
-    "PAPER_GRID",
-    "Body",
-    "FixedAngle",
-    "FlowSolver",
-    "FlowState",
-    "Grid",
-    "OutflowSponge",
-    "PitchRamp",
-    "PrescribedPitch",
-    "SolverDivergedError",
-    "StabilityError",
-    "StepOutput",
-    "ZeroOrderHoldPitch",
-    "cylinder",
-    "plate",
-    "point_body",
-]
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "PAPER_GRID": "grid",
+    "Body": "bodies",
+    "FixedAngle": "motion",
+    "FlowSolver": "solver",
+    "BatchedFlowSolver": "solver",
+    "FlowState": "state",
+    "Grid": "grid",
+    "OutflowSponge": "sponge",
+    "PitchRamp": "motion",
+    "PrescribedPitch": "motion",
+    "SolverDivergedError": "errors",
+    "StabilityError": "errors",
+    "StepOutput": "solver",
+    "ZeroOrderHoldPitch": "motion",
+    "cylinder": "bodies",
+    "plate": "bodies",
+    "point_body": "bodies",
+    "precision": "solver",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'gustctrl.flow' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"gustctrl.flow.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

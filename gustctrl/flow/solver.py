@@ -48,7 +48,7 @@ from gustctrl.flow.state import FlowState
 from gustctrl.flow.viscous import IntegratingFactor, cache_blocks
 
 __all__ = ["CFL_LIMIT", "DTYPES", "SOLVER_REVISION", "BatchedFlowSolver", "FlowSolver",
-           "StepOutput", "resolve_device", "resolve_dtype"]
+           "StepOutput", "precision", "resolve_device", "resolve_dtype"]
 
 # IF-HERK scheme A (Liska & Colonius 2016): explicit tableau and stage times.
 _SQ3 = math.sqrt(3.0)
@@ -75,6 +75,34 @@ _PSI_TABLE_BYTES = 64 * 2**20
 _PSI_TABLE_MIN_BATCH = 6
 # Cut-off of the integrating-factor kernel: below the round-off of each precision.
 _IF_TOL = {torch.float64: 1e-14, torch.float32: 1e-7}
+
+
+_DEFAULTS: dict[str, str | torch.dtype | torch.device] = {"dtype": "float64", "device": "cpu"}
+
+
+class precision:
+    """Within the block, solvers built without ``dtype``/``device`` use these.
+
+    For running code that builds its own solvers in another precision, e.g. the
+    validation cases in float32 (``gustctrl validate --dtype float32``)::
+
+        with precision("float32"):
+            rows = run_cases(["plate"])
+    """
+
+    def __init__(self, dtype: str | torch.dtype = "float64",
+                 device: str | torch.device = "cpu") -> None:
+        resolve_dtype(dtype)
+        resolve_device(device)
+        self._new = {"dtype": dtype, "device": device}
+
+    def __enter__(self) -> precision:
+        self._old = dict(_DEFAULTS)
+        _DEFAULTS.update(self._new)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        _DEFAULTS.update(self._old)
 
 
 def resolve_dtype(dtype: str | torch.dtype) -> torch.dtype:
@@ -176,10 +204,12 @@ class BatchedFlowSolver:
     sponge : OutflowSponge, optional
         Damping band along the downstream edge for long-running wakes (off by default;
         the circulation it removes accumulates per plate in ``removed``).
-    dtype : "float64" or "float32"
-        Precision of the fields (the constraint multipliers stay in float64).
-    device : "cpu", "cuda" or "cuda:N"
-        Where the fields live; CUDA only when asked for and present.
+    dtype : "float64" or "float32", optional
+        Precision of the fields (the constraint multipliers stay in float64); default
+        float64, or what an enclosing `precision` block sets.
+    device : "cpu", "cuda" or "cuda:N", optional
+        Where the fields live; CUDA only when asked for and present (default the CPU, or
+        what an enclosing `precision` block sets).
     """
 
     def __init__(
@@ -197,8 +227,8 @@ class BatchedFlowSolver:
         cfl_limit: float = CFL_LIMIT,
         use_cache: bool = True,
         sponge: OutflowSponge | None = None,
-        dtype: str | torch.dtype = "float64",
-        device: str | torch.device = "cpu",
+        dtype: str | torch.dtype | None = None,
+        device: str | torch.device | None = None,
     ):
         if not (math.isfinite(Re) and Re > 0):
             raise ValueError(f"Re must be a positive number, got {Re!r}")
@@ -217,8 +247,8 @@ class BatchedFlowSolver:
             )
         self.grid = grid
         self.batch = int(batch)
-        self.dtype = resolve_dtype(dtype)
-        self.device = resolve_device(device)
+        self.dtype = resolve_dtype(_DEFAULTS["dtype"] if dtype is None else dtype)
+        self.device = resolve_device(_DEFAULTS["device"] if device is None else device)
         self.body = plate(dx=grid.dx) if isinstance(body, str) and body == "plate" else body
         if self.body is not None and not isinstance(self.body, Body):
             raise TypeError(f"body must be a Body, 'plate' or None, got {body!r}")
@@ -904,8 +934,8 @@ class FlowSolver(BatchedFlowSolver):
         cfl_limit: float = CFL_LIMIT,
         use_cache: bool = True,
         sponge: OutflowSponge | None = None,
-        dtype: str | torch.dtype = "float64",
-        device: str | torch.device = "cpu",
+        dtype: str | torch.dtype | None = None,
+        device: str | torch.device | None = None,
     ):
         super().__init__(grid, body, Re, dt, 1, [motion if motion is not None else
                                                   FixedAngle(0.0)], pivot, [forcing],

@@ -1,7 +1,7 @@
 """Linear analysis and design on the sampled plate models: the stable gain range of the
 paper's P law, closed-loop poles, and LQG / mixed-sensitivity controllers.
 
-Timing (NOTES.md section 4): the measurement m_k that the controller reads before
+Timing (docs/linear.md): the measurement m_k that the controller reads before
 choosing a_k was taken at the end of step k-1, so it already contains the feedthrough of
 a_{k-1}. The P law a_k = Kp (C_L(m_k) - C_Lref) is therefore the discrete loop
 

@@ -116,7 +116,7 @@ class LagModel:
         return cls(tuple(d["amplitudes"]), tuple(d["rates"]), str(d.get("name", "custom")))
 
 
-#: R.T. Jones' approximation of Wagner's function (NOTES.md section 4).
+#: R.T. Jones' approximation of Wagner's function (docs/linear.md).
 JONES_WAGNER = LagModel((0.165, 0.335), (0.0455, 0.3), "jones")
 #: Two-term Kussner approximation, psi(0) = 0.
 KUSSNER_TWO_TERM = LagModel((0.5, 0.5), (0.13, 1.0), "kussner2")

@@ -9,17 +9,18 @@ already feels the command of step k (the quarter-chord added-mass feedthrough).
 from __future__ import annotations
 
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from gustctrl.flow.errors import SolverDivergedError
 from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached",
-           "Plant", "PlantList", "SensorLayout", "pivot_offset"]
+           "Plant", "PlantList", "SensorLayout", "check_plant_kind", "pivot_offset",
+           "plant_kind"]
 
 #: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
 #: five on each half of the plate, at the centres of five equal segments between
@@ -28,7 +29,7 @@ __all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitR
 #: least reliable.
 DEFAULT_SENSORS = (-0.45, -0.35, -0.25, -0.15, -0.05, 0.05, 0.15, 0.25, 0.35, 0.45)
 
-#: Named pivots: distance d from mid-chord, positive downstream (NOTES.md section 2).
+#: Named pivots: distance d from mid-chord, positive downstream (README, "Conventions").
 PIVOTS = {"mid": 0.0, "quarter": -0.25}
 
 
@@ -150,10 +151,14 @@ class Plant(SensorLayout, ABC):
 
     def _check_action(self, alpha_ddot: float) -> tuple[float, float]:
         """Validate a command and return (commanded, applied-after-saturation)."""
-        try:
-            a = float(alpha_ddot)
-        except (TypeError, ValueError):
-            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r}") from None
+        value = alpha_ddot
+        if isinstance(value, np.ndarray) and value.size == 1:
+            value = value.reshape(()).item()  # a one-element array, as a policy returns it
+        # A string or a bool converts to float, but passing one is a mistake, not a command.
+        if not isinstance(value, numbers.Real) or isinstance(value, bool | np.bool_):
+            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r} "
+                            f"({type(alpha_ddot).__name__}); the plant state is unchanged")
+        a = float(value)
         if not math.isfinite(a):
             raise ValueError(
                 f"alpha_ddot must be finite, got {alpha_ddot!r}; the plant state is unchanged"
@@ -217,6 +222,10 @@ class PlantList(SensorLayout):
         a = np.asarray(alpha_ddot, dtype=float).reshape(-1)
         measured, diverged = {}, {}
         cut = np.zeros(self.batch, dtype=bool)
+        # imported here: gustctrl.flow brings torch, which the deployment path of a
+        # linear plant (plant -> ONNX controller) must not load
+        from gustctrl.flow.errors import SolverDivergedError
+
         for b in np.flatnonzero(mask).tolist():
             try:
                 measured[b], cut[b] = self.plants[b].step(float(a[b]))
@@ -227,3 +236,26 @@ class PlantList(SensorLayout):
 
     def config(self) -> dict[str, Any]:
         return self.plants[0].config()
+
+
+def plant_kind(plant: Plant) -> str | None:
+    """The kind of a plant (``"ibpm"``, ``"linear"``...) as its `Plant.config` names it."""
+    config = plant.config()
+    kind = config.get("kind", config.get("plant"))
+    return None if kind is None else str(kind)
+
+
+def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
+    """Warn (once per message) when ``what`` was trained on another plant kind than ``plant``.
+
+    A policy trained on the linear plant does run on the IBPM plant (same observation,
+    limits and control step), and the built-in comparison does that on purpose; it is
+    nonetheless a transfer, so it is said, not silently done.
+    """
+    have = plant_kind(plant)
+    if trained_on and have and str(trained_on) != have:
+        import warnings
+
+        warnings.warn(f"{what} was trained on the {trained_on} plant and now runs on the "
+                      f"{have} plant (a transfer, not the plant it was trained for)",
+                      stacklevel=3)

@@ -75,8 +75,18 @@ def make_vector_env(env_config: EnvConfig, num_envs: int,
     if mode == "sync":
         return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset)
     if mode == "async":
-        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset)
+        # spawned, not forked: the plants run torch, whose OpenMP pool does not survive
+        # a fork of a process that has used it (the child hangs on its first operation);
+        # one thread each, as there is one process per environment
+        fns = [functools.partial(_one_thread_env, env_config.env_kwargs())
+               for _ in range(num_envs)]
+        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset, context="spawn")
     raise ValueError(f"vector mode must be 'batched', 'sync' or 'async', got {mode!r}")
+
+
+def _one_thread_env(kwargs: dict[str, Any]) -> GustLiftEnv:
+    torch.set_num_threads(1)
+    return GustLiftEnv(**kwargs)
 
 
 @dataclass

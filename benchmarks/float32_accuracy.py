@@ -1,0 +1,85 @@
+"""float32 against float64 on the IBPM plant: lift histories and rewards under P control.
+
+For each pivot and gain, every case of the chosen set is run as a closed loop on the
+float64 plant (the reference) and on the float32 plant, with the same P controller
+(alpha_ddot = Kp C_L); printed per case and summarised: the relative L2 difference of the
+lift histories and the difference of the episode rewards. The bar of the batched-plant
+issue is 1e-3 relative L2 and 0.1 in reward.
+
+    python benchmarks/float32_accuracy.py [--cases single-15 --runs mid:50,mid:60,quarter:2]
+    [--json docs/results/float32_accuracy.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+
+import numpy as np
+
+from gustctrl.evaluation import parse_cases
+from gustctrl.plant.ibpm import IBPMPlant
+from gustctrl.reward import RewardConfig, step_reward
+
+
+def episode(plant: IBPMPlant, gusts, kp: float, steps: int) -> tuple[np.ndarray, float]:
+    cfg = RewardConfig()
+    m = plant.reset(gusts)
+    cl, total, prev = [], 0.0, 0.0
+    for _ in range(steps):
+        m, cut = plant.step(kp * m.cl)
+        cl.append(m.cl)
+        total += step_reward(m.cl, m.action, prev, cut, cfg)
+        prev = m.action
+        if cut:
+            break
+    return np.array(cl), total
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", default="single-15")
+    parser.add_argument("--runs", default="mid:50,mid:60,quarter:2",
+                        help="PIVOT:KP pairs")
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--json", default=None, help="also write the rows as JSON")
+    args = parser.parse_args()
+    cases = parse_cases(args.cases)
+    out = []
+    for run in args.runs.split(","):
+        pivot, kp = run.split(":")
+        kp = float(kp)
+        plants = {d: IBPMPlant(pivot=pivot, dtype=d) for d in ("float64", "float32")}
+        rows = []
+        for case in cases:
+            (a, ra), (b, rb) = (episode(plants[d], case.gusts, kp, args.steps)
+                                for d in ("float64", "float32"))
+            n = min(len(a), len(b))
+            rel = float(np.linalg.norm(a[:n] - b[:n]) / np.linalg.norm(a[:n]))
+            rows.append({"case": case.name, "rel_l2_cl": rel, "reward64": ra, "reward32": rb,
+                         "reward_diff": rb - ra, "cl_norm": float(np.linalg.norm(a)),
+                         "max_abs_cl_diff": float(np.abs(a[:n] - b[:n]).max())})
+            print(f"{pivot:8s} Kp={kp:5g} {case.name:14s} rel L2 {rel:.2e}  max|dC_L| "
+                  f"{rows[-1]['max_abs_cl_diff']:.1e}  reward {ra:8.3f} / {rb:8.3f} "
+                  f"(diff {rb - ra:+.4f})", flush=True)
+        rels = [r["rel_l2_cl"] for r in rows]
+        diffs = [abs(r["reward_diff"]) for r in rows]
+        summary = {"pivot": pivot, "kp": kp, "cases": args.cases,
+                   "median_rel_l2": statistics.median(rels), "max_rel_l2": max(rels),
+                   "max_abs_reward_diff": max(diffs),
+                   "mean_reward64": statistics.mean(r["reward64"] for r in rows),
+                   "mean_reward32": statistics.mean(r["reward32"] for r in rows),
+                   "cases_within_1e-3": sum(r <= 1e-3 for r in rels), "rows": rows}
+        print(f"{pivot} Kp={kp:g}: rel L2 median {summary['median_rel_l2']:.2e}, max "
+              f"{summary['max_rel_l2']:.2e} ({summary['cases_within_1e-3']}/{len(rows)} within "
+              f"1e-3); |reward diff| max {summary['max_abs_reward_diff']:.4f}; mean reward "
+              f"{summary['mean_reward64']:.3f} (float64) / {summary['mean_reward32']:.3f}")
+        out.append(summary)
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=2)
+
+
+if __name__ == "__main__":
+    main()
