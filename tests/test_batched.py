@@ -201,3 +201,14 @@ def test_trainer_uses_the_batched_plant_for_ibpm_by_default():
     sync = make_vector_env(EnvConfig(plant="linear", episode_steps=3), 2)
     assert isinstance(sync, gym.vector.SyncVectorEnv)
     sync.close()
+
+
+def test_precision_block_sets_the_default_and_the_plate_case_passes_in_float32():
+    from gustctrl.flow.solver import precision
+    from gustctrl.flow.validation import case_plate
+
+    with precision("float32"):
+        assert FlowSolver(COARSE, dt=0.012)._omega.dtype is torch.float32
+        rows = case_plate("coarse")
+    assert FlowSolver(COARSE, dt=0.012)._omega.dtype is torch.float64
+    assert rows and all(r.passed for r in rows), [r for r in rows if not r.passed]

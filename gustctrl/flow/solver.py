@@ -48,7 +48,7 @@ from gustctrl.flow.state import FlowState
 from gustctrl.flow.viscous import IntegratingFactor, cache_blocks
 
 __all__ = ["CFL_LIMIT", "DTYPES", "SOLVER_REVISION", "BatchedFlowSolver", "FlowSolver",
-           "StepOutput", "precision", "resolve_device", "resolve_dtype"]
+           "StepOutput", "default_dtype", "precision", "resolve_device", "resolve_dtype"]
 
 # IF-HERK scheme A (Liska & Colonius 2016): explicit tableau and stage times.
 _SQ3 = math.sqrt(3.0)
@@ -103,6 +103,11 @@ class precision:
 
     def __exit__(self, *exc) -> None:
         _DEFAULTS.update(self._old)
+
+
+def default_dtype() -> torch.dtype:
+    """The precision solvers built now get without a ``dtype`` (see `precision`)."""
+    return resolve_dtype(_DEFAULTS["dtype"])
 
 
 def resolve_dtype(dtype: str | torch.dtype) -> torch.dtype:

@@ -527,12 +527,28 @@ def _plate_lift(dx: float, alpha: float, t_end: float, box: Grid | None = None):
     return h["t"], h["cl"], h["circulation"]
 
 
+def _roundoff(float64: float, float32: float) -> float:
+    """Tolerance of an identity that holds to round-off, in the precision the solvers are
+    built with now (`gustctrl validate --dtype float32` runs the table in float32, whose
+    round-off is ~5e8 times float64's; the float32 values are ~10x what it gives)."""
+    import torch
+
+    from gustctrl.flow.solver import default_dtype
+
+    return float32 if default_dtype() == torch.float32 else float64
+
+
+def _fmt(tol: float) -> str:
+    return f"{tol:g}".replace("e-0", "e-")
+
+
 def case_plate(level: str = "coarse") -> list[Check]:
     dx = 0.03 if level == "coarse" else 0.015
     rows = []
     _, cl0, _ = _plate_lift(dx, 0.0, 0.5)
     sym = float(np.abs(cl0[10:]).max())
-    rows.append(Check("plate", "max |C_L| at alpha = 0", sym, 0.0, "< 1e-8", sym < 1e-8))
+    tol = _roundoff(1e-8, 3e-5)
+    rows.append(Check("plate", "max |C_L| at alpha = 0", sym, 0.0, f"< {_fmt(tol)}", sym < tol))
     t5, cl5, gam5 = _plate_lift(dx, math.radians(5.0), 1.0)
     final = float(cl5[-1])
     rows.append(
@@ -546,14 +562,15 @@ def case_plate(level: str = "coarse") -> list[Check]:
         )
     )
     kelvin = float(np.abs(gam5[t5 < 0.6]).max())
+    tol = _roundoff(1e-10, 2e-6)
     rows.append(
         Check(
             "kelvin",
             "max |total circulation| before vorticity leaves",
             kelvin,
             0.0,
-            "< 1e-10",
-            kelvin < 1e-10,
+            f"< {_fmt(tol)}",
+            kelvin < tol,
         )
     )
     return rows
@@ -678,9 +695,10 @@ def case_momentum(level: str = "coarse") -> list[Check]:
     for label, solver in (("plate, alpha = 10 deg, Re = 200", plate_solver),
                           ("cylinder, Re = 40", cyl_solver)):
         gap = _impulse_balance(solver, round(0.6 / solver.dt))
+        tol = _roundoff(1e-9, 1e-5)
         rows.append(Check(
             "momentum", f"max |F + dP/dt| / max |F|, {label} (dx={solver.grid.dx})",
-            gap, 0.0, "< 1e-9", gap < 1e-9,
+            gap, 0.0, f"< {_fmt(tol)}", gap < tol,
         ))
     gaps = []
     for factor in (0.4, 0.2):
