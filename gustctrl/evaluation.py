@@ -13,8 +13,9 @@ Case sets
 
 Evaluation
     `evaluate` (or an `Evaluator`, which keeps its worker pool across calls) runs every
-    (controller, case) pair in a spawn-safe process pool; each worker builds its own plant
-    from a picklable `PlantSpec` or factory. Per-case metrics are cached on disk keyed by
+    (controller, case) pair in a spawn-safe process pool, or as Ray tasks on a cluster
+    (``runner=gustctrl.cluster.RayRunner(...)``); each worker builds its own plant from a
+    picklable `PlantSpec` or factory. Per-case metrics are cached on disk keyed by
     a hash of (plant config, canonical controller spec and the content of files it names,
     the case's gusts, number of steps, reward config, gustctrl version), so a rerun costs
     nothing.
@@ -444,11 +445,17 @@ class Evaluator:
         with ``n_workers > 1``: the first case of a batch is timed here, and starting
         spawned workers (a few seconds) only pays off for longer batches. Set 0 to always
         use the pool. Results do not depend on where a case runs.
+    runner : optional
+        Runs the cases instead of the pool: an object whose ``map(fn, items)`` yields
+        ``(key, fn(*args))`` for each ``(key, args)``, such as `gustctrl.cluster.RayRunner`
+        (cases as Ray tasks). The cache stays with this evaluator: hits are answered and
+        new results written here, exactly as with the pool.
     """
 
     def __init__(self, plant: PlantLike = "linear", n_workers: int = 2,
                  cache_dir: str | Path | None = None, reward: RewardConfig | None = None,
-                 progress: bool = True, min_pool_work: float = 5.0) -> None:
+                 progress: bool = True, min_pool_work: float = 5.0,
+                 runner: Any = None) -> None:
         if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
             raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
         self.factory = _as_factory(plant)
@@ -460,6 +467,7 @@ class Evaluator:
         self.reward = RewardConfig() if reward is None else reward
         self.progress = progress
         self.min_pool_work = float(min_pool_work)
+        self.runner = runner
         self.n_simulated = 0
         self._pool: cf.ProcessPoolExecutor | None = None
         if n_workers > 1:
@@ -581,6 +589,11 @@ class Evaluator:
                    leave=False)
         items = list(tasks.items())
         try:
+            if self.runner is not None:
+                for key, metrics in self.runner.map(_run_case, items):
+                    yield key, metrics
+                    bar.update()
+                return
             in_process = self.n_workers == 1 or len(items) == 1
             if not in_process and self._pool is None:
                 t0 = time.perf_counter()

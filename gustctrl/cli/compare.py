@@ -10,6 +10,7 @@ With no SPEC it runs the built-in comparison, the package's main job: no control
 best P and the tuned PID recorded in ``controllers/baselines.json`` and every shipped
 ONNX controller for the pivot (``controllers/registry.json``), on the IBPM plant, over
 ``DEFAULT_CASES``; several cases give one figure each (``DIR/<case>/``) and one table.
+With ``--ray local|auto|ADDRESS`` the runs are Ray tasks, all cases at once.
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ def _builtin_specs(pivot: str) -> tuple[list[str], list[str]]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gustctrl.controllers import controller_from_spec
     from gustctrl.evaluation import parse_cases
 
     builtin = not args.controllers
@@ -82,44 +84,70 @@ def run(args: argparse.Namespace) -> int:
         cases = parse_cases(args.case)
         if labels is not None and len(labels) != len(specs):
             raise ValueError(f"--labels gives {len(labels)} labels for {len(specs)} controllers")
+        jobs = [split_pivot(text) for text in specs]
+        for spec, _ in jobs:  # bad specs fail here, in one line, not inside a worker
+            controller_from_spec(spec)
+        trajectories = _simulate_all(args, cases, jobs)
     except (ValueError, RuntimeError, TypeError) as exc:
         print(f"gustctrl compare: error: {exc}", file=sys.stderr)
         return 2
     rows = []
-    plants: dict[str, object] = {}
-    for case in cases:
+    for j, case in enumerate(cases):
         out = args.out / case.name.replace(":", "_") if len(cases) > 1 else args.out
-        got = _compare_case(args, case, specs, labels, plants, out)
-        if got is None:
-            return 2
-        rows.extend({"case": case.name, **r} for r in got)
+        runs = {}
+        for i, (_, pivot) in enumerate(jobs):
+            traj = trajectories[j, i]
+            label = labels[i] if labels else describe_run(traj, pivot)
+            runs[label] = traj
+        rows.extend({"case": case.name, **r} for r in _write_case(args, case, runs, out))
     _write_tables(rows, args.out, args.json, args.plant)
     return 0
 
 
-def _compare_case(args, case, specs, labels, plants, out: Path):
+def describe_run(traj, pivot: str | float | None) -> str:
+    """The default legend label of a run: its controller, and its pivot if not --pivot's."""
+    from gustctrl.plots import describe
+
+    label = describe(traj.meta["controller"])
+    return label if pivot is None else f"{label} @{pivot}"
+
+
+# Plants of this process, by spec: one per pivot, reused across controllers and cases (and,
+# in a Ray worker, across tasks). A run resets its plant, so reuse does not change results.
+_PLANTS: dict[str, object] = {}
+
+
+def _simulate_job(plant_spec, spec: str, gusts, n_steps: int | None, progress: bool):
+    """One controller on one case (in this process or as a Ray task)."""
     from gustctrl.controllers import controller_from_spec
-    from gustctrl.plots import describe, plot_histories
     from gustctrl.sim import simulate
 
-    runs = {}
+    key = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
+    if key not in _PLANTS:
+        _PLANTS[key] = plant_spec()
+    return simulate(_PLANTS[key], controller_from_spec(spec), gusts, n_steps=n_steps,
+                    progress=progress)
+
+
+def _simulate_all(args, cases, jobs) -> dict:
+    """Trajectories by (case index, controller index), here or as Ray tasks (``--ray``)."""
+    from gustctrl.cli.evaluate import runner_from_args
+
+    runner = runner_from_args(args)
+    items = [((j, i), (plant_from_args(args, pivot), spec, case.gusts, args.steps,
+                       runner is None and not args.no_progress))
+             for j, case in enumerate(cases) for i, (spec, pivot) in enumerate(jobs)]
+    if runner is not None:
+        return dict(runner.map(_simulate_job, items))
     try:
-        for i, text in enumerate(specs):
-            spec, pivot = split_pivot(text)
-            plant_spec = plant_from_args(args, pivot)
-            key = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
-            if key not in plants:
-                plants[key] = plant_spec()
-            controller = controller_from_spec(spec)
-            traj = simulate(plants[key], controller, case.gusts, n_steps=args.steps,
-                            progress=not args.no_progress)
-            label = labels[i] if labels else describe(traj.meta["controller"])
-            if pivot is not None and not labels:
-                label += f" @{pivot}"
-            runs[label] = traj
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl compare: error: {exc}", file=sys.stderr)
-        return None
+        return {key: _simulate_job(*task) for key, task in items}
+    finally:
+        _PLANTS.clear()
+
+
+def _write_case(args, case, runs: dict, out: Path) -> list[dict]:
+    from gustctrl.plots import plot_histories
+
     out.mkdir(parents=True, exist_ok=True)
     plot_histories(runs, title=f"{case.name}, plant {args.plant}", path=out / "compare.png")
     rows = []

@@ -14,7 +14,8 @@ from typing import Any
 
 from gustctrl.controllers.spec import parse_value
 
-__all__ = ["add_common_args", "cache_dir_from_args", "plant_from_args", "register"]
+__all__ = ["add_common_args", "add_ray_arg", "cache_dir_from_args", "plant_from_args",
+           "register", "runner_from_args"]
 
 
 def default_cache_dir() -> Path:
@@ -36,10 +37,27 @@ def add_common_args(p: argparse.ArgumentParser,
     g.add_argument("--steps", type=int, default=None,
                    help="control steps per episode (default: 100 up to 3 gusts, 200 for 8)")
     g.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    add_ray_arg(g, "run the cases as Ray tasks instead of worker processes")
     g.add_argument("--cache", type=Path, default=None,
                    help=f"results cache folder (default {default_cache_dir()})")
     g.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def add_ray_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str) -> None:
+    """The ``--ray local|auto|ADDRESS`` option (needs the ``cluster`` extra)."""
+    p.add_argument("--ray", default=None, metavar="local|auto|ADDRESS",
+                   help=f"{what}: 'local' starts Ray on this machine, 'auto' joins the "
+                   "running cluster, or give its address (HOST:PORT, ray://HOST:PORT)")
+
+
+def runner_from_args(args: argparse.Namespace):
+    """A `gustctrl.cluster.RayRunner` for ``--ray``, or None (the process pool)."""
+    if getattr(args, "ray", None) is None:
+        return None
+    from gustctrl.cluster import RayRunner
+
+    return RayRunner(args.ray, option="--ray")
 
 
 def _pivot(text: str) -> str | float:
@@ -87,8 +105,8 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         with Evaluator(plant_from_args(args), n_workers=args.workers,
-                       cache_dir=cache_dir_from_args(args),
-                       progress=not args.no_progress) as ev:
+                       cache_dir=cache_dir_from_args(args), progress=not args.no_progress,
+                       runner=runner_from_args(args)) as ev:
             results = ev.evaluate_many(args.controller, args.cases, n_steps=args.steps)
     except (ValueError, RuntimeError, TypeError) as exc:
         print(f"gustctrl evaluate: error: {exc}", file=sys.stderr)

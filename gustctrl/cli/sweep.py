@@ -15,7 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gustctrl.cli.evaluate import add_common_args, cache_dir_from_args, plant_from_args
+from gustctrl.cli.evaluate import (
+    add_common_args,
+    cache_dir_from_args,
+    plant_from_args,
+    runner_from_args,
+)
 
 __all__ = ["parse_values", "register"]
 
@@ -84,11 +89,12 @@ def run_kp(args: argparse.Namespace) -> int:
 
     try:
         values = parse_values(args.values)
+        runner = runner_from_args(args)
         results = {}
         for pivot in _pivots(args.pivot):
             with Evaluator(plant_from_args(args, pivot), n_workers=args.workers,
                            cache_dir=cache_dir_from_args(args),
-                           progress=not args.no_progress) as ev:
+                           progress=not args.no_progress, runner=runner) as ev:
                 results[pivot] = sweep_kp(values, args.cases, evaluator=ev)
     except (ValueError, RuntimeError, TypeError) as exc:
         print(f"gustctrl sweep kp: error: {exc}", file=sys.stderr)
@@ -139,8 +145,8 @@ def run_pid(args: argparse.Namespace) -> int:
     try:
         x0 = _gains(args.x0) if args.x0 else None
         with Evaluator(plant_from_args(args), n_workers=args.workers,
-                       cache_dir=cache_dir_from_args(args),
-                       progress=not args.no_progress) as ev:
+                       cache_dir=cache_dir_from_args(args), progress=not args.no_progress,
+                       runner=runner_from_args(args)) as ev:
             tuned = tune_pid(args.cases, x0=x0, tf=args.tf, method=args.method,
                              max_evals=args.budget, seed=args.seed, evaluator=ev)
             best_p = sweep_kp(parse_values(args.compare_kp), args.cases, evaluator=ev)

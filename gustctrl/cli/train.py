@@ -1,11 +1,14 @@
 """``gustctrl train``, ``gustctrl pretrain`` and ``gustctrl curves``: the RL training commands.
 
     gustctrl train CONFIG [--resume] [--from CHECKPOINT] [--iterations N] [--out DIR]
+                          [--ray local|auto|ADDRESS]
     gustctrl pretrain CONFIG [--expert SPEC] [--episodes N] [--out DIR]
     gustctrl curves CSV [CSV ...] --out PNG [--label NAME ...]
 
 CONFIG is a JSON or TOML `TrainConfig` (the paper's are in ``configs/``). The output
-directory defaults to ``runs/<config name>-seed<seed>``.
+directory defaults to ``runs/<config name>-seed<seed>``. ``--ray`` collects the rollouts
+on Ray actors (the config's ``ray`` section says how many and their resources) while the
+learner and the checkpoints stay in this process; see docs/cluster.md.
 """
 
 from __future__ import annotations
@@ -14,6 +17,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+from gustctrl.cli.evaluate import add_ray_arg
 
 
 def _out_dir(args: argparse.Namespace, cfg) -> Path:
@@ -34,10 +39,18 @@ def _load(args: argparse.Namespace):
 
 
 def run_train(args: argparse.Namespace) -> int:
+    from gustctrl.cluster import ClusterError
     from gustctrl.rl.checkpoint import CheckpointError
+    from gustctrl.rl.distributed import RolloutError
     from gustctrl.rl.training import train
 
+    execution = None
     try:
+        if args.ray is not None:
+            from gustctrl.cluster import connect
+
+            connect(args.ray, option="--ray")
+            execution = {"ppo.vector": "ray", "ray.address": args.ray}
         if args.resume and args.config is None:
             if not args.out:
                 print("gustctrl train: --resume without CONFIG needs --out DIR", file=sys.stderr)
@@ -51,13 +64,19 @@ def run_train(args: argparse.Namespace) -> int:
             out = _out_dir(args, cfg)
         if args.resume:
             trainer = train(cfg, out, resume=True, iterations=args.iterations,
-                            progress=not args.quiet)
+                            progress=not args.quiet, execution=execution)
         else:
             trainer = train(cfg, out, from_checkpoint=args.from_checkpoint,
-                            iterations=args.iterations, progress=not args.quiet)
-    except (ValueError, FileNotFoundError, FileExistsError, CheckpointError) as exc:
+                            iterations=args.iterations, progress=not args.quiet,
+                            execution=execution)
+    except (ValueError, FileNotFoundError, FileExistsError, CheckpointError,
+            ClusterError) as exc:
         print(f"gustctrl train: {exc}", file=sys.stderr)
         return 2
+    except RolloutError as exc:
+        print(f"gustctrl train: {exc}; the last finished iteration is checkpointed, "
+              "continue with --resume", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("gustctrl train: interrupted; the last finished iteration is checkpointed, "
               "continue with --resume", file=sys.stderr)
@@ -124,6 +143,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
     p.add_argument("--seed", type=int, default=None, help="override the config's seed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_ray_arg(p, "collect the rollouts on Ray actors (ppo.vector = 'ray')")
     p.set_defaults(func=run_train)
 
     p = sub.add_parser("pretrain", help="imitate an expert controller (paper eq. pretraining)",

@@ -2,7 +2,8 @@
 
 A `TrainConfig` holds everything that defines a run: the environment (`EnvConfig`), the
 network (`NetworkConfig`), PPO (`PPOConfig`), optional expert pretraining
-(`PretrainConfig`) and the initial policy for transfer (`InitConfig`). The shipped
+(`PretrainConfig`), the initial policy for transfer (`InitConfig`) and, for
+``ppo.vector = "ray"``, where the rollouts run (`RayConfig`). The shipped
 configurations of the paper's Table II are in ``configs/``. Unknown keys and out-of-range
 values are refused with a message that names the key and its valid range.
 """
@@ -20,12 +21,19 @@ from gustctrl.env import GustLiftEnv
 from gustctrl.plant.base import pivot_offset
 from gustctrl.reward import RewardConfig
 
+#: Vector environments `gustctrl.rl.ppo.make_vector_env` builds in one process tree; a
+#: Ray rollout actor builds its own environments with one of these.
+LOCAL_VECTOR_MODES = ("sync", "async")
+#: Every value of ``ppo.vector``.
+VECTOR_MODES = (*LOCAL_VECTOR_MODES, "ray")
+
 __all__ = [
     "EnvConfig",
     "InitConfig",
     "NetworkConfig",
     "PPOConfig",
     "PretrainConfig",
+    "RayConfig",
     "TrainConfig",
     "load_config",
 ]
@@ -177,8 +185,8 @@ class PPOConfig:
             _in_range("ppo", name, getattr(self, name), 0.0, 1.0)
         if self.target_kl is not None:
             _in_range("ppo", "target_kl", self.target_kl, 0.0, 1e3, lo_open=True)
-        _require(self.vector in ("sync", "async"),
-                 f"ppo.vector must be 'sync' or 'async', got {self.vector!r}")
+        _require(self.vector in VECTOR_MODES,
+                 f"ppo.vector must be one of {list(VECTOR_MODES)}, got {self.vector!r}")
 
 
 @dataclass(frozen=True)
@@ -226,6 +234,75 @@ class InitConfig:
 
 
 @dataclass(frozen=True)
+class RayConfig:
+    """Where and how the rollouts of a ``ppo.vector = "ray"`` run are collected.
+
+    The ``num_envs`` environments are split into ``actors`` contiguous blocks of env
+    indices (the first ``num_envs % actors`` blocks one larger, or exactly
+    ``envs_per_actor`` each when that is given). Each block lives in one Ray actor, which
+    builds its environments with ``make_vector_env(env, n, vector)`` and reserves
+    ``num_cpus`` CPUs and ``num_gpus`` GPUs of the cluster. The learner (PPO update,
+    observation statistics, checkpoints) stays in the process that runs ``gustctrl train``.
+
+    ``address`` is ``"local"`` (start a Ray instance on this machine), ``"auto"`` (join the
+    cluster this machine belongs to, or the one ``RAY_ADDRESS`` names) or a cluster address
+    (``"host:6379"``, ``"ray://host:10001"``); it is used only when Ray is not already
+    initialised in this process. A segment whose actor dies is collected again by a new
+    actor, at most ``max_retries`` times per segment and iteration; ``timeout_s`` (if set)
+    is how long a segment may take before its actor counts as dead. Actors wait for free
+    resources on the cluster (``num_cpus``, ``num_gpus`` each); if they cannot all be
+    started within ``start_timeout_s`` the run stops with an error instead of waiting.
+
+    How a run is executed does not change what it computes, so these settings (like
+    ``ppo.vector``) may differ between a run and its resumption.
+    """
+
+    address: str = "local"
+    actors: int = 2
+    envs_per_actor: int | None = None
+    num_cpus: float = 1.0
+    num_gpus: float = 0.0
+    vector: str = "sync"
+    max_retries: int = 3
+    timeout_s: float | None = None
+    start_timeout_s: float = 300.0
+
+    def validate(self) -> None:
+        _require(isinstance(self.address, str) and self.address != "",
+                 f"ray.address must be 'local', 'auto' or a cluster address, got "
+                 f"{self.address!r}")
+        _positive_int("ray", "actors", self.actors)
+        if self.envs_per_actor is not None:
+            _positive_int("ray", "envs_per_actor", self.envs_per_actor)
+        _in_range("ray", "num_cpus", self.num_cpus, 0.0, 1e4)
+        _in_range("ray", "num_gpus", self.num_gpus, 0.0, 1e3)
+        _require(self.vector in LOCAL_VECTOR_MODES,
+                 f"ray.vector must be one of {list(LOCAL_VECTOR_MODES)}, got {self.vector!r}")
+        _require(isinstance(self.max_retries, int) and not isinstance(self.max_retries, bool)
+                 and self.max_retries >= 0,
+                 f"ray.max_retries must be an integer >= 0, got {self.max_retries!r}")
+        if self.timeout_s is not None:
+            _in_range("ray", "timeout_s", self.timeout_s, 0.0, 1e7, lo_open=True)
+        _in_range("ray", "start_timeout_s", self.start_timeout_s, 0.0, 1e7, lo_open=True)
+
+    def blocks(self, num_envs: int) -> list[range]:
+        """The env indices of each actor, in env order."""
+        if self.envs_per_actor is not None:
+            _require(self.actors * self.envs_per_actor == num_envs,
+                     f"ray.actors x ray.envs_per_actor ({self.actors} x "
+                     f"{self.envs_per_actor}) must equal ppo.num_envs ({num_envs})")
+        _require(self.actors <= num_envs,
+                 f"ray.actors ({self.actors}) must not exceed ppo.num_envs ({num_envs})")
+        size, extra = divmod(num_envs, self.actors)
+        out, start = [], 0
+        for i in range(self.actors):
+            stop = start + size + (i < extra)
+            out.append(range(start, stop))
+            start = stop
+        return out
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """A complete training run."""
 
@@ -236,6 +313,7 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     pretrain: PretrainConfig | None = None
     init: InitConfig = field(default_factory=InitConfig)
+    ray: RayConfig = field(default_factory=RayConfig)
     torch_threads: int = 1
     tensorboard: bool = False
 
@@ -243,9 +321,11 @@ class TrainConfig:
         _require(isinstance(self.seed, int) and 0 <= self.seed < 2**32,
                  f"seed must be an integer in [0, 2**32), got {self.seed!r}")
         _positive_int("config", "torch_threads", self.torch_threads)
-        for part in (self.env, self.network, self.ppo, self.pretrain, self.init):
+        for part in (self.env, self.network, self.ppo, self.pretrain, self.init, self.ray):
             if part is not None:
                 part.validate()
+        if self.ppo.vector == "ray":
+            self.ray.blocks(self.ppo.num_envs)
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -277,7 +357,7 @@ class TrainConfig:
 
 _SECTIONS = {
     "env": EnvConfig, "network": NetworkConfig, "ppo": PPOConfig,
-    "pretrain": PretrainConfig, "init": InitConfig,
+    "pretrain": PretrainConfig, "init": InitConfig, "ray": RayConfig,
 }
 
 

@@ -225,15 +225,22 @@ class ActorCritic(nn.Module):
 
     def get_action_and_value(
         self, obs: torch.Tensor, action: torch.Tensor | None = None,
-        generator: torch.Generator | None = None,
+        generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Sample (or score) normalised actions: (action, log-prob, entropy, value)."""
+        """Sample (or score) normalised actions: (action, log-prob, entropy, value).
+
+        A sampled action is ``mean + std * noise``, with standard normal ``noise`` of shape
+        ``(batch, 1)`` drawn from ``generator`` unless given (drawn elsewhere, as by a
+        rollout actor that must reproduce the learner's draws).
+        """
         belief_pi, belief_v = self._beliefs(obs)
         mean = self.actor_mean(belief_pi)
         std = torch.exp(self.actor_logstd).expand_as(mean)
         dist = Normal(mean, std)
         if action is None:
-            action = mean + std * torch.randn(mean.shape, generator=generator)
+            if noise is None:
+                noise = torch.randn(mean.shape, generator=generator)
+            action = mean + std * noise
         return (action, dist.log_prob(action).sum(-1), dist.entropy().sum(-1),
                 self.critic(belief_v).squeeze(-1))
 

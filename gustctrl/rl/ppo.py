@@ -3,7 +3,10 @@
 Read top to bottom: `make_vector_env` builds the parallel environments, `collect_rollout`
 runs them for one iteration, `compute_gae` turns the rewards into advantages and returns,
 `ppo_update` makes the clipped-surrogate passes, and `Trainer` strings these together with
-checkpointing, resume, transfer and the learning curve.
+checkpointing, resume, transfer and the learning curve. The Trainer gets its rollouts from
+a collector (`make_collector`): `LocalCollector` over a vector environment of this
+machine, or, for ``ppo.vector = "ray"``, `gustctrl.rl.distributed.RayRolloutCollector`
+over Ray actors; both return the same `Rollout` for the same seeds and policy.
 
 Conventions (paper Sec. II.B, Table II; CleanRL):
 
@@ -49,10 +52,13 @@ from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
 __all__ = [
+    "LocalCollector",
     "Rollout",
     "Trainer",
     "collect_rollout",
     "compute_gae",
+    "draw_noise",
+    "make_collector",
     "make_vector_env",
     "ppo_update",
 ]
@@ -101,10 +107,25 @@ class Rollout:
         return int(self.valid.sum())
 
 
+def draw_noise(generator: torch.Generator | None, num_steps: int, num_envs: int) -> torch.Tensor:
+    """The action noise `collect_rollout` would draw from ``generator``, ``(steps, envs, 1)``.
+
+    One ``(num_envs, 1)`` draw per step, as the rollout makes them, so a rollout given this
+    noise (or any env block of it) acts exactly as one given the generator.
+    """
+    return torch.stack([torch.randn((num_envs, 1), generator=generator)
+                        for _ in range(num_steps)])
+
+
 @torch.no_grad()
 def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: int,
-                    seeds: list[int], generator: torch.Generator | None = None) -> Rollout:
-    """Reset ``envs`` with ``seeds`` and run ``policy`` (sampling) for ``num_steps`` steps."""
+                    seeds: list[int], generator: torch.Generator | None = None,
+                    noise: torch.Tensor | None = None) -> Rollout:
+    """Reset ``envs`` with ``seeds`` and run ``policy`` (sampling) for ``num_steps`` steps.
+
+    The action noise comes from ``generator``, or from ``noise`` (``(num_steps, num_envs,
+    1)``, see `draw_noise`) when given.
+    """
     n = envs.num_envs
     next_obs = torch.as_tensor(envs.reset(seed=seeds)[0])
     obs = torch.zeros((num_steps, *next_obs.shape))
@@ -121,7 +142,8 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     for t in range(num_steps):
         obs[t] = next_obs
         valid[t] = torch.as_tensor(~autoreset)
-        action, logprob, _, value = policy.get_action_and_value(next_obs, generator=generator)
+        action, logprob, _, value = policy.get_action_and_value(
+            next_obs, generator=generator, noise=None if noise is None else noise[t])
         actions[t], logprobs[t], values[t] = action, logprob, value
         o, r, term, trunc, _ = envs.step(action.numpy())
         rewards[t] = torch.as_tensor(r, dtype=torch.float32)
@@ -139,6 +161,34 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     next_value = policy.get_value(next_obs)
     return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
                    next_value, first_return, first_length, first_cut)
+
+
+class LocalCollector:
+    """Rollouts of a vector environment in this process tree (`make_vector_env`)."""
+
+    def __init__(self, env_config: EnvConfig, num_envs: int, mode: str = "sync") -> None:
+        self.envs = make_vector_env(env_config, num_envs, mode)
+
+    def env_attr(self, name: str) -> list[Any]:
+        """Attribute ``name`` of every environment, in env order."""
+        return list(self.envs.get_attr(name))
+
+    def collect(self, policy: ActorCritic, num_steps: int, seeds: list[int],
+                generator: torch.Generator | None = None) -> Rollout:
+        return collect_rollout(self.envs, policy, num_steps, seeds, generator)
+
+    def close(self) -> None:
+        self.envs.close()
+
+
+def make_collector(config: TrainConfig) -> Any:
+    """The rollout collector ``config.ppo.vector`` asks for (Ray's is imported only then)."""
+    if config.ppo.vector == "ray":
+        from gustctrl.rl.distributed import RayRolloutCollector
+
+        return RayRolloutCollector(config.env, config.ppo.num_envs, config.ray,
+                                   torch_threads=config.torch_threads)
+    return LocalCollector(config.env, config.ppo.num_envs, config.ppo.vector)
 
 
 def compute_gae(rewards: torch.Tensor, values: torch.Tensor, terminated: torch.Tensor,
@@ -249,9 +299,9 @@ class Trainer:
         random.seed(seed)
         torch.manual_seed(seed)
 
-        self.envs = make_vector_env(config.env, config.ppo.num_envs, config.ppo.vector)
-        self.plant_meta = dict(self.envs.get_attr("plant_meta")[0])
-        self.num_steps = config.ppo.num_steps or int(self.envs.get_attr("episode_steps")[0])
+        self.collector = make_collector(config)
+        self.plant_meta = dict(self.collector.env_attr("plant_meta")[0])
+        self.num_steps = config.ppo.num_steps or int(self.collector.env_attr("episode_steps")[0])
         lo, hi = self.plant_meta["action_limits"]
         if policy is None:
             policy = ActorCritic(self.plant_meta["window"], self.plant_meta["observation_size"],
@@ -276,10 +326,16 @@ class Trainer:
 
     # -- construction -------------------------------------------------------------------
     @classmethod
-    def resume(cls, out_dir: str | Path) -> Trainer:
-        """Continue the run saved in ``out_dir`` exactly where it stopped."""
+    def resume(cls, out_dir: str | Path, execution: dict[str, Any] | None = None) -> Trainer:
+        """Continue the run saved in ``out_dir`` exactly where it stopped.
+
+        ``execution`` changes how the run is executed, not what it computes: dotted
+        overrides of ``ppo.vector`` and the ``ray`` section (see `execution_overrides`).
+        """
         state = load_checkpoint(Path(out_dir) / CHECKPOINT_NAME)
         config = TrainConfig.from_dict(state["config"])
+        if execution:
+            config = config.override(**execution_overrides(execution))
         trainer = cls(config, out_dir, policy=load_policy(state),
                       optimizer_state=state["optimizer_state"], extra=state.get("extra"))
         trainer.iteration = int(state["iteration"])
@@ -332,7 +388,7 @@ class Trainer:
             for group in self.optimizer.param_groups:
                 group["lr"] = frac * cfg.learning_rate
         seeds = env_seeds(self.config.seed, "rollout", self.iteration, cfg.num_envs)
-        rollout = collect_rollout(self.envs, self.policy, self.num_steps, seeds, self.generator)
+        rollout = self.collector.collect(self.policy, self.num_steps, seeds, self.generator)
         t_rollout = time.perf_counter() - start
         advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.terminated,
                                           rollout.truncated, rollout.valid, rollout.next_value,
@@ -426,7 +482,7 @@ class Trainer:
         return curves.plot_learning_curves({self.config.name: [self.out_dir / CURVE_NAME]}, path)
 
     def close(self) -> None:
-        self.envs.close()
+        self.collector.close()
         if self._writer is not None:
             self._writer.close()
 
@@ -443,6 +499,19 @@ class Trainer:
         for key, value in row.items():
             if isinstance(value, float) and math.isfinite(value):
                 self._writer.add_scalar(f"train/{key}", value, int(row["iteration"]))
+
+
+def execution_overrides(changes: dict[str, Any]) -> dict[str, Any]:
+    """``changes`` if it names only execution settings (``ppo.vector``, ``ray.*``).
+
+    Those decide where the rollouts run, not what they compute, so a run may be resumed
+    under other ones; anything else would make it another run.
+    """
+    bad = [k for k in changes if k != "ppo.vector" and not k.startswith("ray.")]
+    if bad:
+        raise ValueError(f"only ppo.vector and ray.* may change when a run is resumed, "
+                         f"not {sorted(bad)}")
+    return dict(changes)
 
 
 def policy_state(policy: ActorCritic, plant_meta: dict[str, Any], config: TrainConfig | None,

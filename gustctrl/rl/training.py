@@ -20,7 +20,7 @@ import torch
 from gustctrl.rl.checkpoint import save_checkpoint
 from gustctrl.rl.config import InitConfig, TrainConfig
 from gustctrl.rl.networks import ActorCritic
-from gustctrl.rl.ppo import CHECKPOINT_NAME, Trainer, policy_state
+from gustctrl.rl.ppo import CHECKPOINT_NAME, Trainer, execution_overrides, policy_state
 from gustctrl.rl.pretrain import (
     PretrainReport,
     collect_expert_data,
@@ -77,14 +77,17 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
 def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = False,
           from_checkpoint: str | Path | None = None, iterations: int | None = None,
           progress: bool = False,
-          callback: Callable[[Trainer, dict[str, float]], Any] | None = None) -> Trainer:
+          callback: Callable[[Trainer, dict[str, float]], Any] | None = None,
+          execution: dict[str, Any] | None = None) -> Trainer:
     """Run (or continue) a training run in ``out_dir``; returns the closed `Trainer`.
 
     ``iterations`` is where to stop, counted from the start of the run (default the
     configured ``ppo.iterations``); it does not change the run's configuration, so a
     later resume continues towards ``ppo.iterations``. When resuming, ``config`` may be
     None (the run's own is used); a given one must equal the run's, apart from
-    ``ppo.iterations``.
+    ``ppo.iterations`` and how the run is executed (``ppo.vector`` and the ``ray``
+    section, which are taken from it). ``execution`` overrides those execution settings
+    (dotted keys, e.g. ``{"ppo.vector": "ray", "ray.address": "auto"}``).
     """
     out = Path(out_dir)
     if resume:
@@ -92,12 +95,20 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
             raise ValueError("give either resume or from_checkpoint, not both")
         if not (out / CHECKPOINT_NAME).is_file():
             raise FileNotFoundError(f"nothing to resume: {out / CHECKPOINT_NAME} does not exist")
-        trainer = Trainer.resume(out)
+        changes = {} if config is None else {"ppo.vector": config.ppo.vector, **{
+            f"ray.{k}": v for k, v in config.to_dict()["ray"].items()}}
+        trainer = Trainer.resume(out, execution={**changes, **(execution or {})})
         if config is not None:
-            _check_same_run(config, trainer.config)
+            try:
+                _check_same_run(config, trainer.config)
+            except ValueError:
+                trainer.close()
+                raise
     else:
         if config is None:
             raise ValueError("a new run needs a configuration")
+        if execution:
+            config = config.override(**execution_overrides(execution))
         if (out / CHECKPOINT_NAME).exists():
             raise FileExistsError(f"{out} already holds a run; resume it or choose another "
                                   "output directory")
@@ -125,8 +136,10 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
 
 def _check_same_run(given: TrainConfig, saved: TrainConfig) -> None:
     a, b = given.to_dict(), saved.to_dict()
-    a["ppo"].pop("iterations")
-    b["ppo"].pop("iterations")
+    for d in (a, b):  # where the stopping point and the execution may differ
+        d["ppo"].pop("iterations")
+        d["ppo"].pop("vector")
+        d.pop("ray")
     if a != b:
         diff = sorted(_diff(a, b))
         raise ValueError(f"the configuration differs from the run being resumed in {diff}; "
