@@ -109,12 +109,16 @@ class RolloutWorker:
         """Attribute ``name`` of every environment of the block, in env order."""
         return list(self.envs.get_attr(name))
 
-    def collect(self, spec: dict[str, Any], state: dict[str, torch.Tensor], num_steps: int,
-                seeds: list[int], noise: np.ndarray) -> dict[str, np.ndarray]:
-        """Run the policy ``(spec, state)`` on the block with ``seeds`` and ``noise``."""
+    def load(self, spec: dict[str, Any], state: dict[str, torch.Tensor]) -> None:
+        """Take the learner's policy: built once per spec, its state loaded every time."""
         if self.policy is None or spec != self._spec:
             self.policy, self._spec = ActorCritic.from_spec(spec), spec
         self.policy.load_state_dict(state)
+
+    def collect(self, spec: dict[str, Any], state: dict[str, torch.Tensor], num_steps: int,
+                seeds: list[int], noise: np.ndarray) -> dict[str, np.ndarray]:
+        """Run the policy ``(spec, state)`` on the block with ``seeds`` and ``noise``."""
+        self.load(spec, state)
         rollout = collect_rollout(self.envs, self.policy, num_steps, seeds,
                                   noise=torch.from_numpy(np.array(noise)))
         return _segment(rollout)
