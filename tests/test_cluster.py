@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import socket
+import subprocess
 import sys
 import time
 
@@ -188,12 +189,12 @@ def test_an_actor_that_keeps_dying_stops_the_run_at_its_checkpoint(tmp_path):
 
 def test_a_segment_past_its_timeout_counts_as_lost(tmp_path):
     cfg = _cfg()
+    # No retry: a replacement is what the kill test covers, and it would cost an actor start.
     collector = RayRolloutCollector(cfg.env, 6, RayConfig(actors=2, timeout_s=1e-3,
-                                                          max_retries=1))
+                                                          max_retries=0))
     policy = _policy(cfg, tmp_path)
-    with pytest.raises(RolloutError, match="timeout_s"):
+    with pytest.raises(RolloutError, match=r"failed 1 times .* within ray\.timeout_s"):
         collector.collect(policy, 20, list(range(6)), torch.Generator().manual_seed(0))
-    assert collector.restarts >= 1
     collector.close()
 
 
@@ -288,7 +289,21 @@ def test_train_cli_with_ray_and_resume_locally(tmp_path, capsys):
     resumed = load_checkpoint(out / "checkpoint.pt")["policy_state"]
     for key, value in _params(local).items():
         torch.testing.assert_close(resumed[key], value, rtol=1e-5, atol=1e-6, msg=key)
+    # ... and back on Ray without the config file.
+    assert main(["train", "--resume", "--out", str(out), "--iterations", "3", "--quiet",
+                 "--ray", "local"]) == 0
+    state = load_checkpoint(out / "checkpoint.pt")
+    assert state["iteration"] == 3 and state["config"]["ppo"]["vector"] == "ray"
     capsys.readouterr()
+
+
+def test_nothing_but_the_ray_modules_imports_ray():
+    code = ("import sys; import gustctrl.cli, gustctrl.rl, gustctrl.evaluation, "
+            "gustctrl.cluster, gustctrl.rl.distributed; gustctrl.cli.build_parser(); "
+            "print('ray' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout
+    assert out.strip() == "False"
 
 
 def test_bad_ray_option_is_a_one_line_error(tmp_path, capsys, monkeypatch):

@@ -149,7 +149,8 @@ class PPOConfig:
     One iteration runs every one of ``num_envs`` environments for ``num_steps`` control
     steps (default: one episode) from a fresh reset, then makes ``update_epochs`` passes
     over the batch in ``num_minibatches`` minibatches (the paper does not state the
-    minibatch size).
+    minibatch size). ``vector`` is where the environments run: ``"sync"`` (this process),
+    ``"async"`` (one process each) or ``"ray"`` (Ray actors, see `RayConfig`).
     """
 
     iterations: int = 200
