@@ -151,3 +151,85 @@ def bench_plant(repeats: int = 5) -> dict:
         "two_processes_wall_s_incl_setup": pair_wall,
         "ratio_parallel_over_single": max(pair) / statistics.median(times),
     }
+
+
+def bench_batched_plant(batches: tuple[int, ...] = (24,), dtype: str = "float32",
+                        device: str = "cpu", steps: int = 20, repeats: int = 5) -> dict:
+    """Plate-steps per second of the batched IBPM plant against the float64 single plate.
+
+    Every configuration runs the paper's task (single gust from Table I, P control at
+    mid chord, Kp = 50) for ``steps`` control steps (5 solver steps each) per block; the
+    blocks of the batched plants and of the float64 single-plate `IBPMPlant` (today's
+    path) alternate in the same process, so the ratio is measured, not remembered.
+    Reports the median block of each, and the peak resident memory of the process.
+    """
+    _pin_threads()
+    import torch
+
+    from gustctrl.gusts import sample_gusts
+    from gustctrl.plant.ibpm import BatchedIBPMPlant, IBPMPlant
+
+    torch.set_num_threads(1)
+    single = IBPMPlant()
+    plants = {b: BatchedIBPMPlant(batch=b, dtype=dtype, device=device) for b in batches}
+    rng = np.random.default_rng(0)
+
+    def block(plant, n: int) -> float:
+        gusts = [sample_gusts(1, rng) for _ in range(n)]
+        if isinstance(plant, IBPMPlant):
+            m = plant.reset(gusts[0])
+            start = time.perf_counter()
+            for _ in range(steps):
+                m, _ = plant.step(50.0 * m.cl)
+            return time.perf_counter() - start
+        ms = plant.reset(gusts)
+        cl = np.array([m.cl for m in ms])
+        if device != "cpu":
+            torch.cuda.synchronize()
+        start = time.perf_counter()
+        for _ in range(steps):
+            res = plant.step(50.0 * cl)
+            cl = np.array([res.measurements[b].cl for b in range(n)])
+        return time.perf_counter() - start
+
+    block(single, 1)
+    for b, p in plants.items():
+        block(p, b)
+    times: dict[str, list[float]] = {"single": [], **{str(b): [] for b in batches}}
+    for _ in range(repeats):
+        times["single"].append(block(single, 1))
+        for b, p in plants.items():
+            times[str(b)].append(block(p, b))
+    plate_steps = steps * single.substeps
+    single_ms = 1e3 * statistics.median(times["single"]) / plate_steps
+    rows = []
+    for b in batches:
+        per_plate = 1e3 * statistics.median(times[str(b)]) / (plate_steps * b)
+        rows.append({"batch": b, "ms_per_plate_step": per_plate,
+                     "plate_steps_per_s": 1e3 / per_plate,
+                     "ratio_to_single_float64": per_plate / single_ms,
+                     "block_s": times[str(b)]})
+    return {
+        "dtype": dtype, "device": device,
+        "device_name": (torch.cuda.get_device_name(torch.device(device))
+                        if device != "cpu" else _cpu_name()),
+        "torch_threads": torch.get_num_threads(),
+        "control_steps_per_block": steps, "blocks": repeats,
+        "single_float64_ms_per_step": single_ms,
+        "single_float64_block_s": times["single"],
+        "batched": rows,
+        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+    }
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "cpu"

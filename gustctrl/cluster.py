@@ -21,14 +21,16 @@ import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-__all__ = ["ClusterError", "RayRunner", "connect", "require_ray"]
+from gustctrl.errors import GustctrlError
+
+__all__ = ["ClusterError", "RayRunner", "connect", "require_ray", "valid_address"]
 
 #: Seconds a TCP connection to a cluster address may take before it counts as unreachable.
 #: ``ray.init`` itself retries for minutes against an address where no cluster answers.
 PROBE_TIMEOUT_S = 5.0
 
 
-class ClusterError(RuntimeError):
+class ClusterError(GustctrlError, RuntimeError):
     """Ray is missing, or the cluster cannot be reached; the message is one line."""
 
 
@@ -49,6 +51,11 @@ def _host_port(address: str) -> tuple[str, int] | None:
     if not sep or not host or not port.isdigit():
         return None
     return host.strip("[]"), int(port)
+
+
+def valid_address(address: str) -> bool:
+    """Whether ``address`` has the form `connect` takes (it may still not answer)."""
+    return address in ("local", "auto") or _host_port(address) is not None
 
 
 def connect(address: str = "local", option: str = "--ray", **init_kwargs: Any) -> None:
@@ -72,7 +79,7 @@ def connect(address: str = "local", option: str = "--ray", **init_kwargs: Any) -
     if address not in ("local", "auto"):
         # Checked even when Ray is already up, so a wrong address is never silently ignored.
         where = _host_port(address)
-        if where is None:
+        if where is None:  # the command line's --ray type refuses it before this
             raise ClusterError(f"{option} {address}: expected local, auto, HOST:PORT or "
                                "ray://HOST:PORT")
         try:

@@ -18,6 +18,7 @@ import time
 os.environ.setdefault("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
 os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import ray
@@ -223,6 +224,23 @@ def test_ray_config_blocks_and_errors():
         _cfg(**{"ray.vector": "ray"})
     with pytest.raises(ValueError, match=r"ppo\.vector must be one of"):
         _cfg(**{"ppo.vector": "cluster"})
+    for mode in (None, "batched", "sync", "async", "ray"):
+        assert _cfg(**{"ppo.vector": mode}).ppo.vector == mode
+    assert RayConfig().vector is None and _cfg(**{"ray.vector": "batched"}).ray.vector
+
+
+def test_an_actor_picks_its_vector_env_as_a_local_run_does():
+    from gustctrl.flow import Grid
+    from gustctrl.rl.config import EnvConfig
+    from gustctrl.vector_env import GustLiftVectorEnv
+
+    coarse = {"grid": Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)}  # as tests/test_batched
+    ibpm = RolloutWorker(EnvConfig(plant="ibpm", plant_kwargs=coarse, episode_steps=3), 2)
+    assert isinstance(ibpm.envs, GustLiftVectorEnv)
+    linear = RolloutWorker(EnvConfig(plant="linear", episode_steps=3), 2)
+    assert isinstance(linear.envs, gym.vector.SyncVectorEnv)
+    for worker in (ibpm, linear):
+        worker.envs.close()
 
 
 # -- evaluation as Ray tasks -----------------------------------------------------------------
@@ -282,9 +300,10 @@ def test_train_cli_with_ray_and_resume_locally(tmp_path, capsys):
                  "--ray", "local"]) == 0
     saved = load_checkpoint(out / "checkpoint.pt")["config"]
     assert saved["ppo"]["vector"] == "ray" and saved["ray"]["address"] == "local"
-    # The same config file (vector "sync") resumes the Ray run, locally.
+    # The same config file (vector absent: sync on the linear plant) resumes the Ray run,
+    # locally.
     assert main(["train", str(cfg_path), "--out", str(out), "--resume", "--quiet"]) == 0
-    assert load_checkpoint(out / "checkpoint.pt")["config"]["ppo"]["vector"] == "sync"
+    assert load_checkpoint(out / "checkpoint.pt")["config"]["ppo"]["vector"] is None
     local = train(_cfg(), tmp_path / "local")
     resumed = load_checkpoint(out / "checkpoint.pt")["policy_state"]
     for key, value in _params(local).items():
@@ -318,8 +337,11 @@ def test_bad_ray_option_is_a_one_line_error(tmp_path, capsys, monkeypatch):
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and f"--ray 127.0.0.1:{port}" in err, err
         assert "no Ray cluster answers" in err and time.monotonic() - t0 < 10
-        assert main([*argv, "--ray", "not an address"]) == 2
-        assert "expected local, auto" in capsys.readouterr().err
+        with pytest.raises(SystemExit) as bad:  # argparse's own one-line error
+            main([*argv, "--ray", "not an address"])
+        assert bad.value.code == 2
+        err = capsys.readouterr().err.strip().splitlines()[-1]
+        assert "argument --ray: expected local, auto" in err and ": error: " in err, err
     assert not (tmp_path / "a").exists()
     monkeypatch.setitem(sys.modules, "ray", None)           # as if Ray were not installed
     assert main(["train", str(cfg_path), "--out", str(tmp_path / "b"), "--ray", "local"]) == 2

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 BAR_MS = 8.0
 PLANT_BAR_S = 5.0
@@ -24,11 +25,22 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--profile", action="store_true", help="also break a step down by component")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     s.set_defaults(func=run_solver)
-    pl = targets.add_parser("plant", help="seconds per 100-step IBPM episode (paper grid)",
-                            description="Median wall time of a 100-step single-gust episode "
-                            "including reset on the paper grid (one core; bar "
-                            f"{PLANT_BAR_S} s), and two episodes in two processes at once.")
-    pl.add_argument("--repeats", type=int, default=5)
+    pl = targets.add_parser("plant", help="IBPM plant timings (paper grid): one episode, "
+                            "or plate-steps per second of the batched plant",
+                            description="Without --batch: median wall time of a 100-step "
+                            "single-gust episode including reset on the paper grid (one core; "
+                            f"bar {PLANT_BAR_S} s), and two episodes in two processes at once. "
+                            "With --batch: plate-steps per second of the batched plant for "
+                            "each batch size, beside the float64 single-plate plant timed in "
+                            "alternating blocks of the same run.")
+    pl.add_argument("--repeats", type=int, default=5, help="timed blocks per configuration")
+    pl.add_argument("--batch", type=_batches, default=None, metavar="B[,B...]",
+                    help="batch sizes of the batched plant, e.g. 24 or 24,72,256")
+    pl.add_argument("--dtype", choices=["float32", "float64"], default="float32",
+                    help="precision of the batched plant (default float32)")
+    pl.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
+    pl.add_argument("--steps", type=_positive, default=20,
+                    help="control steps per timed block (default 20)")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.set_defaults(func=run_plant)
     from gustctrl.deploy.bench import register_bench
@@ -65,7 +77,48 @@ def run_solver(args: argparse.Namespace) -> int:
     return 0
 
 
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _batches(text: str) -> tuple[int, ...]:
+    return tuple(_positive(v) for v in text.split(","))
+
+
+def run_batched_plant(args: argparse.Namespace) -> int:
+    from gustctrl.benchmarking import bench_batched_plant
+    from gustctrl.flow.solver import resolve_device
+
+    try:
+        resolve_device(args.device)
+    except ValueError as exc:
+        print(f"gustctrl bench plant: error: --device: {exc}", file=sys.stderr)
+        return 2
+    res = bench_batched_plant(args.batch, args.dtype, args.device, args.steps, args.repeats)
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    print(f"{res['device_name']} ({res['device']}, {res['torch_threads']} torch thread(s)); "
+          f"median of {args.repeats} blocks of {args.steps} control steps")
+    print(f"single plate, float64 (IBPMPlant): {res['single_float64_ms_per_step']:.2f} ms per "
+          f"step, {1e3 / res['single_float64_ms_per_step']:.0f} plate-steps/s")
+    for row in res["batched"]:
+        print(f"batch {row['batch']:4d}, {res['dtype']}: {row['ms_per_plate_step']:.3f} ms per "
+              f"plate-step, {row['plate_steps_per_s']:.0f} plate-steps/s "
+              f"({row['ratio_to_single_float64']:.2f}x the single plate's step)")
+    print(f"peak resident memory: {res['peak_rss_mb']:.0f} MB")
+    return 0
+
+
 def run_plant(args: argparse.Namespace) -> int:
+    if args.batch is not None:
+        return run_batched_plant(args)
     from gustctrl.benchmarking import bench_plant
 
     res = bench_plant(repeats=args.repeats)

@@ -17,10 +17,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
-from gustctrl.cli.evaluate import add_common_args, plant_from_args
+from gustctrl.cli import _args
+from gustctrl.cli.evaluate import (
+    add_common_args,
+    cases_from_args,
+    plant_from_args,
+    runner_from_args,
+)
+from gustctrl.errors import UsageError
 
 __all__ = ["DEFAULT_CASES", "register", "split_pivot"]
 
@@ -36,9 +42,13 @@ def split_pivot(spec: str) -> tuple[str, str | float | None]:
     if tail in ("mid", "quarter"):
         return head, tail
     try:
-        return head, float(tail)
+        float(tail)
     except ValueError:
-        return spec, None
+        return spec, None  # an '@' that is part of the spec (e.g. a file name)
+    try:
+        return head, _args.pivot(tail)
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"controller {spec!r}: pivot @{tail}: {exc}") from None
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -70,7 +80,6 @@ def _builtin_specs(pivot: str) -> tuple[list[str], list[str]]:
 
 def run(args: argparse.Namespace) -> int:
     from gustctrl.controllers import controller_from_spec
-    from gustctrl.evaluation import parse_cases
 
     builtin = not args.controllers
     if args.plant is None:
@@ -80,17 +89,14 @@ def run(args: argparse.Namespace) -> int:
     specs, labels = (_builtin_specs(args.pivot) if builtin else (args.controllers, None))
     if args.labels:
         labels = args.labels.split(",")
-    try:
-        cases = parse_cases(args.case)
-        if labels is not None and len(labels) != len(specs):
-            raise ValueError(f"--labels gives {len(labels)} labels for {len(specs)} controllers")
-        jobs = [split_pivot(text) for text in specs]
-        for spec, _ in jobs:  # bad specs fail here, in one line, not inside a worker
-            controller_from_spec(spec)
-        trajectories = _simulate_all(args, cases, jobs)
-    except (ValueError, RuntimeError, TypeError) as exc:
-        print(f"gustctrl compare: error: {exc}", file=sys.stderr)
-        return 2
+    cases = cases_from_args(args.case, "--case")
+    if labels is not None and len(labels) != len(specs):
+        raise UsageError(f"--labels gives {len(labels)} labels for {len(specs)} controllers")
+    jobs = [split_pivot(text) for text in specs]
+    for spec, _ in jobs:  # bad specs fail here, in one line, not inside a worker
+        controller_from_spec(spec)
+    _args.output_dir(args.out, "--out")
+    trajectories = _simulate_all(args, cases, jobs)
     rows = []
     for j, case in enumerate(cases):
         out = args.out / case.name.replace(":", "_") if len(cases) > 1 else args.out
@@ -131,8 +137,6 @@ def _simulate_job(plant_spec, spec: str, gusts, n_steps: int | None, progress: b
 
 def _simulate_all(args, cases, jobs) -> dict:
     """Trajectories by (case index, controller index), here or as Ray tasks (``--ray``)."""
-    from gustctrl.cli.evaluate import runner_from_args
-
     runner = runner_from_args(args)
     items = [((j, i), (plant_from_args(args, pivot), spec, case.gusts, args.steps,
                        runner is None and not args.no_progress))

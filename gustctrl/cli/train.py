@@ -1,7 +1,7 @@
 """``gustctrl train``, ``gustctrl pretrain`` and ``gustctrl curves``: the RL training commands.
 
     gustctrl train CONFIG [--resume] [--from CHECKPOINT] [--iterations N] [--out DIR]
-                          [--ray local|auto|ADDRESS]
+                          [--dtype float32|float64] [--device DEV] [--ray local|auto|ADDRESS]
     gustctrl pretrain CONFIG [--expert SPEC] [--episodes N] [--out DIR]
     gustctrl curves CSV [CSV ...] --out PNG [--label NAME ...]
 
@@ -18,6 +18,7 @@ import json
 import sys
 from pathlib import Path
 
+from gustctrl.cli import _args
 from gustctrl.cli.evaluate import add_ray_arg
 
 
@@ -35,7 +36,16 @@ def _load(args: argparse.Namespace):
         overrides["pretrain.expert"] = args.expert
     if getattr(args, "episodes", None):
         overrides["pretrain.episodes"] = args.episodes
-    return load_config(args.config, **overrides)
+    cfg = load_config(args.config, **overrides)
+    plant_options = {k: v for k in ("dtype", "device")
+                     if (v := getattr(args, k, None)) is not None}
+    if plant_options:
+        from dataclasses import replace
+
+        cfg = replace(cfg, env=replace(cfg.env, plant_kwargs={**cfg.env.plant_kwargs,
+                                                               **plant_options}))
+        cfg.validate()
+    return cfg
 
 
 def run_train(args: argparse.Namespace) -> int:
@@ -51,6 +61,8 @@ def run_train(args: argparse.Namespace) -> int:
 
             connect(args.ray, option="--ray")
             execution = {"ppo.vector": "ray", "ray.address": args.ray}
+        if args.device is not None:  # also on a resume without CONFIG
+            execution = {**(execution or {}), "env.plant_kwargs.device": args.device}
         if args.resume and args.config is None:
             if not args.out:
                 print("gustctrl train: --resume without CONFIG needs --out DIR", file=sys.stderr)
@@ -71,11 +83,11 @@ def run_train(args: argparse.Namespace) -> int:
                             execution=execution)
     except (ValueError, FileNotFoundError, FileExistsError, CheckpointError,
             ClusterError) as exc:
-        print(f"gustctrl train: {exc}", file=sys.stderr)
+        print(f"gustctrl train: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except RolloutError as exc:
-        print(f"gustctrl train: {exc}; the last finished iteration is checkpointed, "
-              "continue with --resume", file=sys.stderr)
+        print(f"gustctrl train: error: {' '.join(str(exc).split())}; the last finished "
+              "iteration is checkpointed, continue with --resume", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("gustctrl train: interrupted; the last finished iteration is checkpointed, "
@@ -102,7 +114,7 @@ def run_pretrain(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
         _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"gustctrl pretrain: {exc}", file=sys.stderr)
+        print(f"gustctrl pretrain: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(json.dumps({"out": str(out / "pretrained.pt"), **report.to_dict()}, indent=2))
     return 0
@@ -122,7 +134,7 @@ def run_curves(args: argparse.Namespace) -> int:
     try:
         path = plot_learning_curves(groups, args.out, window=args.window, title=args.title)
     except (ValueError, FileNotFoundError) as exc:
-        print(f"gustctrl curves: {exc}", file=sys.stderr)
+        print(f"gustctrl curves: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print(path)
     return 0
@@ -137,12 +149,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="continue the run in --out (or the config's default directory)")
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="CHECKPOINT",
                    help="start from this checkpoint's policy (transfer; see the config's init)")
-    p.add_argument("--iterations", type=int, default=None, metavar="N",
+    p.add_argument("--iterations", type=_args.positive_int, default=None, metavar="N",
                    help="stop when the run has done N iterations in all (default: the "
                    "config's ppo.iterations; the run's config is not changed)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
-    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--seed", type=_args.non_negative_int, default=None,
+                   help="override the config's seed")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--dtype", choices=["float32", "float64"], default=None,
+                   help="precision of the IBPM plant's flow fields (sets "
+                   "env.plant_kwargs.dtype; float32 trains about twice as fast)")
+    p.add_argument("--device", type=_args.torch_device, default=None,
+                   help="where the IBPM plant's fields live: cpu or cuda[:N] "
+                   "(sets env.plant_kwargs.device; may change when a run is resumed)")
     add_ray_arg(p, "collect the rollouts on Ray actors (ppo.vector = 'ray')")
     p.set_defaults(func=run_train)
 
@@ -152,11 +171,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "pretrained.pt for `gustctrl train --from`.")
     p.add_argument("config", help="JSON or TOML training config")
     p.add_argument("--expert", default=None, metavar="SPEC", help="expert controller, e.g. p:kp=80")
-    p.add_argument("--episodes", type=int, default=None, help="expert episodes to collect")
-    p.add_argument("--eval-episodes", type=int, default=16,
+    p.add_argument("--episodes", type=_args.positive_int, default=None,
+                   help="expert episodes to collect")
+    p.add_argument("--eval-episodes", type=_args.positive_int, default=16,
                    help="episodes to compare the imitation with the expert on (default 16)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
-    p.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    p.add_argument("--seed", type=_args.non_negative_int, default=None,
+                   help="override the config's seed")
     p.set_defaults(func=run_pretrain)
 
     p = sub.add_parser("curves", help="plot learning curves (mean/std over seeds, moving average)")
@@ -164,6 +185,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="PNG")
     p.add_argument("--label", action="append", default=None,
                    help="label per CSV, in order; equal labels are averaged as seeds")
-    p.add_argument("--window", type=int, default=50, help="moving-average window (default 50)")
+    p.add_argument("--window", type=_args.positive_int, default=50,
+                   help="moving-average window (default 50)")
     p.add_argument("--title", default=None)
     p.set_defaults(func=run_curves)

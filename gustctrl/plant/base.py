@@ -9,6 +9,7 @@ already feels the command of step k (the quarter-chord added-mass feedthrough).
 from __future__ import annotations
 
 import math
+import numbers
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import Any
@@ -17,8 +18,9 @@ import numpy as np
 
 from gustctrl.gusts import GustSequence
 
-__all__ = ["DEFAULT_SENSORS", "PIVOTS", "Measurement", "PitchLimitReached", "Plant",
-           "pivot_offset"]
+__all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached",
+           "Plant", "PlantList", "SensorLayout", "check_plant_kind", "pivot_offset",
+           "plant_kind"]
 
 #: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
 #: five on each half of the plate, at the centres of five equal segments between
@@ -27,7 +29,7 @@ __all__ = ["DEFAULT_SENSORS", "PIVOTS", "Measurement", "PitchLimitReached", "Pla
 #: least reliable.
 DEFAULT_SENSORS = (-0.45, -0.35, -0.25, -0.15, -0.05, 0.05, 0.15, 0.25, 0.35, 0.45)
 
-#: Named pivots: distance d from mid-chord, positive downstream (NOTES.md section 2).
+#: Named pivots: distance d from mid-chord, positive downstream (README, "Conventions").
 PIVOTS = {"mid": 0.0, "quarter": -0.25}
 
 
@@ -94,7 +96,22 @@ class Measurement:
         }
 
 
-class Plant(ABC):
+class SensorLayout:
+    """Sizes that follow from ``sensor_positions`` (shared by plants and plant batches)."""
+
+    sensor_positions: np.ndarray
+
+    @property
+    def n_sensors(self) -> int:
+        return len(self.sensor_positions)
+
+    @property
+    def observation_size(self) -> int:
+        """Length of the observation vector [C_dp(1..n), C_L, alpha]."""
+        return self.n_sensors + 2
+
+
+class Plant(SensorLayout, ABC):
     """A sampled pitching-plate plant.
 
     Subclasses set the attributes below and implement `reset`, `step`, `snapshot` and
@@ -111,14 +128,6 @@ class Plant(ABC):
     pivot: float
     #: Pitch-angle limit; the run ends when |alpha| exceeds it.
     alpha_limit: float = math.pi / 4
-
-    @property
-    def n_sensors(self) -> int:
-        return len(self.sensor_positions)
-
-    @property
-    def observation_size(self) -> int:
-        return self.n_sensors + 2
 
     @abstractmethod
     def reset(self, gusts: GustSequence | None = None) -> Measurement:
@@ -142,13 +151,111 @@ class Plant(ABC):
 
     def _check_action(self, alpha_ddot: float) -> tuple[float, float]:
         """Validate a command and return (commanded, applied-after-saturation)."""
-        try:
-            a = float(alpha_ddot)
-        except (TypeError, ValueError):
-            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r}") from None
+        value = alpha_ddot
+        if isinstance(value, np.ndarray) and value.size == 1:
+            value = value.reshape(()).item()  # a one-element array, as a policy returns it
+        # A string or a bool converts to float, but passing one is a mistake, not a command.
+        if not isinstance(value, numbers.Real) or isinstance(value, bool | np.bool_):
+            raise TypeError(f"alpha_ddot must be a real number, got {alpha_ddot!r} "
+                            f"({type(alpha_ddot).__name__}); the plant state is unchanged")
+        a = float(value)
         if not math.isfinite(a):
             raise ValueError(
                 f"alpha_ddot must be finite, got {alpha_ddot!r}; the plant state is unchanged"
             )
         lo, hi = self.action_limits
         return a, min(max(a, lo), hi)
+
+
+@dataclass
+class BatchStep:
+    """What a batch of plants reports for one control step of its stepped slots.
+
+    Attributes
+    ----------
+    measurements : dict[int, Measurement]
+        The new measurement of every slot that stepped (diverged slots excluded).
+    cut : numpy.ndarray of bool
+        Per slot: the run ended at the pitch limit in this step.
+    diverged : dict[int, Exception]
+        Slots whose flow blew up in this step; each is back at its state before the step.
+    """
+
+    measurements: dict[int, Measurement]
+    cut: np.ndarray
+    diverged: dict[int, Exception]
+
+
+class PlantList(SensorLayout):
+    """Independent plants behind the batch interface of
+    `gustctrl.plant.ibpm.BatchedIBPMPlant` (``reset(gusts, indices)``,
+    ``step(commands, active) -> BatchStep``), stepped one after another: the batch for
+    plants that have no batched implementation of their own (the linear plants, whose
+    step costs microseconds)."""
+
+    def __init__(self, plants: list[Plant]) -> None:
+        if not plants:
+            raise ValueError("PlantList needs at least one plant")
+        self.plants = list(plants)
+        first = self.plants[0]
+        self.batch = len(self.plants)
+        self.sensor_positions = first.sensor_positions
+        self.pivot, self.dt_control = first.pivot, first.dt_control
+        self.action_limits, self.alpha_limit = first.action_limits, first.alpha_limit
+        self._ended = np.ones(self.batch, dtype=bool)
+
+    @property
+    def ended(self) -> np.ndarray:
+        return self._ended.copy()
+
+    def reset(self, gusts, indices=None) -> list[Measurement]:
+        idx = list(range(self.batch)) if indices is None else [int(i) for i in indices]
+        if len(gusts) != len(idx):
+            raise ValueError(f"give one gust sequence per slot reset ({len(idx)}), "
+                             f"got {len(gusts)}")
+        out = [self.plants[b].reset(g) for b, g in zip(idx, gusts, strict=True)]
+        self._ended[idx] = False
+        return out
+
+    def step(self, alpha_ddot, active=None) -> BatchStep:
+        mask = ~self._ended if active is None else np.asarray(active, dtype=bool)
+        a = np.asarray(alpha_ddot, dtype=float).reshape(-1)
+        measured, diverged = {}, {}
+        cut = np.zeros(self.batch, dtype=bool)
+        # imported here: gustctrl.flow brings torch, which the deployment path of a
+        # linear plant (plant -> ONNX controller) must not load
+        from gustctrl.flow.errors import SolverDivergedError
+
+        for b in np.flatnonzero(mask).tolist():
+            try:
+                measured[b], cut[b] = self.plants[b].step(float(a[b]))
+            except SolverDivergedError as exc:
+                diverged[b] = exc
+        self._ended |= cut
+        return BatchStep(measured, cut, diverged)
+
+    def config(self) -> dict[str, Any]:
+        return self.plants[0].config()
+
+
+def plant_kind(plant: Plant) -> str | None:
+    """The kind of a plant (``"ibpm"``, ``"linear"``...) as its `Plant.config` names it."""
+    config = plant.config()
+    kind = config.get("kind", config.get("plant"))
+    return None if kind is None else str(kind)
+
+
+def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
+    """Warn (once per message) when ``what`` was trained on another plant kind than ``plant``.
+
+    A policy trained on the linear plant does run on the IBPM plant (same observation,
+    limits and control step), and the built-in comparison does that on purpose; it is
+    nonetheless a transfer, so it is said, not silently done.
+    """
+    have = plant_kind(plant)
+    if trained_on and have and str(trained_on) != have:
+        import warnings
+
+        warnings.warn(f"{what} was trained on the {trained_on} plant and now runs on the "
+                      f"{have} plant (a transfer, not the plant it was trained for)",
+                      stacklevel=3)

@@ -23,7 +23,7 @@ def added_mass_lift(
 
     The paper's form is (pi d / 2) alpha_ddot cos(alpha) and -(pi / 2) alpha_dot cos(2 alpha)
     (c = U = 1). ``exact=True`` adds the centripetal term -(pi d / 2) alpha_dot^2 sin(alpha)
-    of the full potential-flow result (NOTES.md section 2) to the first part.
+    of the full potential-flow result (README, "Conventions") to the first part.
     """
     alpha, alpha_dot, alpha_ddot = (np.asarray(v, dtype=float) for v in (alpha, alpha_dot,
                                                                           alpha_ddot))

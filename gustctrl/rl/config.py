@@ -22,8 +22,9 @@ from gustctrl.plant.base import pivot_offset
 from gustctrl.reward import RewardConfig
 
 #: Vector environments `gustctrl.rl.ppo.make_vector_env` builds in one process tree; a
-#: Ray rollout actor builds its own environments with one of these.
-LOCAL_VECTOR_MODES = ("sync", "async")
+#: Ray rollout actor builds its own environments with one of these. Absent (None): the
+#: batched plant for the IBPM plant, sync otherwise.
+LOCAL_VECTOR_MODES = ("batched", "sync", "async")
 #: Every value of ``ppo.vector``.
 VECTOR_MODES = (*LOCAL_VECTOR_MODES, "ray")
 
@@ -149,8 +150,10 @@ class PPOConfig:
     One iteration runs every one of ``num_envs`` environments for ``num_steps`` control
     steps (default: one episode) from a fresh reset, then makes ``update_epochs`` passes
     over the batch in ``num_minibatches`` minibatches (the paper does not state the
-    minibatch size). ``vector`` is where the environments run: ``"sync"`` (this process),
-    ``"async"`` (one process each) or ``"ray"`` (Ray actors, see `RayConfig`).
+    minibatch size). ``vector`` is where the environments run: ``"batched"`` (one batched
+    plant in this process), ``"sync"`` (one after another in this process), ``"async"``
+    (one spawned process each) or ``"ray"`` (Ray actors, see `RayConfig`); absent (None):
+    ``"batched"`` on the IBPM plant, ``"sync"`` otherwise.
     """
 
     iterations: int = 200
@@ -169,7 +172,7 @@ class PPOConfig:
     gae_lambda: float = 0.95
     norm_adv: bool = True
     target_kl: float | None = None
-    vector: str = "sync"
+    vector: str | None = None
     update_obs_norm: bool = True
 
     def validate(self) -> None:
@@ -186,8 +189,9 @@ class PPOConfig:
             _in_range("ppo", name, getattr(self, name), 0.0, 1.0)
         if self.target_kl is not None:
             _in_range("ppo", "target_kl", self.target_kl, 0.0, 1e3, lo_open=True)
-        _require(self.vector in VECTOR_MODES,
-                 f"ppo.vector must be one of {list(VECTOR_MODES)}, got {self.vector!r}")
+        _require(self.vector is None or self.vector in VECTOR_MODES,
+                 f"ppo.vector must be one of {list(VECTOR_MODES)} (or absent: batched on "
+                 f"the IBPM plant, sync otherwise), got {self.vector!r}")
 
 
 @dataclass(frozen=True)
@@ -241,7 +245,8 @@ class RayConfig:
     The ``num_envs`` environments are split into ``actors`` contiguous blocks of env
     indices (the first ``num_envs % actors`` blocks one larger, or exactly
     ``envs_per_actor`` each when that is given). Each block lives in one Ray actor, which
-    builds its environments with ``make_vector_env(env, n, vector)`` and reserves
+    builds its environments with ``make_vector_env(env, n, vector)`` (``vector`` absent:
+    the batched plant on IBPM, sync otherwise) and reserves
     ``num_cpus`` CPUs and ``num_gpus`` GPUs of the cluster. The learner (PPO update,
     observation statistics, checkpoints) stays in the process that runs ``gustctrl train``.
 
@@ -263,7 +268,7 @@ class RayConfig:
     envs_per_actor: int | None = None
     num_cpus: float = 1.0
     num_gpus: float = 0.0
-    vector: str = "sync"
+    vector: str | None = None
     max_retries: int = 3
     timeout_s: float | None = None
     start_timeout_s: float = 300.0
@@ -277,8 +282,9 @@ class RayConfig:
             _positive_int("ray", "envs_per_actor", self.envs_per_actor)
         _in_range("ray", "num_cpus", self.num_cpus, 0.0, 1e4)
         _in_range("ray", "num_gpus", self.num_gpus, 0.0, 1e3)
-        _require(self.vector in LOCAL_VECTOR_MODES,
-                 f"ray.vector must be one of {list(LOCAL_VECTOR_MODES)}, got {self.vector!r}")
+        _require(self.vector is None or self.vector in LOCAL_VECTOR_MODES,
+                 f"ray.vector must be one of {list(LOCAL_VECTOR_MODES)} (or absent: batched "
+                 f"on the IBPM plant, sync otherwise), got {self.vector!r}")
         _require(isinstance(self.max_retries, int) and not isinstance(self.max_retries, bool)
                  and self.max_retries >= 0,
                  f"ray.max_retries must be an integer >= 0, got {self.max_retries!r}")

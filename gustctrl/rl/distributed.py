@@ -88,13 +88,14 @@ class RolloutWorker:
         The run's environment.
     num_envs : int
         Size of this actor's block.
-    vector : str
-        Vector-env mode its environments are built with (`make_vector_env`).
+    vector : str or None
+        Vector-env mode its environments are built with (`make_vector_env`; None: the
+        batched plant on IBPM, sync otherwise).
     torch_threads : int
         Threads of the policy's inference (the learner's ``torch_threads``).
     """
 
-    def __init__(self, env_config: EnvConfig, num_envs: int, vector: str = "sync",
+    def __init__(self, env_config: EnvConfig, num_envs: int, vector: str | None = None,
                  torch_threads: int = 1) -> None:
         torch.set_num_threads(torch_threads)
         self.envs = make_vector_env(env_config, num_envs, vector)

@@ -50,6 +50,7 @@ from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_ch
 from gustctrl.rl.config import EnvConfig, PPOConfig, TrainConfig
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.seeding import env_seeds, stream_seed
+from gustctrl.vector_env import GustLiftVectorEnv
 
 __all__ = [
     "LocalCollector",
@@ -68,15 +69,30 @@ CURVE_NAME = "learning_curve.csv"
 
 
 def make_vector_env(env_config: EnvConfig, num_envs: int,
-                    mode: str = "sync") -> gym.vector.VectorEnv:
-    """``num_envs`` copies of the environment, in this process or one process each."""
+                    mode: str | None = None) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of the environment: ``"batched"`` (one batched plant, the
+    default for the IBPM plant), ``"sync"`` (one after another in this process, the
+    default otherwise) or ``"async"`` (one process each)."""
+    mode = mode or ("batched" if env_config.plant == "ibpm" else "sync")
+    if mode == "batched":
+        return GustLiftVectorEnv(num_envs, **env_config.env_kwargs())
     fns = [functools.partial(GustLiftEnv, **env_config.env_kwargs()) for _ in range(num_envs)]
     autoreset = gym.vector.AutoresetMode.NEXT_STEP
     if mode == "sync":
         return gym.vector.SyncVectorEnv(fns, autoreset_mode=autoreset)
     if mode == "async":
-        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset)
-    raise ValueError(f"vector mode must be 'sync' or 'async', got {mode!r}")
+        # spawned, not forked: the plants run torch, whose OpenMP pool does not survive
+        # a fork of a process that has used it (the child hangs on its first operation);
+        # one thread each, as there is one process per environment
+        fns = [functools.partial(_one_thread_env, env_config.env_kwargs())
+               for _ in range(num_envs)]
+        return gym.vector.AsyncVectorEnv(fns, autoreset_mode=autoreset, context="spawn")
+    raise ValueError(f"vector mode must be 'batched', 'sync' or 'async', got {mode!r}")
+
+
+def _one_thread_env(kwargs: dict[str, Any]) -> GustLiftEnv:
+    torch.set_num_threads(1)
+    return GustLiftEnv(**kwargs)
 
 
 @dataclass
@@ -330,7 +346,8 @@ class Trainer:
         """Continue the run saved in ``out_dir`` exactly where it stopped.
 
         ``execution`` changes how the run is executed, not what it computes: dotted
-        overrides of ``ppo.vector`` and the ``ray`` section (see `execution_overrides`).
+        overrides of ``ppo.vector``, ``env.plant_kwargs.device`` and the ``ray`` section
+        (see `execution_overrides`).
         """
         state = load_checkpoint(Path(out_dir) / CHECKPOINT_NAME)
         config = TrainConfig.from_dict(state["config"])
@@ -501,16 +518,20 @@ class Trainer:
                 self._writer.add_scalar(f"train/{key}", value, int(row["iteration"]))
 
 
+#: Dotted config keys, besides the ``ray`` section, that say how a run executes.
+EXECUTION_KEYS = ("ppo.vector", "env.plant_kwargs.device")
+
+
 def execution_overrides(changes: dict[str, Any]) -> dict[str, Any]:
-    """``changes`` if it names only execution settings (``ppo.vector``, ``ray.*``).
+    """``changes`` if it names only execution settings (`EXECUTION_KEYS`, ``ray.*``).
 
     Those decide where the rollouts run, not what they compute, so a run may be resumed
     under other ones; anything else would make it another run.
     """
-    bad = [k for k in changes if k != "ppo.vector" and not k.startswith("ray.")]
+    bad = [k for k in changes if k not in EXECUTION_KEYS and not k.startswith("ray.")]
     if bad:
-        raise ValueError(f"only ppo.vector and ray.* may change when a run is resumed, "
-                         f"not {sorted(bad)}")
+        raise ValueError(f"only {', '.join(EXECUTION_KEYS)} and ray.* may change when a run "
+                         f"is resumed, not {sorted(bad)}")
     return dict(changes)
 
 

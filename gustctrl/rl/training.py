@@ -85,9 +85,10 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
     configured ``ppo.iterations``); it does not change the run's configuration, so a
     later resume continues towards ``ppo.iterations``. When resuming, ``config`` may be
     None (the run's own is used); a given one must equal the run's, apart from
-    ``ppo.iterations`` and how the run is executed (``ppo.vector`` and the ``ray``
-    section, which are taken from it). ``execution`` overrides those execution settings
-    (dotted keys, e.g. ``{"ppo.vector": "ray", "ray.address": "auto"}``).
+    ``ppo.iterations`` and how the run is executed (``ppo.vector``, the ``ray`` section
+    and ``env.plant_kwargs.device``, which are taken from it). ``execution`` overrides
+    those execution settings (dotted keys, e.g. ``{"ppo.vector": "ray", "ray.address":
+    "auto"}``).
     """
     out = Path(out_dir)
     if resume:
@@ -97,6 +98,8 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
             raise FileNotFoundError(f"nothing to resume: {out / CHECKPOINT_NAME} does not exist")
         changes = {} if config is None else {"ppo.vector": config.ppo.vector, **{
             f"ray.{k}": v for k, v in config.to_dict()["ray"].items()}}
+        if config is not None and "device" in config.env.plant_kwargs:
+            changes["env.plant_kwargs.device"] = config.env.plant_kwargs["device"]
         trainer = Trainer.resume(out, execution={**changes, **(execution or {})})
         if config is not None:
             try:
@@ -140,6 +143,7 @@ def _check_same_run(given: TrainConfig, saved: TrainConfig) -> None:
         d["ppo"].pop("iterations")
         d["ppo"].pop("vector")
         d.pop("ray")
+        d["env"]["plant_kwargs"].pop("device", None)
     if a != b:
         diff = sorted(_diff(a, b))
         raise ValueError(f"the configuration differs from the run being resumed in {diff}; "
