@@ -80,6 +80,9 @@ CASES = [
     ("compare-pivot", ["compare", "none", "--pivot", "nonsense"], "--pivot"),
     ("compare-workers", ["compare", "none", "--workers", "-3"], "--workers"),
     ("train-iterations", ["train", "config.json", "--iterations", "-1"], "--iterations"),
+    ("train-ray", ["train", "config.json", "--ray", "no-port"], "--ray"),
+    ("evaluate-ray", ["evaluate", "-c", "none", "--ray", "host:port"], "--ray"),
+    ("sweep-ray", ["sweep", "kp", "--ray", "ray://"], "--ray"),
 ]
 
 

@@ -23,6 +23,8 @@ __all__ = [
     "pivot",
     "positive_float",
     "positive_int",
+    "ray_address",
+    "torch_device",
 ]
 
 
@@ -130,4 +132,15 @@ def torch_device(text: str) -> str:
         resolve_device(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def ray_address(text: str) -> str:
+    """``local``, ``auto``, ``HOST:PORT`` or ``ray://HOST:PORT`` (checked here by its form;
+    whether a cluster answers there is `gustctrl.cluster.connect`'s to say)."""
+    from gustctrl.cluster import valid_address
+
+    if not valid_address(text):
+        raise argparse.ArgumentTypeError(
+            f"expected local, auto, HOST:PORT or ray://HOST:PORT, got {text!r}")
     return text

@@ -15,8 +15,8 @@ from gustctrl.cli import _args
 from gustctrl.controllers.spec import parse_value
 from gustctrl.errors import UsageError
 
-__all__ = ["add_common_args", "cache_dir_from_args", "cases_from_args", "plant_from_args",
-           "register"]
+__all__ = ["add_common_args", "add_ray_arg", "cache_dir_from_args", "cases_from_args",
+           "plant_from_args", "register", "runner_from_args"]
 
 
 def default_cache_dir() -> Path:
@@ -40,10 +40,31 @@ def add_common_args(p: argparse.ArgumentParser,
                    help="control steps per episode (default: 100 up to 3 gusts, 200 for 8)")
     g.add_argument("--workers", type=_args.positive_int, default=2,
                    help="worker processes (default 2)")
+    add_ray_arg(g, "run the cases as Ray tasks instead of worker processes")
     g.add_argument("--cache", type=Path, default=None,
                    help=f"results cache folder (default {default_cache_dir()})")
     g.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def add_ray_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str) -> None:
+    """The ``--ray local|auto|ADDRESS`` option (needs the ``cluster`` extra)."""
+    p.add_argument("--ray", default=None, type=_args.ray_address, metavar="local|auto|ADDRESS",
+                   help=f"{what}: 'local' starts Ray on this machine, 'auto' joins the "
+                   "running cluster, or give its address (HOST:PORT, ray://HOST:PORT)")
+
+
+def runner_from_args(args: argparse.Namespace):
+    """A `gustctrl.cluster.RayRunner` for ``--ray``, or None (the process pool).
+
+    Ray missing or a cluster that does not answer is a `gustctrl.cluster.ClusterError`
+    naming ``--ray`` (reported by the command line in one line, exit status 2).
+    """
+    if getattr(args, "ray", None) is None:
+        return None
+    from gustctrl.cluster import RayRunner
+
+    return RayRunner(args.ray, option="--ray")
 
 
 def plant_from_args(args: argparse.Namespace, pivot: str | float | None = None):
@@ -106,7 +127,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:
         _args.output_file(args.out, "--out")  # before simulating, not after
     with Evaluator(plant_from_args(args), n_workers=args.workers,
-                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress) as ev:
+                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress,
+                   runner=runner_from_args(args)) as ev:
         results = ev.evaluate_many(args.controller, cases, n_steps=args.steps)
     payload = [r.to_dict() for r in results]
     if args.out is not None:

@@ -21,6 +21,7 @@ from gustctrl.cli.evaluate import (
     cache_dir_from_args,
     cases_from_args,
     plant_from_args,
+    runner_from_args,
 )
 
 __all__ = ["parse_values", "register"]
@@ -121,10 +122,11 @@ def run_kp(args: argparse.Namespace) -> int:
     cache = cache_dir_from_args(args)
     if args.out is not None:
         _args.output_dir(args.out, "--out")
+    runner = runner_from_args(args)
     results = {}
     for pivot in args.pivot:
         with Evaluator(plant_from_args(args, pivot), n_workers=args.workers, cache_dir=cache,
-                       progress=not args.no_progress) as ev:
+                       progress=not args.no_progress, runner=runner) as ev:
             results[pivot] = sweep_kp(args.values, cases, evaluator=ev)
     if args.json:
         print(json.dumps({str(k): r.to_dict() for k, r in results.items()}, indent=1))
@@ -174,7 +176,8 @@ def run_pid(args: argparse.Namespace) -> int:
     if args.out is not None:
         _args.output_dir(args.out, "--out")
     with Evaluator(plant_from_args(args), n_workers=args.workers,
-                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress) as ev:
+                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress,
+                   runner=runner_from_args(args)) as ev:
         tuned = tune_pid(cases, x0=args.x0, tf=args.tf, method=args.method,
                          max_evals=args.budget, seed=args.seed, evaluator=ev)
         best_p = sweep_kp(args.compare_kp, cases, evaluator=ev)

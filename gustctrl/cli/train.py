@@ -1,11 +1,14 @@
 """``gustctrl train``, ``gustctrl pretrain`` and ``gustctrl curves``: the RL training commands.
 
     gustctrl train CONFIG [--resume] [--from CHECKPOINT] [--iterations N] [--out DIR]
+                          [--dtype float32|float64] [--device DEV] [--ray local|auto|ADDRESS]
     gustctrl pretrain CONFIG [--expert SPEC] [--episodes N] [--out DIR]
     gustctrl curves CSV [CSV ...] --out PNG [--label NAME ...]
 
 CONFIG is a JSON or TOML `TrainConfig` (the paper's are in ``configs/``). The output
-directory defaults to ``runs/<config name>-seed<seed>``.
+directory defaults to ``runs/<config name>-seed<seed>``. ``--ray`` collects the rollouts
+on Ray actors (the config's ``ray`` section says how many and their resources) while the
+learner and the checkpoints stay in this process; see docs/cluster.md.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import sys
 from pathlib import Path
 
 from gustctrl.cli import _args
+from gustctrl.cli.evaluate import add_ray_arg
 
 
 def _out_dir(args: argparse.Namespace, cfg) -> Path:
@@ -45,10 +49,20 @@ def _load(args: argparse.Namespace):
 
 
 def run_train(args: argparse.Namespace) -> int:
+    from gustctrl.cluster import ClusterError
     from gustctrl.rl.checkpoint import CheckpointError
+    from gustctrl.rl.distributed import RolloutError
     from gustctrl.rl.training import train
 
+    execution = None
     try:
+        if args.ray is not None:
+            from gustctrl.cluster import connect
+
+            connect(args.ray, option="--ray")
+            execution = {"ppo.vector": "ray", "ray.address": args.ray}
+        if args.device is not None:  # also on a resume without CONFIG
+            execution = {**(execution or {}), "env.plant_kwargs.device": args.device}
         if args.resume and args.config is None:
             if not args.out:
                 print("gustctrl train: --resume without CONFIG needs --out DIR", file=sys.stderr)
@@ -62,13 +76,19 @@ def run_train(args: argparse.Namespace) -> int:
             out = _out_dir(args, cfg)
         if args.resume:
             trainer = train(cfg, out, resume=True, iterations=args.iterations,
-                            progress=not args.quiet)
+                            progress=not args.quiet, execution=execution)
         else:
             trainer = train(cfg, out, from_checkpoint=args.from_checkpoint,
-                            iterations=args.iterations, progress=not args.quiet)
-    except (ValueError, FileNotFoundError, FileExistsError, CheckpointError) as exc:
+                            iterations=args.iterations, progress=not args.quiet,
+                            execution=execution)
+    except (ValueError, FileNotFoundError, FileExistsError, CheckpointError,
+            ClusterError) as exc:
         print(f"gustctrl train: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except RolloutError as exc:
+        print(f"gustctrl train: error: {' '.join(str(exc).split())}; the last finished "
+              "iteration is checkpointed, continue with --resume", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("gustctrl train: interrupted; the last finished iteration is checkpointed, "
               "continue with --resume", file=sys.stderr)
@@ -141,7 +161,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "env.plant_kwargs.dtype; float32 trains about twice as fast)")
     p.add_argument("--device", type=_args.torch_device, default=None,
                    help="where the IBPM plant's fields live: cpu or cuda[:N] "
-                   "(sets env.plant_kwargs.device)")
+                   "(sets env.plant_kwargs.device; may change when a run is resumed)")
+    add_ray_arg(p, "collect the rollouts on Ray actors (ppo.vector = 'ray')")
     p.set_defaults(func=run_train)
 
     p = sub.add_parser("pretrain", help="imitate an expert controller (paper eq. pretraining)",
