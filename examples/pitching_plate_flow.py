@@ -30,7 +30,7 @@ from gustctrl.viz import save_vorticity
 
 def build(amplitude_deg: float, frequency: float) -> FlowSolver:
     amp, w = math.radians(amplitude_deg), 2 * math.pi * frequency
-    # alpha > 0 is counter-clockwise: nose down for a flow along +x (NOTES.md section 2)
+    # alpha > 0 is counter-clockwise: nose down for a flow along +x (README, "Conventions")
     motion = PrescribedPitch(alpha=lambda t: amp * math.sin(w * t),
                              alpha_dot=lambda t: amp * w * math.cos(w * t),
                              alpha_ddot=lambda t: -amp * w * w * math.sin(w * t))

@@ -21,7 +21,7 @@ def test_pitching_plate_example_writes_its_outputs_and_restarts_exactly(tmp_path
         rows = list(csv.DictReader(fh))
     assert len(rows) == 50 and set(rows[0]) == {"t", "cl", "cd", "alpha_deg"}
     # pitching nose down (alpha > 0) from rest gives negative lift once the start transient
-    # has passed (NOTES.md section 2)
+    # has passed (README, "Conventions")
     assert float(rows[-1]["alpha_deg"]) > 0 and float(rows[-1]["cl"]) < 0
     assert (tmp_path / "vorticity.png").stat().st_size > 10_000
     assert (tmp_path / "forces.png").stat().st_size > 10_000
