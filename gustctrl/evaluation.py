@@ -480,6 +480,15 @@ def runtime_key(plant: Plant | None = None) -> dict[str, Any]:
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
+def _one_thread() -> None:
+    """Pool workers run one thread each: the pool already has a process per core, and
+    torch's default of one thread per core would oversubscribe them (the solver's step is
+    then ~20 times slower)."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
 def _file_digests(spec: Any) -> dict[str, str]:
     """sha256 of every existing file a spec names, so a changed checkpoint misses the cache."""
     out: dict[str, str] = {}
@@ -569,7 +578,8 @@ class Evaluator:
     def _get_pool(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
             self._pool = cf.ProcessPoolExecutor(
-                max_workers=self.n_workers, mp_context=multiprocessing.get_context("spawn"))
+                max_workers=self.n_workers, mp_context=multiprocessing.get_context("spawn"),
+                initializer=_one_thread)
         return self._pool
 
     def _cache_path(self, key: str) -> Path | None:

@@ -6,6 +6,11 @@ missing or damaged file, a diverging flow, see `EXPECTED_ERRORS`) is printed as 
 2, as for argparse's own errors. ``--debug`` (anywhere on the command line) or the
 environment variable ``GUSTCTRL_DEBUG=1`` shows the traceback instead. Warnings are
 printed as one line ``gustctrl <command>: warning: <message>``.
+
+Threads: the numerical libraries run on ``GUSTCTRL_THREADS`` threads (default 1) unless
+``OMP_NUM_THREADS`` says otherwise; evaluations and async training parallelise over
+processes, and `gustctrl train` takes its count from the configuration's
+``torch_threads``.
 """
 
 from __future__ import annotations
@@ -65,7 +70,24 @@ def _one_line(exc: BaseException) -> str:
     return text
 
 
+#: Threads of the numerical libraries for the command line (default 1): the flow solver's
+#: torch operations would otherwise use every core, and on a machine whose other cores are
+#: busy (a training run, the evaluation pool's own workers) an oversubscribed OpenMP pool
+#: runs a solver step about 20 times slower. Parallel work is done by processes.
+THREADS_ENV = "GUSTCTRL_THREADS"
+
+
+def _pin_threads() -> None:
+    n = os.environ.get(THREADS_ENV, "1")
+    # before torch is imported, so that it and every spawned worker start with n threads
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, n)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
+
+
 def main(argv: list[str] | None = None) -> int:
+    _pin_threads()
     argv = list(sys.argv[1:] if argv is None else argv)
     # --debug is taken from anywhere, so it can follow the sub-command's own options.
     debug = "--debug" in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
