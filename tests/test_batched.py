@@ -212,3 +212,23 @@ def test_precision_block_sets_the_default_and_the_plate_case_passes_in_float32()
         rows = case_plate("coarse")
     assert FlowSolver(COARSE, dt=0.012)._omega.dtype is torch.float64
     assert rows and all(r.passed for r in rows), [r for r in rows if not r.passed]
+
+
+def test_bench_plant_batch_prints_plate_steps_beside_the_single_plate(capsys):
+    import json
+
+    from gustctrl.cli import main
+
+    assert main(["bench", "plant", "--batch", "2", "--steps", "1", "--repeats", "1",
+                 "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert res["dtype"] == "float32" and res["single_float64_ms_per_step"] > 0
+    (row,) = res["batched"]
+    assert row["batch"] == 2 and row["plate_steps_per_s"] > 0
+    assert row["ratio_to_single_float64"] == pytest.approx(
+        row["ms_per_plate_step"] / res["single_float64_ms_per_step"])
+    if not torch.cuda.is_available():
+        with pytest.raises(SystemExit) as exit_:
+            main(["bench", "plant", "--batch", "2", "--device", "cuda"])
+        assert exit_.value.code == 2
+        assert "no CUDA device" in capsys.readouterr().err

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+
+from gustctrl.cli import _args
 
 BAR_MS = 8.0
 PLANT_BAR_S = 5.0
@@ -38,8 +39,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="batch sizes of the batched plant, e.g. 24 or 24,72,256")
     pl.add_argument("--dtype", choices=["float32", "float64"], default="float32",
                     help="precision of the batched plant (default float32)")
-    pl.add_argument("--device", default="cpu", help="cpu (default), cuda or cuda:N")
-    pl.add_argument("--steps", type=_positive, default=20,
+    pl.add_argument("--device", type=_args.torch_device, default="cpu",
+                    help="cpu (default), cuda or cuda:N")
+    pl.add_argument("--steps", type=_args.positive_int, default=20,
                     help="control steps per timed block (default 20)")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.set_defaults(func=run_plant)
@@ -77,29 +79,13 @@ def run_solver(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
-    return value
-
-
 def _batches(text: str) -> tuple[int, ...]:
-    return tuple(_positive(v) for v in text.split(","))
+    return tuple(_args.positive_int(v) for v in text.split(","))
 
 
 def run_batched_plant(args: argparse.Namespace) -> int:
     from gustctrl.benchmarking import bench_batched_plant
-    from gustctrl.flow.solver import resolve_device
 
-    try:
-        resolve_device(args.device)
-    except ValueError as exc:
-        print(f"gustctrl bench plant: error: --device: {exc}", file=sys.stderr)
-        return 2
     res = bench_batched_plant(args.batch, args.dtype, args.device, args.steps, args.repeats)
     if args.json:
         print(json.dumps(res, indent=2))
