@@ -55,6 +55,7 @@ __all__ = [
     "default_episode_steps",
     "make_plant",
     "plant_meta",
+    "step_info",
 ]
 
 ENV_ID = "gustctrl/GustLift-v0"
@@ -123,6 +124,16 @@ def plant_meta(plant: Any, window: int) -> dict[str, Any]:
         "window": int(window),
         "alpha_limit": float(plant.alpha_limit),
     }
+
+
+def step_info(m: Measurement, step: int, commanded: float) -> dict[str, Any]:
+    """The info dict of a step (or reset): the measurement (C_dp as an array), the step
+    index and the commanded physical action (shared by the single and vector envs)."""
+    info = m.to_dict()
+    info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
+    info["step"] = int(step)
+    info["commanded_action"] = float(commanded)
+    return info
 
 
 class ObservationWindow:
@@ -329,11 +340,7 @@ class GustLiftEnv(gym.Env):
         return obs, float(reward), terminated, truncated, self._info(m, commanded)
 
     def _info(self, m: Measurement, commanded: float) -> dict[str, Any]:
-        info = m.to_dict()
-        info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
-        info["step"] = self._steps
-        info["commanded_action"] = float(commanded)
-        return info
+        return step_info(m, self._steps, commanded)
 
 
 if ENV_ID not in gym.registry:

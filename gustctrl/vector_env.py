@@ -36,9 +36,10 @@ from gustctrl.env import (
     default_episode_steps,
     make_plant,
     plant_meta,
+    step_info,
 )
 from gustctrl.gusts import sample_gusts
-from gustctrl.plant.base import Measurement, PlantList
+from gustctrl.plant.base import PlantList
 from gustctrl.reward import RewardConfig, step_reward
 
 __all__ = ["GustLiftVectorEnv", "make_plant_batch"]
@@ -186,40 +187,26 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             terminated[i] = cut
             truncated[i] = not cut and self._steps[i] >= self.episode_steps
             self._obs[i] = self._windows[i].push(m.observation())
-            infos = self._add_info(infos, self._info(m, i, float(commanded[i])), i)
+            infos = self._add_info(infos, step_info(m, self._steps[i], commanded[i]), i)
         if restart:
-            infos = self._merge(infos, self._start(restart))
+            infos = self._start(restart, infos)
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     # -- helpers ------------------------------------------------------------------------------
-    def _start(self, idx: list[int]) -> dict[str, Any]:
-        """New episodes in sub-environments ``idx``: gusts from each one's generator."""
+    def _start(self, idx: list[int], infos: dict[str, Any] | None = None) -> dict[str, Any]:
+        """New episodes in sub-environments ``idx`` (gusts from each one's generator);
+        their reset infos are added to ``infos``."""
         gusts = [sample_gusts(self.n_gusts, self._rngs[i]) for i in idx]
-        infos: dict[str, Any] = {}
+        infos = {} if infos is None else infos
         for i, g, m in zip(idx, gusts, self.plants.reset(gusts, idx), strict=True):
             self._steps[i] = 0
             self._prev_applied[i] = 0.0
             self._obs[i] = self._windows[i].reset(m.observation())
-            info = self._info(m, i, 0.0)
+            info = step_info(m, 0, 0.0)
             info["gusts"] = g.to_list()
             infos = self._add_info(infos, info, i)
         return infos
-
-    def _merge(self, a: dict[str, Any], b: dict[str, Any]) -> dict[str, Any]:
-        for key, value in b.items():
-            if key.startswith("_"):
-                continue
-            for i in np.flatnonzero(b[f"_{key}"]).tolist():
-                a = self._add_info(a, {key: value[i]}, i)
-        return a
-
-    def _info(self, m: Measurement, i: int, commanded: float) -> dict[str, Any]:
-        info = m.to_dict()
-        info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
-        info["step"] = int(self._steps[i])
-        info["commanded_action"] = float(commanded)
-        return info
 
     def close_extras(self, **kwargs: Any) -> None:
         pass

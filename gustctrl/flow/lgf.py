@@ -20,8 +20,7 @@ import scipy.fft as sfft
 import torch
 
 from gustctrl import cache
-from gustctrl.flow.grid import Grid
-from gustctrl.flow.viscous import cache_blocks
+from gustctrl.flow.grid import Grid, cache_blocks
 
 __all__ = ["LGFPoisson", "cache_dir", "lgf_table"]
 

@@ -39,13 +39,13 @@ import torch
 
 from gustctrl.flow.bodies import Body, plate
 from gustctrl.flow.errors import SolverDivergedError, StabilityError
-from gustctrl.flow.grid import PAPER_GRID, Grid
+from gustctrl.flow.grid import PAPER_GRID, Grid, cache_blocks
 from gustctrl.flow.lgf import LGFPoisson
 from gustctrl.flow.motion import FixedAngle, Motion
 from gustctrl.flow.regularize import interpolation_matrix
 from gustctrl.flow.sponge import OutflowSponge, SpongeApplier
 from gustctrl.flow.state import FlowState
-from gustctrl.flow.viscous import IntegratingFactor, cache_blocks
+from gustctrl.flow.viscous import IntegratingFactor
 
 __all__ = ["CFL_LIMIT", "DTYPES", "SOLVER_REVISION", "BatchedFlowSolver", "FlowSolver",
            "StepOutput", "default_dtype", "precision", "resolve_device", "resolve_dtype"]
@@ -393,8 +393,10 @@ class BatchedFlowSolver:
         self.schur_cond = float(np.linalg.cond(s_half))
         self.s_half_inv = np.linalg.pinv(s_half, rcond=1e-12)
         self.s_zero_inv = np.linalg.pinv(s_zero, rcond=1e-12)
-        self._s_half_inv_t = self._tensor(self.s_half_inv.T, torch.float64)
-        self._s_zero_inv_t = self._tensor(self.s_zero_inv.T, torch.float64)
+        # per stage kind: the float64 Schur pseudo-inverse and the correction operator
+        # ("half": stages 1-2, under half an integrating factor; "zero": the last stage)
+        self._stage_ops = {"half": (self._tensor(self.s_half_inv.T, torch.float64), self._hcr),
+                           "zero": (self._tensor(self.s_zero_inv.T, torch.float64), self._cr)}
         self._points = self._tensor(self.body.points, torch.float64)
         self._ds = self._tensor(self.body.ds, torch.float64)
         self.interp = interp
@@ -541,6 +543,10 @@ class BatchedFlowSolver:
         dxp = x - self.pivot
         return self.pivot + c * dxp + s * y, -s * dxp + c * y
 
+    def _freestream_body(self, alpha):
+        """Lab free stream (U, 0) in body components, for an angle or an array of them."""
+        return self.freestream * np.cos(alpha), -self.freestream * np.sin(alpha)
+
     def _rates(self, omega: torch.Tensor, psi: torch.Tensor, t: np.ndarray,
                kin: tuple[np.ndarray, np.ndarray],
                check: bool = False) -> tuple[torch.Tensor, np.ndarray | None]:
@@ -549,8 +555,7 @@ class BatchedFlowSolver:
         of the step, once per step)."""
         alpha, rate = kin
         r = self._column(rate)
-        ub = self._column(self.freestream * np.cos(alpha))
-        vb = self._column(-self.freestream * np.sin(alpha))
+        ub, vb = (self._column(w) for w in self._freestream_body(alpha))
         out = torch.empty_like(omega)
         speed = omega.new_empty((2, omega.shape[0])) if check else None
         for part in cache_blocks(omega):
@@ -594,20 +599,20 @@ class BatchedFlowSolver:
         q = h(n0)
         # (torch.add with alpha: one pass per term instead of a scale and an add)
         y1 = torch.add(p, q, alpha=dt * _A11)
-        z1, corr1, psi1 = self._project(y1, k_half, self._s_half_inv_t, self._hcr)
+        z1, corr1, psi1 = self._project(y1, k_half, "half")
         k1 = q
         k1[cw] += corr1 * (1.0 / (dt * _A11))
         n1, _ = self._rates(y1, psi1, t + 0.5 * dt, k_half)
         y2 = h(torch.add(p, k1, alpha=dt * _A21).add_(n1, alpha=dt * _A22))
-        z2, _, psi2 = self._project(y2, k_end, self._s_half_inv_t, self._hcr)
+        z2, _, psi2 = self._project(y2, k_end, "half")
         n2, _ = self._rates(y2, psi2, t + dt, k_end)
         k2 = n1
         k2[cw] += self._correction(z2, self._cr) * (1.0 / (dt * _A22))
         y3 = h(torch.add(p, k1, alpha=dt * _A31).add_(k2, alpha=dt * _A32))
         y3.add_(n2, alpha=dt * _A33)
         removed = self._damp(y3)
-        z3, _, psi3 = self._project(y3, k_end, self._s_zero_inv_t, self._cr)
-        f = self._step_force(z1, z2, z3, t)
+        z3, _, psi3 = self._project(y3, k_end, "zero")
+        f = self._step_force(z1, z2, z3, (k_half[0], k_end[0]))
         finite = (torch.isfinite(f).all(dim=1) & torch.isfinite(y3.sum(dim=(-2, -1)))).cpu()
         self._commit(y3, psi3, f, removed, speed, finite.numpy())
 
@@ -693,7 +698,7 @@ class BatchedFlowSolver:
         return (z.to(self.dtype) @ op).reshape(-1, *self._corr_shape)
 
     def _step_force(self, z1: torch.Tensor, z2: torch.Tensor, z3: torch.Tensor,
-                    t: np.ndarray) -> torch.Tensor:
+                    angles: tuple[np.ndarray, np.ndarray]) -> torch.Tensor:
         """Constraint force of the step just taken (body components at its end), (B, 2n).
 
         Each stage's multiplier enters the new vorticity with its weight in the last row
@@ -703,14 +708,15 @@ class BatchedFlowSolver:
         its own is short of it by roughly O((nu dt/dx^2)^2), 1.6 % at nu dt/dx^2 = 0.27
         (benchmarks/force_balance.py), an error that grows under refinement at fixed dt/dx.
         """
-        z1 = self._stage1_in_end_frame(z1, t)
+        z1 = self._stage1_in_end_frame(z1, angles)
         return ((_A31 / _A11) * z1 + (_A32 / _A22) * z2 + z3) * (1.0 / self.dt)
 
-    def _stage1_in_end_frame(self, z1: torch.Tensor, t: np.ndarray) -> torch.Tensor:
+    def _stage1_in_end_frame(self, z1: torch.Tensor,
+                             angles: tuple[np.ndarray, np.ndarray]) -> torch.Tensor:
         """Stage 1 acted in the body frame of half a step earlier; its components in
-        the frame at the end of the step."""
-        a1 = self._kinematics(t + 0.5 * self.dt)[0]
-        a3 = self._kinematics(t + self.dt)[0]
+        the frame at the end of the step. ``angles``: every plate's angle at the middle
+        and at the end of the step."""
+        a1, a3 = angles
         if np.array_equal(a1, a3):
             return z1
         c = self._tensor(np.cos(a1 - a3), torch.float64)[:, None]
@@ -725,9 +731,9 @@ class BatchedFlowSolver:
             return np.zeros(self.batch)
         return self._sponge.apply(y).cpu().numpy().astype(float)
 
-    def _project(self, y: torch.Tensor, kin: tuple[np.ndarray, np.ndarray],
-                 s_inv_t: torch.Tensor, corr_op: torch.Tensor):
-        """Enforce no slip on the candidate ``y`` (in place); return (z, correction, psi).
+    def _project(self, y: torch.Tensor, kin: tuple[np.ndarray, np.ndarray], stage: str):
+        """Enforce no slip on the candidate ``y`` (in place) with the operators of
+        ``stage`` ("half" or "zero"); return (z, correction, psi).
 
         The multipliers z come from the float64 pseudo-inverse of the Schur complement
         in either precision. With the streamfunction table (small grids) the slip is
@@ -737,7 +743,7 @@ class BatchedFlowSolver:
         full inverse is the streamfunction of the corrected field.
         """
         b = y.shape[0]
-        table = "half" if corr_op is self._hcr else "zero"
+        s_inv_t, corr_op = self._stage_ops[stage]
         if self._psi_table is not None:
             psi = self._psi_of(y)
             slip = psi.reshape(b, -1)[:, self._read_idx] @ self._ec_win_t
@@ -751,7 +757,7 @@ class BatchedFlowSolver:
         corr = self._correction(z, corr_op)
         y[(slice(None), *self._corr_win)] += corr
         if self._psi_table is not None:
-            psi += (z.to(self.dtype) @ self._psi_table[table]).reshape(psi.shape)
+            psi += (z.to(self.dtype) @ self._psi_table[stage]).reshape(psi.shape)
             return z, corr, psi
         psi_hat += self._corr_forward(corr)
         return z, corr, self.poisson.inverse(psi_hat)
@@ -992,12 +998,10 @@ class FlowSolver(BatchedFlowSolver):
     # -- time marching --------------------------------------------------------------------
     def step(self, n: int = 1) -> StepOutput:
         """Advance ``n`` time steps; returns the loads at the new time."""
-        self._active = np.ones(1, dtype=bool)
-        with _flush_subnormals():
-            for _ in range(n):
-                self._step_once()
-                if self.diverged:
-                    raise self.diverged.pop(0)
+        for _ in range(n):
+            self.advance()
+            if self.diverged:
+                raise self.diverged.pop(0)
         return self.output()
 
     def set_vorticity(self, omega: np.ndarray, t: float | None = None) -> None:
@@ -1063,8 +1067,9 @@ class FlowSolver(BatchedFlowSolver):
         """Face velocities. ``lab``: lab velocity in lab components interpolated to nodes."""
         alpha = self.motion(self.t)[0]
         u, v = self.grid.velocity(self.psi.astype(float))
-        u = u + self.freestream * math.cos(alpha)
-        v = v - self.freestream * math.sin(alpha)
+        ub, vb = self._freestream_body(alpha)
+        u = u + ub
+        v = v + vb
         if frame == "body-faces":
             return u, v
         un = np.zeros(self.grid.node_shape)

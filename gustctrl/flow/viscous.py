@@ -15,9 +15,9 @@ import numpy as np
 import torch
 from scipy.special import ive
 
-from gustctrl.flow.grid import Grid
+from gustctrl.flow.grid import Grid, cache_blocks, zero_rim
 
-__all__ = ["CPU_BLOCK", "IntegratingFactor", "cache_blocks"]
+__all__ = ["IntegratingFactor"]
 
 
 class IntegratingFactor:
@@ -30,7 +30,7 @@ class IntegratingFactor:
         Viscosity times the time interval, nu * tau (>= 0).
     tol : float
         Relative cut-off of the 1-D kernel; 1e-14 of the centre weight is below the
-        round-off of the convolution itself in float64 (a float32 solver passes 1e-8).
+        round-off of the convolution itself in float64 (a float32 solver passes 1e-7).
     """
 
     def __init__(self, grid: Grid, nu_tau: float, tol: float = 1e-14):
@@ -68,28 +68,9 @@ class IntegratingFactor:
         out = torch.empty_like(omega)
         for part in cache_blocks(omega):
             # the second pass reads the first's output while it is still in cache
-            res = _convolve(_convolve(omega[part], self.kernel, -2), self.kernel, -1,
-                            out=out[part])
-            res[..., 0, :] = 0.0
-            res[..., -1, :] = 0.0
-            res[..., :, 0] = 0.0
-            res[..., :, -1] = 0.0
+            zero_rim(_convolve(_convolve(omega[part], self.kernel, -2), self.kernel, -1,
+                               out=out[part]))
         return out
-
-
-#: Fields per block of a batched operator on the CPU: four float32 fields of the paper
-#: grid and their temporaries stay in the 2 MB core cache, where a whole batch of 24
-#: would stream every pass from memory (the multi-pass operators run 2x faster so).
-CPU_BLOCK = 4
-
-
-def cache_blocks(x: torch.Tensor) -> list:
-    """Index blocks over the leading (batch) axis of ``x`` for cache-sized work on the
-    CPU; one block for unbatched arrays and on a GPU."""
-    if x.ndim < 3 or x.device.type != "cpu" or x.shape[0] <= CPU_BLOCK:
-        return [Ellipsis]
-    n = x.shape[0]
-    return [slice(i, min(i + CPU_BLOCK, n)) for i in range(0, n, CPU_BLOCK)]
 
 
 def _convolve(x: torch.Tensor, kernel: np.ndarray, dim: int,

@@ -19,7 +19,7 @@ import numpy as np
 from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached",
-           "Plant", "PlantList", "SensorLayout", "check_plant_kind", "pivot_offset",
+           "Plant", "PlantBatch", "PlantList", "SensorLayout", "check_plant_kind", "pivot_offset",
            "plant_kind"]
 
 #: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
@@ -186,7 +186,28 @@ class BatchStep:
     diverged: dict[int, Exception]
 
 
-class PlantList(SensorLayout):
+class PlantBatch(SensorLayout):
+    """What every batch of plants shares: ``batch`` slots and which of them have no run
+    in progress (`ended`)."""
+
+    batch: int
+    _ended: np.ndarray
+
+    @property
+    def ended(self) -> np.ndarray:
+        """Per slot: no run in progress (never reset, or ended at the pitch limit)."""
+        return self._ended.copy()
+
+    def _slots(self, gusts, indices) -> list[int]:
+        """The slots a reset addresses (default all), one gust sequence each."""
+        idx = list(range(self.batch)) if indices is None else [int(i) for i in indices]
+        if len(gusts) != len(idx):
+            raise ValueError(f"give one gust sequence per slot reset ({len(idx)}), "
+                             f"got {len(gusts)}")
+        return idx
+
+
+class PlantList(PlantBatch):
     """Independent plants behind the batch interface of
     `gustctrl.plant.ibpm.BatchedIBPMPlant` (``reset(gusts, indices)``,
     ``step(commands, active) -> BatchStep``), stepped one after another: the batch for
@@ -204,15 +225,8 @@ class PlantList(SensorLayout):
         self.action_limits, self.alpha_limit = first.action_limits, first.alpha_limit
         self._ended = np.ones(self.batch, dtype=bool)
 
-    @property
-    def ended(self) -> np.ndarray:
-        return self._ended.copy()
-
     def reset(self, gusts, indices=None) -> list[Measurement]:
-        idx = list(range(self.batch)) if indices is None else [int(i) for i in indices]
-        if len(gusts) != len(idx):
-            raise ValueError(f"give one gust sequence per slot reset ({len(idx)}), "
-                             f"got {len(gusts)}")
+        idx = self._slots(gusts, indices)
         out = [self.plants[b].reset(g) for b, g in zip(idx, gusts, strict=True)]
         self._ended[idx] = False
         return out

@@ -36,7 +36,7 @@ from gustctrl.plant.base import (
     Measurement,
     PitchLimitReached,
     Plant,
-    SensorLayout,
+    PlantBatch,
     pivot_offset,
 )
 
@@ -122,7 +122,7 @@ class IBPMPlantState:
         )
 
 
-class BatchedIBPMPlant(SensorLayout):
+class BatchedIBPMPlant(PlantBatch):
     """B independent IBPM gust plants marched together by one `BatchedFlowSolver`.
 
     Every slot is a plant with the semantics of `IBPMPlant` (zero-order hold of the
@@ -204,20 +204,12 @@ class BatchedIBPMPlant(SensorLayout):
         self._last: list[Measurement | None] = [None] * self.batch
         self._settings = {"Re": Re, "dt": dt, "kernel": kernel, "warmup_time": warmup_time}
 
-    @property
-    def ended(self) -> np.ndarray:
-        """Per slot: no run in progress (never reset, or ended at the pitch limit)."""
-        return self._ended.copy()
-
     # -- the batch ------------------------------------------------------------------------
     def reset(self, gusts: Sequence[GustSequence | Sequence[Gust] | None],
               indices: Sequence[int] | None = None) -> list[Measurement]:
         """Start new runs in the slots ``indices`` (default all) from the developed flow,
         each with its gusts; return their first measurements."""
-        idx = list(range(self.batch)) if indices is None else [int(i) for i in indices]
-        if len(gusts) != len(idx):
-            raise ValueError(f"give one gust sequence per slot reset ({len(idx)}), "
-                             f"got {len(gusts)}")
+        idx = self._slots(gusts, indices)
         seqs = [as_gust_sequence(g) for g in gusts]
         grid = self.solver.grid
         for seq in seqs:  # all checked before any slot changes
