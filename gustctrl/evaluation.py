@@ -483,7 +483,7 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def _one_thread() -> None:
     """Pool workers run one thread each: the pool already has a process per core, and
     torch's default of one thread per core would oversubscribe them (the solver's step is
-    then ~20 times slower)."""
+    then several times slower: benchmarks/threads_contention.py)."""
     import torch
 
     torch.set_num_threads(1)

@@ -73,7 +73,8 @@ def _one_line(exc: BaseException) -> str:
 #: Threads of the numerical libraries for the command line (default 1): the flow solver's
 #: torch operations would otherwise use every core, and on a machine whose other cores are
 #: busy (a training run, the evaluation pool's own workers) an oversubscribed OpenMP pool
-#: runs a solver step about 20 times slower. Parallel work is done by processes.
+#: runs a solver step several times slower (benchmarks/threads_contention.py: 5x beside
+#: one spinning process). Parallel work is done by processes.
 THREADS_ENV = "GUSTCTRL_THREADS"
 
 
