@@ -44,6 +44,7 @@ import numpy as np
 from gustctrl.controllers.base import DT_CONTROL
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.base import Measurement, Plant, pivot_offset
+from gustctrl.plant.factory import make_plant
 from gustctrl.reward import RewardConfig, step_reward
 from gustctrl.sim import resolve_steps
 
@@ -67,33 +68,6 @@ def default_episode_steps(n_gusts: int, dt_control: float = DT_CONTROL) -> int:
     """Control steps of the paper's episode length (`gustctrl.sim.episode_duration`):
     100 steps (3 time units) up to three gusts, 200 (6 time units) for eight."""
     return resolve_steps(dt_control, int(n_gusts))
-
-
-def make_plant(plant: str | PlantFactory = "linear", pivot: str | float = "mid",
-               sensor_positions: Sequence[float] | None = None,
-               plant_kwargs: Mapping[str, Any] | None = None) -> Plant:
-    """Build a plant from a kind (``"linear"``, ``"ibpm"``, ``"module:factory"``, see
-    `gustctrl.evaluation.make_plant`) or a factory callable.
-
-    The plant is built as ``factory(pivot=..., [sensor_positions=...,] **plant_kwargs)``
-    and must be a `Plant` with the pivot asked for.
-    """
-    kwargs = dict(plant_kwargs or {})
-    if sensor_positions is not None:
-        kwargs["sensor_positions"] = np.asarray(sensor_positions, dtype=float)
-    if callable(plant):
-        made = plant(pivot=pivot, **kwargs)
-    elif isinstance(plant, str):
-        from gustctrl.evaluation import make_plant as make_by_kind
-
-        made = make_by_kind(plant, pivot, **kwargs)
-    else:
-        raise TypeError(f"plant must be a kind string or a callable, got {plant!r}")
-    if not isinstance(made, Plant):
-        raise TypeError(f"plant {plant!r} built a {type(made).__name__}, not a Plant")
-    if not math.isclose(made.pivot, pivot_offset(pivot), abs_tol=1e-12):
-        raise ValueError(f"plant {plant!r} built pivot {made.pivot}, asked for {pivot!r}")
-    return made
 
 
 def check_task(pivot: str | float, n_gusts: int, episode_steps: int | None, window: int,
@@ -244,7 +218,8 @@ class GustLiftEnv(gym.Env):
         self.n_gusts = int(n_gusts)
         self.reward_config = _reward_config(reward, cl_ref)
         self.render_mode = render_mode
-        self.plant = make_plant(plant, pivot, sensor_positions, plant_kwargs)
+        self.plant = make_plant(plant, pivot, sensor_positions=sensor_positions,
+                                **dict(plant_kwargs or {}))
         self.episode_steps = int(episode_steps or default_episode_steps(self.n_gusts,
                                                                         self.plant.dt_control))
 

@@ -34,7 +34,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import hashlib
-import importlib
 import json
 import math
 import multiprocessing
@@ -62,9 +61,10 @@ from gustctrl.controllers.spec import (
 )
 from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import GustSequence, sample_gusts
-from gustctrl.plant.base import Plant
+from gustctrl.plant.base import Plant, PlantBatch, PlantList
+from gustctrl.plant.factory import make_plant, make_plant_batch
 from gustctrl.reward import RewardConfig
-from gustctrl.sim import resolve_steps, simulate
+from gustctrl.sim import iter_batch, resolve_steps, simulate
 
 __all__ = [
     "EVAL_ENTROPY",
@@ -306,28 +306,6 @@ def case_rng_gusts(n_gusts: int, index: int) -> GustSequence:
 
 
 # == plants ===============================================================================
-def make_plant(kind: str = "linear", pivot: str | float = "mid", **options: Any) -> Plant:
-    """Build a plant by kind: ``"linear"`` (`LinearPlant`), ``"ibpm"`` (`IBPMPlant`), or
-    ``"package.module:factory"`` for any other callable ``factory(pivot=..., **options)``."""
-    if kind == "linear":
-        target = "gustctrl.plant.linear:LinearPlant"
-    elif kind == "ibpm":
-        target = "gustctrl.plant.ibpm:IBPMPlant"
-    elif ":" in kind:
-        target = kind
-    else:
-        raise ValueError(f"plant kind must be 'linear', 'ibpm' or 'module:factory', got {kind!r}")
-    module, _, attr = target.partition(":")
-    try:
-        factory = getattr(importlib.import_module(module), attr)
-    except ModuleNotFoundError as exc:
-        raise RuntimeError(f"plant kind {kind!r} needs {module}, which is not available "
-                           f"({exc}); is that part of gustctrl installed?") from None
-    except AttributeError:
-        raise RuntimeError(f"plant kind {kind!r}: {module} has no {attr!r}") from None
-    return factory(pivot=pivot, **options)
-
-
 @dataclass(frozen=True)
 class PlantSpec:
     """A picklable recipe for a plant: ``make_plant(kind, pivot, **options)``."""
@@ -532,19 +510,36 @@ class Evaluator:
         ``(key, fn(*args))`` for each ``(key, args)``, such as `gustctrl.cluster.RayRunner`
         (cases as Ray tasks). The cache stays with this evaluator: hits are answered and
         new results written here, exactly as with the pool.
+    batch : int
+        Plates marched together (`gustctrl.sim.iter_batch`): with ``batch > 1`` the cases
+        run ``batch`` at a time on one batched plant (`make_plant_batch`: one batched
+        solver call per control step for the IBPM plant), in this process or, with
+        ``n_workers > 1``, in one batch per worker. On the IBPM plant this costs a third
+        of the per-case time in float32 (``plant options dtype="float32"``). Results
+        agree with ``batch=1`` to the round-off of the batched solver (bit for bit on
+        plants without a batched implementation); the batch size is part of the cache
+        key, so a batched result never answers an unbatched query.
     """
 
     def __init__(self, plant: PlantLike = "linear", n_workers: int = 2,
                  cache_dir: str | Path | None = None, reward: RewardConfig | None = None,
                  progress: bool = True, min_pool_work: float = 5.0,
-                 runner: Any = None) -> None:
+                 runner: Any = None, batch: int = 1) -> None:
         if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
             raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
+        if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        if batch > 1 and runner is not None:
+            raise ValueError("batch > 1 runs the cases on batched plants here or in worker "
+                             "processes; it cannot be combined with a runner")
+        self.batch = batch
         self.factory = _as_factory(plant)
         self.plant = self.factory()
         self.plant_config = json.loads(json.dumps(self.plant.config(), default=str))
         self.plant_key = _hash(self.plant_config)
         self.runtime_key = runtime_key(self.plant)
+        if batch > 1:
+            self.runtime_key["batch"] = batch
         self.n_workers = n_workers
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self.reward = RewardConfig() if reward is None else reward
@@ -682,6 +677,11 @@ class Evaluator:
                    leave=False)
         items = list(tasks.items())
         try:
+            if self.batch > 1:
+                for key, metrics in self._run_batched(items):
+                    yield key, metrics
+                    bar.update()
+                return
             if self.runner is not None:
                 for key, metrics in self.runner.map(_run_case, items):
                     yield key, metrics
@@ -713,10 +713,66 @@ class Evaluator:
             bar.close()
 
 
+    def _run_batched(self, items: list[tuple[str, tuple[Any, ...]]]
+                     ) -> Iterable[tuple[str, dict[str, Any]]]:
+        n_chunks = min(self.n_workers, -(-len(items) // self.batch))
+        if n_chunks <= 1:
+            yield from _iter_batch_cases(self.factory, self.plant_key, self.batch, items)
+            return
+        # one batch per worker, cases dealt round-robin so that the chunks take alike
+        pool = self._get_pool()
+        futures = [pool.submit(_run_batch_cases, self.factory, self.plant_key, self.batch,
+                               items[c::n_chunks]) for c in range(n_chunks)]
+        try:
+            for fut in cf.as_completed(futures):
+                yield from fut.result()
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
+def _plant_batch(factory: Callable[[], Plant], n: int) -> PlantBatch:
+    if isinstance(factory, PlantSpec):
+        return make_plant_batch(factory.kind, factory.pivot, n, **dict(factory.options))
+    return PlantList([factory() for _ in range(n)])
+
+
+def _iter_batch_cases(factory: Callable[[], Plant], plant_key: str, batch: int,
+                      items: list[tuple[str, tuple[Any, ...]]]
+                      ) -> Iterable[tuple[str, dict[str, Any]]]:
+    """Simulate the cases of ``items`` (``(key, _run_case arguments)``) on one batched
+    plant of at most ``batch`` slots, yielding ``(key, metrics)`` as each run ends."""
+    n = min(batch, len(items))
+    slot_key = f"{plant_key}/batch{n}"
+    plants = _WORKER_PLANTS.get(slot_key)
+    if plants is None:
+        plants = _WORKER_PLANTS[slot_key] = _plant_batch(factory, n)
+    controllers, gusts, steps = [], [], []
+    reward = None
+    for _, (_, _, ctrl_factory, spec, ctrl_key, g, n_steps, rew) in items:
+        controller = _WORKER_CONTROLLERS.get(ctrl_key)
+        if controller is None:
+            params = {k: v for k, v in spec.items() if k != "type"}
+            controller = _WORKER_CONTROLLERS[ctrl_key] = ctrl_factory(**params)
+        controllers.append(controller)
+        gusts.append(GustSequence.from_list(g))
+        steps.append(n_steps)
+        reward = rew
+    for i, traj in iter_batch(plants, controllers, gusts, n_steps=steps,
+                              reward=RewardConfig(**reward)):
+        yield items[i][0], traj.metrics()
+
+
+def _run_batch_cases(*args: Any) -> list[tuple[str, dict[str, Any]]]:
+    """`_iter_batch_cases` as a list (the task of one worker process)."""
+    return list(_iter_batch_cases(*args))
+
+
 def evaluate(controller: Any, cases: Any = "single-15", plant: PlantLike = "linear", *,
              n_workers: int = 2, cache_dir: str | Path | None = None,
              reward: RewardConfig | None = None, n_steps: int | None = None,
-             progress: bool = True) -> EvaluationResult:
+             progress: bool = True, batch: int = 1) -> EvaluationResult:
     """Evaluate one controller on a case set; see `Evaluator` for the parameters.
 
     Examples
@@ -725,7 +781,7 @@ def evaluate(controller: Any, cases: Any = "single-15", plant: PlantLike = "line
     >>> res.mean["reward"], res.std["reward"]  # doctest: +SKIP
     """
     with Evaluator(plant, n_workers=n_workers, cache_dir=cache_dir, reward=reward,
-                   progress=progress) as ev:
+                   progress=progress, batch=batch) as ev:
         return ev.evaluate(controller, cases, n_steps=n_steps)
 
 

@@ -3,6 +3,8 @@
 One run: reset the plant with a gust sequence, then for each control step ask the
 controller for alpha_ddot given the latest measurement and step the plant. The run stops
 after ``n_steps`` or at the step that takes |alpha| past the pitch limit ("cut").
+`simulate_batch` runs many such episodes on a batch of plants
+(`gustctrl.plant.base.PlantBatch`), one batched plant step for all running episodes.
 
 Indexing: measurement 0 is the one `Plant.reset` returns (t = 0); action k is computed
 from measurement k and held over step k; measurement k+1 is taken at the end of step k,
@@ -22,11 +24,12 @@ C_L itself for the paper's C_Lref = 0.
 
 from __future__ import annotations
 
+import copy
 import csv
 import io
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,10 +38,11 @@ import numpy as np
 
 from gustctrl.controllers.base import Controller, Reference
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
-from gustctrl.plant.base import Measurement, Plant
+from gustctrl.plant.base import Measurement, Plant, PlantBatch
 from gustctrl.reward import RewardConfig, episode_rewards
 
-__all__ = ["Trajectory", "episode_duration", "metrics", "resolve_steps", "simulate"]
+__all__ = ["Trajectory", "episode_duration", "iter_batch", "metrics", "resolve_steps",
+           "simulate", "simulate_batch"]
 
 _FORMAT = "gustctrl-trajectory-1"
 _SERIES = ("t", "cl", "cd", "alpha", "alpha_dot", "cl_ref")
@@ -260,6 +264,52 @@ def _controller_meta(controller: Controller) -> dict[str, Any]:
         return {"type": type(controller).__name__, "unserialisable": repr(controller)}
 
 
+def _reference(controller: Controller, reward: RewardConfig, cl_ref: Any) -> Reference:
+    if cl_ref is not None:
+        return Reference(cl_ref)
+    own = getattr(controller, "reference", None)
+    return own if isinstance(own, Reference) else Reference(reward.cl_ref)
+
+
+def _start(controller: Controller, plant: Plant | PlantBatch) -> None:
+    bind = getattr(controller, "bind", None) or controller.check_plant
+    bind(plant)
+    controller.reset()
+
+
+def _command(controller: Controller, m: Measurement, k: int) -> float:
+    """The controller's action for measurement ``m`` of step ``k``, checked to be finite."""
+    a = controller(m)
+    try:
+        a = float(a)
+    except (TypeError, ValueError):
+        raise TypeError(f"controller returned {a!r} at step {k}; expected a real "
+                        "number") from None
+    if not math.isfinite(a):
+        raise ValueError(f"controller {type(controller).__name__} returned {a} at step "
+                         f"{k} (t = {m.t:.4g}) from a measurement with C_L = {m.cl!r}")
+    return a
+
+
+def _trajectory(plant: Plant | PlantBatch, controller: Controller, gusts: GustSequence,
+                reward: RewardConfig, ref: Reference, history: list[Measurement],
+                commanded: list[float], cut: bool) -> Trajectory:
+    series = {name: np.array([getattr(h, name) for h in history], dtype=float)
+              for name in ("t", "cl", "cd", "alpha", "alpha_dot")}
+    ref_samples = ref.samples(series["t"])
+    applied = np.array([float(h.action) for h in history[1:]])
+    rewards = episode_rewards(series["cl"][1:], applied, cut, reward, cl_ref=ref_samples[1:])
+    return Trajectory(
+        cdp=np.array([np.asarray(h.cdp, dtype=float) for h in history]),
+        cl_ref=ref_samples, commanded=np.array(commanded), applied=applied,
+        rewards=rewards, cut=bool(cut), dt_control=float(plant.dt_control),
+        action_limits=tuple(plant.action_limits),
+        meta={"plant": plant.config(), "controller": _controller_meta(controller),
+              "gusts": gusts.to_list(), "reward": reward.to_dict()},
+        **series,
+    )
+
+
 def simulate(plant: Plant, controller: Controller,
              gusts: GustSequence | list[Gust] | None = None, duration: float | None = None, *,
              n_steps: int | None = None, reward: RewardConfig | None = None,
@@ -292,57 +342,165 @@ def simulate(plant: Plant, controller: Controller,
     -------
     Trajectory
         Shorter than ``n_steps`` if the run was cut at the pitch limit.
+
+    See Also
+    --------
+    simulate_batch : many runs at once on a batch of plants.
     """
     gusts = as_gust_sequence(gusts)
     reward = RewardConfig() if reward is None else reward
-    dt = float(plant.dt_control)
-    n = resolve_steps(dt, len(gusts), duration, n_steps)
-    if cl_ref is None:
-        own = getattr(controller, "reference", None)
-        ref = own if isinstance(own, Reference) else Reference(reward.cl_ref)
-    else:
-        ref = Reference(cl_ref)
-
-    bind = getattr(controller, "bind", None) or controller.check_plant
-    bind(plant)
-    controller.reset()
+    n = resolve_steps(float(plant.dt_control), len(gusts), duration, n_steps)
+    ref = _reference(controller, reward, cl_ref)
+    _start(controller, plant)
     m = plant.reset(gusts)
-    history = [m]
-    commanded, applied = [], []
-    cut = False
+    history, commanded, cut = [m], [], False
 
     from tqdm.auto import tqdm
 
     with tqdm(total=n, disable=not progress, desc="simulate", leave=False) as bar:
         for k in range(n):
-            a = controller(m)
-            try:
-                a = float(a)
-            except (TypeError, ValueError):
-                raise TypeError(f"controller returned {a!r} at step {k}; expected a real "
-                                "number") from None
-            if not math.isfinite(a):
-                raise ValueError(f"controller {type(controller).__name__} returned {a} at step "
-                                 f"{k} (t = {m.t:.4g}) from a measurement with C_L = {m.cl!r}")
+            a = _command(controller, m, k)
             m, cut = plant.step(a)
             history.append(m)
             commanded.append(a)
-            applied.append(float(m.action))
             bar.update()
             if cut:
                 break
+    return _trajectory(plant, controller, gusts, reward, ref, history, commanded, cut)
 
-    series = {name: np.array([getattr(h, name) for h in history], dtype=float)
-              for name in ("t", "cl", "cd", "alpha", "alpha_dot")}
-    ref_samples = ref.samples(series["t"])
-    applied_arr = np.array(applied)
-    rewards = episode_rewards(series["cl"][1:], applied_arr, cut, reward, cl_ref=ref_samples[1:])
-    return Trajectory(
-        cdp=np.array([np.asarray(h.cdp, dtype=float) for h in history]),
-        cl_ref=ref_samples, commanded=np.array(commanded), applied=applied_arr,
-        rewards=rewards, cut=bool(cut), dt_control=dt,
-        action_limits=tuple(plant.action_limits),
-        meta={"plant": plant.config(), "controller": _controller_meta(controller),
-              "gusts": gusts.to_list(), "reward": reward.to_dict()},
-        **series,
-    )
+
+@dataclass
+class _Slot:
+    """A run in progress in one slot of a batch."""
+
+    index: int
+    controller: Controller
+    gusts: GustSequence
+    n_steps: int
+    ref: Reference
+    history: list[Measurement]
+    commanded: list[float] = field(default_factory=list)
+
+
+def iter_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller],
+               gusts: Sequence[GustSequence | list[Gust] | None], duration: float | None = None,
+               *, n_steps: int | Sequence[int | None] | None = None,
+               reward: RewardConfig | None = None, cl_ref: Any = None,
+               progress: bool = False) -> Iterator[tuple[int, Trajectory]]:
+    """`simulate_batch`, yielding ``(run index, trajectory)`` as each run finishes."""
+    gusts = [as_gust_sequence(g) for g in gusts]
+    n_runs = len(gusts)
+    if isinstance(controllers, Sequence):
+        ctrls = list(controllers)
+        if len(ctrls) != n_runs:
+            raise ValueError(f"give one controller per run ({n_runs}) or one for all, "
+                             f"got {len(ctrls)}")
+    else:
+        ctrls = [controllers] * n_runs
+    steps = list(n_steps) if isinstance(n_steps, Sequence) else [n_steps] * n_runs
+    if len(steps) != n_runs:
+        raise ValueError(f"give one n_steps per run ({n_runs}) or one for all, got "
+                         f"{len(steps)}")
+    reward = RewardConfig() if reward is None else reward
+    dt = float(plants.dt_control)
+    lengths = [resolve_steps(dt, len(g), duration, s) for g, s in zip(gusts, steps, strict=True)]
+    slots: dict[int, _Slot] = {}
+    queue = iter(range(n_runs))
+
+    def fill(free: list[int]) -> None:
+        """Start the next runs in the ``free`` slots (one batched reset)."""
+        started = []
+        for b in free:
+            i = next(queue, None)
+            if i is None:
+                break
+            ctrl = ctrls[i]
+            # one controller object may serve several runs, but a running one holds the
+            # state of its run: a concurrent run gets its own copy
+            if any(s.controller is ctrl for s in slots.values()):
+                ctrl = copy.deepcopy(ctrl)
+            ref = _reference(ctrl, reward, cl_ref)
+            _start(ctrl, plants)
+            slots[b] = _Slot(i, ctrl, gusts[i], lengths[i], ref, [])
+            started.append(b)
+        if started:
+            first = plants.reset([slots[b].gusts for b in started], started)
+            for b, m in zip(started, first, strict=True):
+                slots[b].history.append(m)
+
+    from tqdm.auto import tqdm
+
+    fill(list(range(plants.batch)))
+    commands = np.zeros(plants.batch)
+    with tqdm(total=n_runs, disable=not progress, desc="simulate batch", leave=False) as bar:
+        while slots:
+            active = np.zeros(plants.batch, dtype=bool)
+            for b, s in slots.items():
+                a = _command(s.controller, s.history[-1], len(s.commanded))
+                commands[b] = a
+                s.commanded.append(a)
+                active[b] = True
+            out = plants.step(commands, active)
+            if out.diverged:
+                b, exc = next(iter(out.diverged.items()))
+                raise exc
+            done = []
+            for b, s in slots.items():
+                s.history.append(out.measurements[b])
+                if out.cut[b] or len(s.commanded) == s.n_steps:
+                    done.append(b)
+            for b in done:
+                s = slots.pop(b)
+                yield s.index, _trajectory(plants, s.controller, s.gusts, reward, s.ref,
+                                           s.history, s.commanded, bool(out.cut[b]))
+                bar.update()
+            if done:
+                fill(done)
+
+
+def simulate_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller],
+                   gusts: Sequence[GustSequence | list[Gust] | None],
+                   duration: float | None = None, *,
+                   n_steps: int | Sequence[int | None] | None = None,
+                   reward: RewardConfig | None = None, cl_ref: Any = None,
+                   progress: bool = False) -> list[Trajectory]:
+    """Run many closed-loop episodes on a batch of plants, ``plants.batch`` at a time.
+
+    Run i is `simulate` of ``controllers[i]`` through ``gusts[i]``; the runs are given to
+    the slots in order, and a slot whose run ends starts the next one, so a batched
+    plant (`gustctrl.plant.ibpm.BatchedIBPMPlant`) marches all its running plates in one
+    solver call per step. Each trajectory equals the one `simulate` gives on the
+    plant of one slot, to round-off of the batched solver (bit for bit on a
+    `gustctrl.plant.base.PlantList`).
+
+    Parameters
+    ----------
+    plants : PlantBatch
+        E.g. `gustctrl.plant.factory.make_plant_batch` (``"ibpm"``, ``batch=24``,
+        ``dtype="float32"``).
+    controllers : Controller or sequence of Controller
+        One for all runs or one per run. A controller object shared by runs that are in
+        progress at the same time is deep-copied for each further run, so runs never
+        share a controller's state.
+    gusts : sequence of GustSequence
+        One disturbance per run; the number of runs.
+    duration, n_steps, reward, cl_ref
+        As for `simulate`; ``n_steps`` may also be one value per run.
+    progress : bool
+        Show a tqdm progress bar over the finished runs.
+
+    Returns
+    -------
+    list of Trajectory
+        In the order of ``gusts``.
+
+    Raises
+    ------
+    gustctrl.flow.errors.SolverDivergedError
+        If the flow of a slot blows up (the batch stops there, as `simulate` would).
+    """
+    out: list[Trajectory | None] = [None] * len(gusts)
+    for i, traj in iter_batch(plants, controllers, gusts, duration, n_steps=n_steps,
+                              reward=reward, cl_ref=cl_ref, progress=progress):
+        out[i] = traj
+    return out  # type: ignore[return-value]

@@ -34,31 +34,14 @@ from gustctrl.env import (
     _reward_config,
     check_task,
     default_episode_steps,
-    make_plant,
     plant_meta,
     step_info,
 )
 from gustctrl.gusts import sample_gusts
-from gustctrl.plant.base import PlantList
+from gustctrl.plant.factory import make_plant_batch
 from gustctrl.reward import RewardConfig, step_reward
 
 __all__ = ["GustLiftVectorEnv", "make_plant_batch"]
-
-
-def make_plant_batch(plant: str, pivot: str | float, num_envs: int,
-                     sensor_positions: Sequence[float] | None = None,
-                     plant_kwargs: Mapping[str, Any] | None = None):
-    """``num_envs`` plants behind the batch interface: one `BatchedIBPMPlant` for
-    ``"ibpm"``, otherwise a `PlantList` of plants built by `gustctrl.env.make_plant`."""
-    if plant == "ibpm":
-        from gustctrl.plant.ibpm import BatchedIBPMPlant
-
-        kwargs = dict(plant_kwargs or {})
-        if sensor_positions is not None:
-            kwargs["sensor_positions"] = np.asarray(sensor_positions, dtype=float)
-        return BatchedIBPMPlant(batch=num_envs, pivot=pivot, **kwargs)
-    return PlantList([make_plant(plant, pivot, sensor_positions, plant_kwargs)
-                      for _ in range(num_envs)])
 
 
 class GustLiftVectorEnv(gym.vector.VectorEnv):
@@ -92,8 +75,9 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         self.pivot, self.n_gusts = pivot, int(n_gusts)
         self.reward_config = _reward_config(reward, cl_ref)
         self.render_mode = render_mode
-        self.plants = make_plant_batch(plant, pivot, self.num_envs, sensor_positions,
-                                       plant_kwargs)
+        self.plants = make_plant_batch(plant, pivot, self.num_envs,
+                                       sensor_positions=sensor_positions,
+                                       **dict(plant_kwargs or {}))
         p = self.plants
         self.episode_steps = int(episode_steps or default_episode_steps(self.n_gusts,
                                                                         p.dt_control))

@@ -232,3 +232,58 @@ def test_bench_plant_batch_prints_plate_steps_beside_the_single_plate(capsys):
             main(["bench", "plant", "--batch", "2", "--device", "cuda"])
         assert exit_.value.code == 2
         assert "no CUDA device" in capsys.readouterr().err
+
+
+# -- closed-loop runs on a batch -----------------------------------------------------------
+def _cases(n, n_gusts=1):
+    from gustctrl.evaluation import case_set
+
+    return [c.gusts for c in case_set(f"n{n_gusts}-{n}")]
+
+
+def test_simulate_batch_on_a_plant_list_is_simulate_bit_for_bit():
+    from gustctrl.controllers import PID
+    from gustctrl.plant.factory import make_plant, make_plant_batch
+    from gustctrl.sim import simulate, simulate_batch
+
+    gusts = _cases(7)
+    ctrl = PID(kp=8.0, ki=2.0, kd=0.1)  # stateful: a shared object must be copied
+    # 3 slots for 7 runs of different lengths: slots are refilled as runs end
+    steps = [100, 40, 100, 7, 60, 100, 33]
+    got = simulate_batch(make_plant_batch("linear", "quarter", 3), ctrl, gusts, n_steps=steps)
+    plant = make_plant("linear", "quarter")
+    for g, n, traj in zip(gusts, steps, got, strict=True):
+        ref = simulate(plant, ctrl, g, n_steps=n)
+        assert traj.n_steps == n
+        for name in ("cl", "alpha", "applied", "commanded", "rewards", "cdp"):
+            np.testing.assert_array_equal(getattr(traj, name), getattr(ref, name))
+        assert traj.meta == ref.meta
+
+
+def test_simulate_batch_on_the_batched_ibpm_plant_follows_the_single_plate():
+    from gustctrl.controllers import P
+    from gustctrl.sim import simulate, simulate_batch
+
+    gusts = _cases(3)
+    ctrls = [P(kp=2.0), P(kp=3.0), P(kp=2.0)]
+    got = simulate_batch(BatchedIBPMPlant(batch=2, pivot="quarter", grid=COARSE), ctrls,
+                         gusts, n_steps=6)
+    single = IBPMPlant(pivot="quarter", grid=COARSE)
+    for g, c, traj in zip(gusts, ctrls, got, strict=True):
+        ref = simulate(single, c, g, n_steps=6)
+        np.testing.assert_allclose(traj.cl, ref.cl, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(traj.applied, ref.applied, rtol=1e-10, atol=1e-12)
+
+
+def test_simulate_batch_checks_its_arguments():
+    from gustctrl.controllers import P
+    from gustctrl.plant.factory import make_plant_batch
+    from gustctrl.sim import simulate_batch
+
+    plants = make_plant_batch("linear", "mid", 2)
+    with pytest.raises(ValueError, match="one controller per run"):
+        simulate_batch(plants, [P(kp=1.0)], _cases(2))
+    with pytest.raises(ValueError, match="one n_steps per run"):
+        simulate_batch(plants, P(kp=1.0), _cases(2), n_steps=[5])
+    with pytest.raises(ValueError, match="batch must be a positive integer"):
+        make_plant_batch("linear", "mid", 0)

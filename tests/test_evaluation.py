@@ -106,6 +106,25 @@ def test_parallel_evaluation_equals_serial_and_is_deterministic():
     assert serial.std["reward"] == pytest.approx(np.std(serial.values("reward")))
 
 
+@pytest.mark.parametrize("n_workers", [1, 2])
+def test_batched_evaluation_equals_per_case_and_has_its_own_cache_key(tmp_path, n_workers):
+    specs = ["pid:kp=8,ki=2,kd=0.1", "p:kp=5"]
+    per_case = Evaluator(TOY, n_workers=1, progress=False).evaluate_many(specs, "single-7")
+    with Evaluator(TOY, n_workers=n_workers, progress=False, batch=3,
+                   cache_dir=tmp_path) as e:
+        batched = e.evaluate_many(specs, "single-7")
+        assert (e._pool is not None) == (n_workers > 1)
+        assert e.evaluate_many(specs, "single-7")[0].n_simulated == 0  # cached
+    for a, b in zip(per_case, batched, strict=True):
+        assert a.per_case == b.per_case  # the toy plant is a PlantList: bit for bit
+    # an unbatched evaluation does not take the batched results from the cache
+    again = Evaluator(TOY, n_workers=1, progress=False, cache_dir=tmp_path).evaluate(
+        specs[1], "single-7")
+    assert again.n_simulated == 7
+    with pytest.raises(ValueError, match="batch must be a positive integer"):
+        Evaluator(TOY, batch=0)
+
+
 def test_cache_makes_a_rerun_free(tmp_path, monkeypatch):
     first = evaluate("p:kp=5", "single-5", TOY, n_workers=1, cache_dir=tmp_path, progress=False)
     assert first.n_simulated == 5

@@ -16,6 +16,7 @@ from gustctrl.controllers.spec import parse_value
 from gustctrl.errors import UsageError
 
 __all__ = ["add_common_args", "add_ray_arg", "cache_dir_from_args", "cases_from_args",
+           "evaluator_options",
            "plant_from_args", "register", "runner_from_args"]
 
 
@@ -40,11 +41,22 @@ def add_common_args(p: argparse.ArgumentParser,
                    help="control steps per episode (default: 100 up to 3 gusts, 200 for 8)")
     g.add_argument("--workers", type=_args.positive_int, default=2,
                    help="worker processes (default 2)")
+    g.add_argument("--batch", type=_args.positive_int, default=1, metavar="B",
+                   help="march B cases together on one batched plant per worker (IBPM: one "
+                   "batched solver call per step; with --plant-opt dtype=float32 a third "
+                   "of the per-case time); default 1, each case on its own plant")
     add_ray_arg(g, "run the cases as Ray tasks instead of worker processes")
     g.add_argument("--cache", type=Path, default=None,
                    help=f"results cache folder (default {default_cache_dir()})")
     g.add_argument("--no-cache", action="store_true", help="neither read nor write the cache")
     g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def evaluator_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The `gustctrl.evaluation.Evaluator` options of `add_common_args` (all but the plant)."""
+    return {"n_workers": args.workers, "cache_dir": cache_dir_from_args(args),
+            "progress": not args.no_progress, "runner": runner_from_args(args),
+            "batch": args.batch}
 
 
 def add_ray_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str) -> None:
@@ -126,9 +138,7 @@ def run(args: argparse.Namespace) -> int:
     cases = cases_from_args(args.cases)
     if args.out is not None:
         _args.output_file(args.out, "--out")  # before simulating, not after
-    with Evaluator(plant_from_args(args), n_workers=args.workers,
-                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress,
-                   runner=runner_from_args(args)) as ev:
+    with Evaluator(plant_from_args(args), **evaluator_options(args)) as ev:
         results = ev.evaluate_many(args.controller, cases, n_steps=args.steps)
     payload = [r.to_dict() for r in results]
     if args.out is not None:

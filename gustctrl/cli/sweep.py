@@ -18,10 +18,9 @@ import numpy as np
 from gustctrl.cli import _args
 from gustctrl.cli.evaluate import (
     add_common_args,
-    cache_dir_from_args,
     cases_from_args,
+    evaluator_options,
     plant_from_args,
-    runner_from_args,
 )
 
 __all__ = ["parse_values", "register"]
@@ -119,14 +118,12 @@ def run_kp(args: argparse.Namespace) -> int:
     from gustctrl.plots import plot_sweep
 
     cases = cases_from_args(args.cases)
-    cache = cache_dir_from_args(args)
     if args.out is not None:
         _args.output_dir(args.out, "--out")
-    runner = runner_from_args(args)
+    options = evaluator_options(args)
     results = {}
     for pivot in args.pivot:
-        with Evaluator(plant_from_args(args, pivot), n_workers=args.workers, cache_dir=cache,
-                       progress=not args.no_progress, runner=runner) as ev:
+        with Evaluator(plant_from_args(args, pivot), **options) as ev:
             results[pivot] = sweep_kp(args.values, cases, evaluator=ev)
     if args.json:
         print(json.dumps({str(k): r.to_dict() for k, r in results.items()}, indent=1))
@@ -175,9 +172,7 @@ def run_pid(args: argparse.Namespace) -> int:
     eval_cases = cases_from_args(args.eval_cases, "--eval-cases") if args.eval_cases else None
     if args.out is not None:
         _args.output_dir(args.out, "--out")
-    with Evaluator(plant_from_args(args), n_workers=args.workers,
-                   cache_dir=cache_dir_from_args(args), progress=not args.no_progress,
-                   runner=runner_from_args(args)) as ev:
+    with Evaluator(plant_from_args(args), **evaluator_options(args)) as ev:
         tuned = tune_pid(cases, x0=args.x0, tf=args.tf, method=args.method,
                          max_evals=args.budget, seed=args.seed, evaluator=ev)
         best_p = sweep_kp(args.compare_kp, cases, evaluator=ev)
