@@ -317,6 +317,10 @@ class PlantSpec:
     def __call__(self) -> Plant:
         return make_plant(self.kind, self.pivot, **dict(self.options))
 
+    def batch(self, n: int) -> PlantBatch:
+        """``n`` such plants behind the batch interface (`make_plant_batch`)."""
+        return make_plant_batch(self.kind, self.pivot, n, **dict(self.options))
+
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "pivot": self.pivot, "options": dict(self.options)}
 
@@ -734,7 +738,7 @@ class Evaluator:
 
 def _plant_batch(factory: Callable[[], Plant], n: int) -> PlantBatch:
     if isinstance(factory, PlantSpec):
-        return make_plant_batch(factory.kind, factory.pivot, n, **dict(factory.options))
+        return factory.batch(n)
     return PlantList([factory() for _ in range(n)])
 
 

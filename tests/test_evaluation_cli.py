@@ -80,6 +80,17 @@ def test_compare_writes_figure_table_and_trajectories(tmp_path, capsys):
     assert main(["compare", "none", "--case", "nonsense", "--out", str(tmp_path), *TOY]) == 2
 
 
+def test_compare_batched_gives_the_same_runs(tmp_path, capsys):
+    args = ["compare", "none", "pid:kp=8,ki=2,kd=0.1", "p:kp=1@quarter", "--case",
+            "single-15:1,4", *TOY, "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "one")]) == 0
+    assert main([*args, "--out", str(tmp_path / "batch"), "--batch", "2"]) == 0
+    assert (tmp_path / "one" / "compare.csv").read_text() == \
+        (tmp_path / "batch" / "compare.csv").read_text()
+    assert main([*args, "--out", str(tmp_path / "x"), "--batch", "2", "--ray", "local"]) == 2
+    assert "--batch and --ray" in capsys.readouterr().err
+
+
 def test_compare_several_cases_and_the_builtin_comparison(tmp_path, capsys):
     rc = main(["compare", "none", "p:kp=5", "--case", "single-15:1,4", "--out",
                str(tmp_path / "two"), *TOY])

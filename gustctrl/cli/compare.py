@@ -137,16 +137,39 @@ def _simulate_job(plant_spec, spec: str, gusts, n_steps: int | None, progress: b
 
 def _simulate_all(args, cases, jobs) -> dict:
     """Trajectories by (case index, controller index), here or as Ray tasks (``--ray``)."""
+    if args.ray is not None and args.batch > 1:
+        raise UsageError("--batch and --ray: give one of them (Ray runs one case per task)")
     runner = runner_from_args(args)
     items = [((j, i), (plant_from_args(args, pivot), spec, case.gusts, args.steps,
                        runner is None and not args.no_progress))
              for j, case in enumerate(cases) for i, (spec, pivot) in enumerate(jobs)]
     if runner is not None:
         return dict(runner.map(_simulate_job, items))
+    if args.batch > 1:
+        return _simulate_batched(args, items)
     try:
         return {key: _simulate_job(*task) for key, task in items}
     finally:
         _PLANTS.clear()
+
+
+def _simulate_batched(args, items) -> dict:
+    """The jobs of `_simulate_all` on one batched plant per pivot (``--batch B``)."""
+    from gustctrl.controllers import controller_from_spec
+    from gustctrl.sim import simulate_batch
+
+    by_plant: dict[str, list] = {}
+    for key, (plant_spec, spec, gusts, n_steps, _) in items:
+        name = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
+        by_plant.setdefault(name, []).append((key, plant_spec, spec, gusts, n_steps))
+    out = {}
+    for group in by_plant.values():
+        plants = group[0][1].batch(min(args.batch, len(group)))
+        trajs = simulate_batch(plants, [controller_from_spec(g[2]) for g in group],
+                               [g[3] for g in group], n_steps=[g[4] for g in group],
+                               progress=not args.no_progress)
+        out.update({g[0]: t for g, t in zip(group, trajs, strict=True)})
+    return out
 
 
 def _write_case(args, case, runs: dict, out: Path) -> list[dict]:

@@ -54,6 +54,8 @@ def add_common_args(p: argparse.ArgumentParser,
 
 def evaluator_options(args: argparse.Namespace) -> dict[str, Any]:
     """The `gustctrl.evaluation.Evaluator` options of `add_common_args` (all but the plant)."""
+    if args.ray is not None and args.batch > 1:
+        raise UsageError("--batch and --ray: give one of them (Ray runs one case per task)")
     return {"n_workers": args.workers, "cache_dir": cache_dir_from_args(args),
             "progress": not args.no_progress, "runner": runner_from_args(args),
             "batch": args.batch}
