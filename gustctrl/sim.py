@@ -29,7 +29,7 @@ import csv
 import io
 import json
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -313,7 +313,8 @@ def _trajectory(plant: Plant | PlantBatch, controller: Controller, gusts: GustSe
 def simulate(plant: Plant, controller: Controller,
              gusts: GustSequence | list[Gust] | None = None, duration: float | None = None, *,
              n_steps: int | None = None, reward: RewardConfig | None = None,
-             cl_ref: Any = None, progress: bool = False) -> Trajectory:
+             cl_ref: Any = None, progress: bool = False,
+             callback: Callable[[int, Plant, Measurement], None] | None = None) -> Trajectory:
     """Run ``controller`` in closed loop on ``plant`` through ``gusts``.
 
     Parameters
@@ -337,6 +338,10 @@ def simulate(plant: Plant, controller: Controller,
         ``reference`` if it has one, else ``reward.cl_ref``.
     progress : bool
         Show a tqdm progress bar over the steps.
+    callback : callable, optional
+        ``callback(k, plant, measurement)`` after the reset (k = 0) and after each step
+        (k = 1, 2, ...: the measurement at t = k dt_control), with the plant in that
+        state: to render flow snapshots or record fields. It must not step the plant.
 
     Returns
     -------
@@ -354,6 +359,8 @@ def simulate(plant: Plant, controller: Controller,
     _start(controller, plant)
     m = plant.reset(gusts)
     history, commanded, cut = [m], [], False
+    if callback is not None:
+        callback(0, plant, m)
 
     from tqdm.auto import tqdm
 
@@ -363,6 +370,8 @@ def simulate(plant: Plant, controller: Controller,
             m, cut = plant.step(a)
             history.append(m)
             commanded.append(a)
+            if callback is not None:
+                callback(k + 1, plant, m)
             bar.update()
             if cut:
                 break

@@ -153,3 +153,15 @@ def test_runs_on_the_linear_plant_at_both_pivots():
     r2 = simulate(plant, P(2.0), gusts).metrics()["reward"]
     r3 = simulate(plant, P(3.0), gusts).metrics()["reward"]
     assert r3 < r2 - 1000
+
+
+def test_callback_sees_every_measurement_with_the_plant_in_that_state():
+    from gustctrl.plant.linear import LinearPlant
+
+    seen = []
+    plant = LinearPlant(pivot="quarter")
+    traj = simulate(plant, P(2.0), sample_gusts(1, np.random.default_rng(1)), n_steps=12,
+                    callback=lambda k, p, m: seen.append((k, m.t, p is plant)))
+    assert [k for k, _, _ in seen] == list(range(13))
+    np.testing.assert_array_equal([t for _, t, _ in seen], traj.t)
+    assert all(same for _, _, same in seen)
