@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from gustctrl.flow.solver import SOLVER_REVISION
-from gustctrl.flow.validation import steady_drag
+from gustctrl.studies.validation import steady_drag
 
 OUT = Path("docs/results/cylinder40/study.json")
 

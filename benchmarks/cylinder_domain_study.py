@@ -35,7 +35,7 @@ import numpy as np
 import scipy.fft
 
 from gustctrl.flow.solver import SOLVER_REVISION
-from gustctrl.flow.validation import WakeRun, shedding_cycles, shedding_stats
+from gustctrl.studies.validation import WakeRun, shedding_cycles, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
 # flow-state checkpoints of runs in progress (git-ignored; a run that finds its file resumes)

@@ -1,9 +1,9 @@
 """Fit the linear (Wagner/Kussner) plate model to IBPM responses at Re = 200 and store it.
 
-Records `gustctrl.linear.fit.fit_inputs` (a step-and-hold, pulse trains on both pivots, a
+Records `gustctrl.studies.linear_fit.fit_inputs` (a step-and-hold, pulse trains on both pivots, a
 weak gust) and the held-out `check_inputs` on the IBPM plant (cached on disk, so a rerun
 only refits), fits the classical model's coefficients, and writes the parameter set with
-its errors and the predicted P-loop stability ranges to gustctrl/linear/fitted_re200.json,
+its errors and the predicted P-loop stability ranges to gustctrl/aero/fitted_re200.json,
 which `LinearPlant(model="fitted")` loads. On the paper grid the IBPM runs take a few
 minutes on one core the first time.
 
@@ -19,7 +19,7 @@ from pathlib import Path
 
 from gustctrl.flow import PAPER_GRID, Grid
 from gustctrl.linear import analysis
-from gustctrl.linear.fit import FITTED_PATH, fit_ibpm
+from gustctrl.studies.linear_fit import FITTED_PATH, fit_ibpm
 
 COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
 

@@ -34,7 +34,7 @@ from gustctrl.flow import FlowSolver, Grid
 from gustctrl.flow import solver as solver_module
 from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.motion import FixedAngle
-from gustctrl.flow.validation import _impulse_balance
+from gustctrl.studies.validation import _impulse_balance
 
 
 class _Recording(FlowSolver):

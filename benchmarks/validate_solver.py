@@ -22,7 +22,7 @@ from pathlib import Path
 
 from gustctrl.cli.validate import format_table
 from gustctrl.flow.solver import SOLVER_REVISION
-from gustctrl.flow.validation import CASES, case_cylinder100, run_cases
+from gustctrl.studies.validation import CASES, case_cylinder100, run_cases
 
 DOC = Path("docs/validation.md")
 
@@ -86,7 +86,7 @@ def main() -> None:
         text = DOC.read_text()
         start, end = "<!-- RESULTS -->", "<!-- /RESULTS -->"
         if start in text and end in text:
-            from gustctrl.flow.validation import Check
+            from gustctrl.studies.validation import Check
 
             fields = Check.__dataclass_fields__
             body = format_table([Check(**{k: v for k, v in r.items() if k in fields})

@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 
 from gustctrl.flow import Grid
-from gustctrl.linear.compare import run_comparison, write_comparison
+from gustctrl.studies.linear_compare import run_comparison, write_comparison
 
 CASES = ("single-15:0", "three-45:0", "eight-15:0")
 

@@ -16,8 +16,8 @@ import json
 
 from gustctrl.flow import Grid
 from gustctrl.linear import analysis
-from gustctrl.linear.compare import p_loop_growth
 from gustctrl.plant.ibpm import IBPMPlant
+from gustctrl.studies.linear_compare import p_loop_growth
 
 MODELS = ("classical", "fitted")
 

@@ -9,9 +9,9 @@ Location
     ``~/.cache/gustctrl``), with a named subfolder per kind of entry (`SUBFOLDERS`). The
     layout is the same whether or not the variable is set.
 Keys
-    `cache_key` is a sha256 of the canonical JSON of what the entry depends on; with
-    ``solver=True`` the flow solver's revision is part of it, so a solver change never
-    serves an entry computed by the old code.
+    `cache_key` is a sha256 of the canonical JSON of what the entry depends on; for an
+    entry the flow solver computed, the solver's revision is part of it, so a solver
+    change never serves an entry computed by the old code.
 Integrity
     An entry is one file: a header line ``gustctrl-cache-1 <sha256 of the payload>``
     followed by the payload bytes. It is written atomically (temporary file and
@@ -67,7 +67,7 @@ CACHE_ENV = "GUSTCTRL_CACHE"
 SUBFOLDERS = {
     "lgf": "lattice Green's function tables (gustctrl.flow.lgf)",
     "developed": "developed undisturbed flows of the IBPM plant (gustctrl.plant.ibpm)",
-    "responses": "recorded open-loop responses (gustctrl.linear.responses)",
+    "responses": "recorded open-loop responses (gustctrl.studies.responses)",
     "evaluation": "per-case evaluation metrics (gustctrl.evaluation)",
 }
 
@@ -110,24 +110,24 @@ def cache_dir(name: str | None = None, create: bool = True) -> Path:
     return path
 
 
-def cache_key(obj: Any, *, solver: bool = True, length: int = 32) -> str:
+def cache_key(obj: Any, *, solver_revision: int | str | None = None, length: int = 32) -> str:
     """Hex sha256 prefix of the canonical JSON of ``obj`` (sorted keys).
 
     Parameters
     ----------
     obj
         What the entry depends on (JSON-serialisable; other objects are ``str``-ed).
-    solver : bool
-        Also key on `gustctrl.flow.solver.SOLVER_REVISION` (entries computed by the flow
-        solver); False for pure mathematics such as the LGF table.
+    solver_revision : int or str, optional
+        `gustctrl.flow.solver.SOLVER_REVISION` for entries computed by the flow solver, so
+        that a solver change never serves an entry of the old code; None for pure
+        mathematics such as the LGF table. The caller passes it (this module sits below
+        the solver and imports nothing of the package).
     length : int
         Number of hex digits kept (at most 64).
     """
     payload: Any = obj
-    if solver:
-        from gustctrl.flow.solver import SOLVER_REVISION  # lazy: the solver imports this module
-
-        payload = {"key": obj, "solver_revision": SOLVER_REVISION}
+    if solver_revision is not None:
+        payload = {"key": obj, "solver_revision": solver_revision}
     text = json.dumps(payload, sort_keys=True, default=str, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:length]
 

@@ -205,7 +205,7 @@ def test_trainer_uses_the_batched_plant_for_ibpm_by_default():
 
 def test_precision_block_sets_the_default_and_the_plate_case_passes_in_float32():
     from gustctrl.flow.solver import precision
-    from gustctrl.flow.validation import case_plate
+    from gustctrl.studies.validation import case_plate
 
     with precision("float32"):
         assert FlowSolver(COARSE, dt=0.012)._omega.dtype is torch.float32

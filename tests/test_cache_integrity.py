@@ -22,9 +22,9 @@ from gustctrl.cache import CacheWarning
 from gustctrl.evaluation import Evaluator, PlantSpec, evaluate
 from gustctrl.flow import Grid
 from gustctrl.flow.lgf import lgf_table
-from gustctrl.linear.responses import record
 from gustctrl.plant.ibpm import developed_flow
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.studies.responses import record
 
 TOY = PlantSpec("test_sim_plants:toy_factory", "mid")
 REPO = Path(__file__).resolve().parents[1]

@@ -8,7 +8,7 @@ import pytest
 from gustctrl.cache import CacheWarning
 from gustctrl.flow import Grid
 from gustctrl.flow.lgf import LGFPoisson, _lgf_quadrature, lgf_table
-from gustctrl.flow.validation import case_lgf, case_poisson
+from gustctrl.studies.validation import case_lgf, case_poisson
 
 
 def test_lgf_reference_values_far_field_and_symmetry():

@@ -15,8 +15,8 @@ from gustctrl.flow import (
     ZeroOrderHoldPitch,
     cylinder,
 )
-from gustctrl.flow.validation import case_added_mass, case_lamb_oseen, case_plate
 from gustctrl.gusts import Gust
+from gustctrl.studies.validation import case_added_mass, case_lamb_oseen, case_plate
 
 COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
 

@@ -1,7 +1,7 @@
 """The coarse-grid validation cases not covered elsewhere: plate refinement and cylinders.
 
 These are the cases ``gustctrl validate`` runs; the full-resolution numbers are in
-docs/validation.md. Each check carries its own tolerance (see gustctrl.flow.validation).
+docs/validation.md. Each check carries its own tolerance (see gustctrl.studies.validation).
 """
 
 from pathlib import Path
@@ -12,7 +12,7 @@ import pytest
 from gustctrl.flow import FlowSolver, Grid
 from gustctrl.flow import solver as solver_module
 from gustctrl.flow.bodies import cylinder
-from gustctrl.flow.validation import (
+from gustctrl.studies.validation import (
     CYLINDER100,
     WakeRun,
     _impulse_balance,
@@ -118,7 +118,7 @@ def test_a_checkpointed_run_resumes_to_the_same_record(tmp_path):
     import numpy as np
 
     from gustctrl.flow import FlowState
-    from gustctrl.flow.validation import _history
+    from gustctrl.studies.validation import _history
 
     straight = _history(_wake_solver(), 30)
     ck = tmp_path / "run.npz"
@@ -141,7 +141,7 @@ def _wake_solver_removed(n):
 
 def test_a_checkpoint_of_another_run_or_without_its_record_is_refused(tmp_path):
     from gustctrl.flow import FlowState
-    from gustctrl.flow.validation import _history
+    from gustctrl.studies.validation import _history
 
     ck = tmp_path / "run.npz"
     _history(_wake_solver(), 12, checkpoint=ck, every=5)

@@ -1,6 +1,6 @@
 """The empirical-model machinery without the flow solver: the fast lift recursion, the
 least-squares fit on synthetic data, the stored fitted preset, the response cache and the
-comparison inputs (gustctrl.linear.fit, responses, compare)."""
+comparison inputs (gustctrl.studies.linear_fit, responses, compare)."""
 
 import json
 import math
@@ -9,14 +9,15 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from gustctrl.aero.models import FITTED_PATH, PRESETS, AeroModel, resolve_model
+from gustctrl.aero.theodorsen import LagModel
 from gustctrl.cache import CacheWarning
 from gustctrl.gusts import PAPER_GUST_STRENGTH, Gust, GustSequence
-from gustctrl.linear import analysis, fit
-from gustctrl.linear.compare import comparison_inputs, p_loop_growth
-from gustctrl.linear.models import FITTED_PATH, PRESETS, AeroModel, resolve_model
-from gustctrl.linear.responses import record, relative_error
-from gustctrl.linear.theodorsen import LagModel
+from gustctrl.linear import analysis
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.studies import linear_fit as fit
+from gustctrl.studies.linear_compare import comparison_inputs, p_loop_growth
+from gustctrl.studies.responses import record, relative_error
 
 GUST = GustSequence((Gust(Dx=1.2, Dy=0.5, y0=0.05, sigma_x=0.08, sigma_y=0.08, t0=0.5,
                           strength=0.02),))

@@ -1,4 +1,4 @@
-"""Gust upwash of the paper's body-force gusts (gustctrl.linear.gust_upwash)."""
+"""Gust upwash of the paper's body-force gusts (gustctrl.aero.gust_upwash)."""
 
 import time
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import scipy.integrate
 
+from gustctrl.aero.gust_upwash import gust_upwash, impulse_velocity
 from gustctrl.gusts import Gust, GustSequence, sample_gusts
-from gustctrl.linear.gust_upwash import gust_upwash, impulse_velocity
 
 D = (1.2, -0.7)
 

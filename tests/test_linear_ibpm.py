@@ -9,10 +9,10 @@ import pytest
 
 from gustctrl.cli import main
 from gustctrl.flow import Grid
-from gustctrl.linear import fit
-from gustctrl.linear.responses import record, relative_error
 from gustctrl.plant.ibpm import IBPMPlant
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.studies import linear_fit as fit
+from gustctrl.studies.responses import record, relative_error
 
 COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
 

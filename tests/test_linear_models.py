@@ -1,4 +1,4 @@
-"""State-space plate models and their sampling (gustctrl.linear.models)."""
+"""State-space plate models and their sampling (gustctrl.aero.models)."""
 
 import math
 
@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from gustctrl.linear.models import (
+from gustctrl.aero.models import (
     DEFAULT_SENSORS,
     PRESETS,
     AeroModel,
@@ -16,7 +16,7 @@ from gustctrl.linear.models import (
     pressure_shapes,
     resolve_model,
 )
-from gustctrl.linear.theodorsen import BR_WAGNER, JONES_WAGNER, KUSSNER_THREE_TERM
+from gustctrl.aero.theodorsen import BR_WAGNER, JONES_WAGNER, KUSSNER_THREE_TERM
 
 
 def test_added_mass_feedthrough_quarter_and_mid():

@@ -1,9 +1,9 @@
-"""Theodorsen's function and its rational approximations (gustctrl.linear.theodorsen)."""
+"""Theodorsen's function and its rational approximations (gustctrl.aero.theodorsen)."""
 
 import numpy as np
 import pytest
 
-from gustctrl.linear.theodorsen import (
+from gustctrl.aero.theodorsen import (
     BR_WAGNER,
     JONES_WAGNER,
     KUSSNER_THREE_TERM,

@@ -9,8 +9,8 @@ import sys
 
 import numpy as np
 
+from gustctrl.aero.models import PRESETS
 from gustctrl.linear import analysis
-from gustctrl.linear.models import PRESETS
 
 
 def _gains(text: str) -> list[float]:
@@ -73,7 +73,7 @@ def _design(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from gustctrl.linear.compare import run_comparison, write_comparison
+    from gustctrl.studies.linear_compare import run_comparison, write_comparison
 
     grid = None
     if args.coarse:

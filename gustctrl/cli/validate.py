@@ -61,7 +61,7 @@ def format_table(rows) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from gustctrl.flow.solver import precision
-    from gustctrl.flow.validation import run_cases
+    from gustctrl.studies.validation import run_cases
 
     names = args.cases.split(",") if args.cases else None
     level = "full" if args.full else "coarse"

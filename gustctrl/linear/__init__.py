@@ -1,13 +1,23 @@
-"""Linear unsteady aerodynamics of the pitching plate: Theodorsen's function and its
-rational approximations (`theodorsen`), state-space plate models (`models`), the gust
-upwash of the paper's body-force gusts (`gust_upwash`), linear analysis and controller
-design (`analysis`), the empirical model fitted to the IBPM plant (`fit`, on recorded
-`responses`) and the IBPM-versus-linear comparison (`compare`). The plant wrapper is
-`gustctrl.plant.linear.LinearPlant`."""
+"""Linear control design on the thin-airfoil plate models: the stable gain range of the P
+law, closed-loop poles and LQG / mixed-sensitivity (H-infinity) controllers (`analysis`).
 
-from gustctrl.linear.gust_upwash import gust_upwash
-from gustctrl.linear.models import PRESETS, AeroModel, discretize, plate_model
-from gustctrl.linear.theodorsen import LagModel, fit_theodorsen, theodorsen
+The models themselves live in `gustctrl.aero` (one layer down, beside the flow solver);
+their names are re-exported here, and ``gustctrl.linear.models``, ``.theodorsen`` and
+``.gust_upwash`` remain as aliases of the `gustctrl.aero` modules, for older imports. The
+fit of a model to the IBPM plant and the IBPM-versus-linear comparison are studies
+(`gustctrl.studies.linear_fit`, `gustctrl.studies.linear_compare`).
+"""
+
+from gustctrl.aero import (
+    PRESETS,
+    AeroModel,
+    LagModel,
+    discretize,
+    fit_theodorsen,
+    gust_upwash,
+    plate_model,
+    theodorsen,
+)
 
 __all__ = ["PRESETS", "AeroModel", "LagModel", "discretize", "fit_theodorsen", "gust_upwash",
            "plate_model", "theodorsen"]

@@ -24,8 +24,8 @@ from dataclasses import asdict, dataclass
 import control
 import numpy as np
 
-from gustctrl.linear.models import AeroModel, SampledModel, discretize, plate_model
-from gustctrl.plant.base import pivot_offset
+from gustctrl.aero.models import AeroModel, SampledModel, discretize, plate_model
+from gustctrl.geometry import pivot_offset
 
 __all__ = [
     "StabilityRange",
@@ -252,7 +252,7 @@ def design_lqg(pivot: str | float = "mid", model: str | AeroModel = "classical",
         raise ValueError(f"alpha_weight must be >= 0, got {alpha_weight!r}")
     positions = sensor_positions if measure_sensors else None
     if measure_sensors and positions is None:
-        from gustctrl.linear.models import DEFAULT_SENSORS
+        from gustctrl.aero.models import DEFAULT_SENSORS
         positions = DEFAULT_SENSORS
     sys = plate_model(pivot, model, positions)
     A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))

@@ -16,37 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.geometry import DEFAULT_SENSORS, PIVOTS, pivot_offset
 from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached",
            "Plant", "PlantBatch", "PlantList", "SensorLayout", "check_plant_kind", "pivot_offset",
            "plant_kind"]
-
-#: The paper's 10 pressure taps, from leading to trailing edge (chords from mid-chord):
-#: five on each half of the plate, at the centres of five equal segments between
-#: mid-chord and the edge. Centring keeps the outermost tap 0.05 c from the edge, where
-#: the pressure jump of a sharp edge is singular and the immersed-boundary traction is
-#: least reliable.
-DEFAULT_SENSORS = (-0.45, -0.35, -0.25, -0.15, -0.05, 0.05, 0.15, 0.25, 0.35, 0.45)
-
-#: Named pivots: distance d from mid-chord, positive downstream (README, "Conventions").
-PIVOTS = {"mid": 0.0, "quarter": -0.25}
-
-
-def pivot_offset(pivot: str | float) -> float:
-    """Distance ``d`` of the pivot from mid-chord (chords, positive downstream)."""
-    if isinstance(pivot, str):
-        try:
-            return PIVOTS[pivot]
-        except KeyError:
-            raise ValueError(
-                f"pivot must be one of {sorted(PIVOTS)} or a number, got {pivot!r}"
-            ) from None
-    d = float(pivot)
-    if not -0.5 <= d <= 0.5 or not math.isfinite(d):
-        raise ValueError(f"pivot offset d must lie on the chord, in [-0.5, 0.5], got {pivot!r}")
-    return d
-
 
 class PitchLimitReached(RuntimeError):
     """Raised when a plant whose run ended at the pitch limit is stepped again."""

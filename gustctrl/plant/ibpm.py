@@ -25,6 +25,7 @@ from gustctrl import __version__, cache
 from gustctrl.flow import FlowSolver, FlowState, Grid, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.flow.solver import (
+    SOLVER_REVISION,
     BatchedFlowSolver,
     resolve_device,
     resolve_dtype,
@@ -60,7 +61,7 @@ def developed_flow(
     the change of C_D over the last time unit of the warm-up.
     """
     key = cache.cache_key({"grid": grid.to_dict(), "Re": Re, "dt": dt, "kernel": kernel,
-                           "T": warmup_time, "v": 2})
+                           "T": warmup_time, "v": 2}, solver_revision=SOLVER_REVISION)
     path = cache.cache_dir("developed") / f"developed_{key}.npz" if use_cache else None
 
     def compute() -> tuple[FlowState, dict]:

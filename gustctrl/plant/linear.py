@@ -1,5 +1,5 @@
 """Linear unsteady-aerodynamics plants: the thin-airfoil (Theodorsen / Wagner / Kussner)
-model of gustctrl.linear.models behind the common `Plant` interface.
+model of gustctrl.aero.models behind the common `Plant` interface.
 
 The continuous model is sampled exactly at the control step (zero-order hold on the pitch
 acceleration, piecewise-linear upwash between samples at the solver's rate); the gust
@@ -18,10 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl.flow.grid import PAPER_GRID
-from gustctrl.gusts import Gust, GustSequence
-from gustctrl.linear.gust_upwash import gust_upwash
-from gustctrl.linear.models import (
+from gustctrl.aero.gust_upwash import gust_upwash
+from gustctrl.aero.models import (
     DEFAULT_SENSORS,
     AeroModel,
     SampledModel,
@@ -29,6 +27,8 @@ from gustctrl.linear.models import (
     plate_model,
     resolve_model,
 )
+from gustctrl.flow.grid import PAPER_GRID
+from gustctrl.gusts import Gust, GustSequence
 from gustctrl.plant.base import Measurement, PitchLimitReached, Plant, pivot_offset
 
 __all__ = ["LinearPlant", "LinearPlantState"]
@@ -90,7 +90,7 @@ class LinearPlant(Plant):
     model : preset name or AeroModel
         "classical" (Jones' Wagner, two-term Kussner), "classical-k3", "br" (fourth-order
         fit of C(k), three-term Kussner), "fitted" (coefficients fitted to the IBPM plant
-        at Re = 200, `gustctrl.linear.fit`) or any `AeroModel`. The gust upwash is taken
+        at Re = 200, `gustctrl.studies.linear_fit`) or any `AeroModel`. The gust upwash is taken
         at the model's ``gust_point`` on the chord line.
     dt_control : float
         Control step; the pitch acceleration is held constant over it.
@@ -145,11 +145,6 @@ class LinearPlant(Plant):
         self._gusts: _GustForcing | None = None
 
     # -- Plant interface ----------------------------------------------------------------
-    @property
-    def discrete_system(self):
-        """The sampled model from alpha_ddot to [cl, alpha, alpha_dot, cdp...] (python-control)."""
-        return self.sampled.sysd
-
     @property
     def t(self) -> float:
         return self._k * self.dt_control

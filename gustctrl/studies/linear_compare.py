@@ -32,13 +32,13 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.aero.models import resolve_model
 from gustctrl.evaluation import parse_cases
 from gustctrl.gusts import Gust, GustSequence
-from gustctrl.linear.fit import smooth_manoeuvre
-from gustctrl.linear.models import resolve_model
-from gustctrl.linear.responses import Response, record, relative_error
 from gustctrl.plant.base import Plant, pivot_offset
 from gustctrl.sim import episode_duration
+from gustctrl.studies.linear_fit import smooth_manoeuvre
+from gustctrl.studies.responses import Response, record, relative_error
 
 __all__ = ["ComparisonInput", "ComparisonResult", "comparison_inputs", "p_loop_growth",
            "plot_comparison", "run_comparison", "write_comparison"]

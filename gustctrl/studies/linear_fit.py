@@ -1,7 +1,7 @@
 """Empirical linear model: `AeroModel` parameters fitted to IBPM responses at Re = 200.
 
 In the spirit of Brunton & Rowley's empirical Theodorsen model, the classical structure of
-`gustctrl.linear.models` is kept (a two-term Wagner lag on the kinematic angle, added mass
+`gustctrl.aero.models` is kept (a two-term Wagner lag on the kinematic angle, added mass
 for any pivot, a two-term Kussner lag on the gust upwash) and its coefficients are fitted
 to the viscous solver:
 
@@ -32,19 +32,19 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from gustctrl.flow.grid import PAPER_GRID, Grid
-from gustctrl.gusts import Gust, GustSequence
-from gustctrl.linear.gust_upwash import gust_upwash
-from gustctrl.linear.models import (
+from gustctrl.aero.gust_upwash import gust_upwash
+from gustctrl.aero.models import (
     FITTED_PATH,
     AeroModel,
     discretize,
     plate_model,
     resolve_model,
 )
-from gustctrl.linear.responses import Response, record, relative_error
-from gustctrl.linear.theodorsen import LagModel
+from gustctrl.aero.theodorsen import LagModel
+from gustctrl.flow.grid import PAPER_GRID, Grid
+from gustctrl.gusts import Gust, GustSequence
 from gustctrl.plant.base import pivot_offset
+from gustctrl.studies.responses import Response, record, relative_error
 
 __all__ = [
     "FITTED_PATH",

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from gustctrl import cache
+from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import Plant
 
@@ -84,7 +85,8 @@ def relative_error(cl_model: np.ndarray, cl_ref: np.ndarray) -> float:
 
 def _cache_path(plant: Plant, actions: np.ndarray, gusts: GustSequence, n_steps: int) -> Path:
     key = cache.cache_key({"plant": plant.config(), "actions": [float(a) for a in actions],
-                           "gusts": gusts.to_list(), "n": n_steps, "v": _CACHE_VERSION})
+                           "gusts": gusts.to_list(), "n": n_steps, "v": _CACHE_VERSION},
+                         solver_revision=SOLVER_REVISION)
     return cache.cache_dir("responses") / f"{type(plant).__name__.lower()}_{key}.npz"
 
 
