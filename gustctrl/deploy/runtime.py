@@ -22,8 +22,8 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
+from gustctrl.controllers.window import ObservationWindow
 from gustctrl.deploy.metadata import WEIGHTS_KEY, MetadataError, ModelInfo, weights_sha256
-from gustctrl.env import ObservationWindow
 from gustctrl.plant.base import Measurement, Plant, check_plant_kind
 
 __all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_weights", "open_session"]

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from gustctrl.env import ObservationWindow
+from gustctrl.controllers.window import ObservationWindow
 from gustctrl.plant.base import Measurement, Plant, check_plant_kind
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
