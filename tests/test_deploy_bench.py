@@ -7,7 +7,8 @@ import json
 
 import pytest
 
-from gustctrl.deploy.bench import BAR_US, bench_controllers, control_period_s, register_bench
+from gustctrl.cli.bench import register
+from gustctrl.deploy.bench import BAR_US, bench_controllers, control_period_s
 
 
 def test_control_period_of_the_dimensional_plate():
@@ -42,13 +43,13 @@ def test_bench_without_shipped_models_uses_a_fresh_policy(tmp_path, monkeypatch)
 
 def test_bench_cli_target_and_bad_arguments(capsys, tmp_path):
     parser = argparse.ArgumentParser()
-    register_bench(parser.add_subparsers())
-    args = parser.parse_args(["controller", "--decisions", "100", "--json"])
+    register(parser.add_subparsers())
+    args = parser.parse_args(["bench", "controller", "--decisions", "100", "--json"])
     assert args.func(args) == 0
     assert json.loads(capsys.readouterr().out)["decisions_per_controller"] == 100
-    args = parser.parse_args(["controller", "--decisions", "0"])
+    args = parser.parse_args(["bench", "controller", "--decisions", "0"])
     assert args.func(args) == 2
     assert "decisions" in capsys.readouterr().err
-    args = parser.parse_args(["controller", "--onnx", str(tmp_path / "m.onnx")])
+    args = parser.parse_args(["bench", "controller", "--onnx", str(tmp_path / "m.onnx")])
     assert args.func(args) == 2
     assert "--checkpoint" in capsys.readouterr().err

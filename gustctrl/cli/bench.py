@@ -1,9 +1,14 @@
-"""``gustctrl bench``: timing benchmarks (``bench solver``; more targets join as they land)."""
+"""``gustctrl bench``: timing benchmarks of the solver, the plant and the deployed controllers.
+
+The options and the printed tables are here; the measurements are in
+`gustctrl.benchmarking` (solver, plant) and `gustctrl.deploy.bench` (controllers).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from gustctrl.cli import _args
 
@@ -45,9 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="control steps per timed block (default 20)")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.set_defaults(func=run_plant)
-    from gustctrl.deploy.bench import register_bench
-
-    register_bench(targets)
+    _register_controller(targets)
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
 
 
@@ -118,4 +121,54 @@ def run_plant(args: argparse.Namespace) -> int:
     print("two episodes in two processes: "
           + ", ".join(f"{v:.2f} s" for v in res["two_processes_episode_s"])
           + f" ({res['ratio_parallel_over_single']:.2f}x a single episode)")
+    return 0
+
+
+def _register_controller(targets: argparse._SubParsersAction) -> None:
+    """Add the ``controller`` target to ``gustctrl bench``'s sub-parsers."""
+    # numpy and the standard library only: torch and onnxruntime load when it runs
+    from gustctrl.deploy.bench import BAR_US, CHORD_M, SPEED_M_S
+
+    c = targets.add_parser(
+        "controller", help="microseconds per decision: ONNX vs torch policy vs PID vs P",
+        description="Median and p99 wall time per controller decision (batch 1, one core) "
+        "of the ONNX controller, the same policy in torch, PID and P, against the bar of "
+        f"{BAR_US:g} microseconds for ONNX and the control period of a {CHORD_M} m plate at "
+        f"{SPEED_M_S:g} m/s.")
+    c.add_argument("--onnx", type=Path, default=None, help="exported controller (default: the "
+                   "first shipped one)")
+    c.add_argument("--checkpoint", type=Path, default=None,
+                   help="the checkpoint the ONNX file came from (for the torch timing)")
+    c.add_argument("--decisions", type=int, default=5000, help="timed decisions per controller")
+    c.add_argument("--threads", type=int, default=1)
+    c.add_argument("--json", action="store_true", help="print the result as JSON")
+    c.set_defaults(func=run_controller)
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    import sys
+
+    from gustctrl.deploy.bench import bench_controllers
+
+    try:
+        res = bench_controllers(args.onnx, args.checkpoint, decisions=args.decisions,
+                                threads=args.threads)
+    except (ValueError, OSError) as exc:
+        print(f"gustctrl bench controller: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(res, indent=2))
+        return 0
+    lat, per = res["latency"], res["control_period"]
+    print(f"model {res['model']} ({res['encoder']}, window {res['window']}), {res['threads']} "
+          f"thread(s), {res['decisions_per_controller']} decisions each")
+    for name, label in (("onnx", "ONNX (onnxruntime)"), ("onnx_session_run", "  session.run only"),
+                        ("torch", "torch policy"), ("pid", "PID"), ("p", "P")):
+        print(f"{label:22s} median {lat[name]['median_us']:8.1f} us   p99 "
+              f"{lat[name]['p99_us']:8.1f} us")
+    print(f"bar: ONNX median <= {res['bar_us']:g} us: {'met' if res['meets_bar'] else 'NOT met'}")
+    print(f"control period of a {per['chord_m']} m plate at {per['speed_m_s']:g} m/s: "
+          f"{per['seconds'] * 1e6:.0f} us (dt_control {per['dt_control']:g} x c/U); ONNX median "
+          f"is {100 * res['onnx_median_fraction_of_period']:.1f}% of it, p99 "
+          f"{100 * res['onnx_p99_fraction_of_period']:.1f}%")
     return 0

@@ -1,4 +1,5 @@
-"""Per-decision latency of the deployable controllers (``gustctrl bench controller``).
+"""Per-decision latency of the deployable controllers (what ``gustctrl bench controller``
+runs; its options and printing are in `gustctrl.cli.bench`).
 
 A decision is one ``controller(measurement)`` call, the whole work a controller does per
 control step: for the learned controllers that is the window update and one batch-1
@@ -11,8 +12,6 @@ period of a real plate, dt_control * c / U, for c = 0.1 m at U = 10 m/s.
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import tempfile
 import time
@@ -21,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["BAR_US", "bench_controllers", "control_period_s", "register_bench"]
+__all__ = ["BAR_US", "CHORD_M", "SPEED_M_S", "bench_controllers", "control_period_s"]
 
 BAR_US = 100.0
 #: The dimensional example of the issue: a 0.1 m plate in a 10 m/s stream.
@@ -100,51 +99,6 @@ def bench_controllers(onnx_path: str | Path | None = None,
         "onnx_median_fraction_of_period": results["onnx"]["median_us"] * 1e-6 / period,
         "onnx_p99_fraction_of_period": results["onnx"]["p99_us"] * 1e-6 / period,
     }
-
-
-def register_bench(targets: argparse._SubParsersAction) -> None:
-    """Add the ``controller`` target to ``gustctrl bench``'s sub-parsers."""
-    c = targets.add_parser(
-        "controller", help="microseconds per decision: ONNX vs torch policy vs PID vs P",
-        description="Median and p99 wall time per controller decision (batch 1, one core) "
-        "of the ONNX controller, the same policy in torch, PID and P, against the bar of "
-        f"{BAR_US:g} microseconds for ONNX and the control period of a {CHORD_M} m plate at "
-        f"{SPEED_M_S:g} m/s.")
-    c.add_argument("--onnx", type=Path, default=None, help="exported controller (default: the "
-                   "first shipped one)")
-    c.add_argument("--checkpoint", type=Path, default=None,
-                   help="the checkpoint the ONNX file came from (for the torch timing)")
-    c.add_argument("--decisions", type=int, default=5000, help="timed decisions per controller")
-    c.add_argument("--threads", type=int, default=1)
-    c.add_argument("--json", action="store_true", help="print the result as JSON")
-    c.set_defaults(func=run_bench)
-
-
-def run_bench(args: argparse.Namespace) -> int:
-    import sys
-
-    try:
-        res = bench_controllers(args.onnx, args.checkpoint, decisions=args.decisions,
-                                threads=args.threads)
-    except (ValueError, OSError) as exc:
-        print(f"gustctrl bench controller: {exc}", file=sys.stderr)
-        return 2
-    if args.json:
-        print(json.dumps(res, indent=2))
-        return 0
-    lat, per = res["latency"], res["control_period"]
-    print(f"model {res['model']} ({res['encoder']}, window {res['window']}), {res['threads']} "
-          f"thread(s), {res['decisions_per_controller']} decisions each")
-    for name, label in (("onnx", "ONNX (onnxruntime)"), ("onnx_session_run", "  session.run only"),
-                        ("torch", "torch policy"), ("pid", "PID"), ("p", "P")):
-        print(f"{label:22s} median {lat[name]['median_us']:8.1f} us   p99 "
-              f"{lat[name]['p99_us']:8.1f} us")
-    print(f"bar: ONNX median <= {res['bar_us']:g} us: {'met' if res['meets_bar'] else 'NOT met'}")
-    print(f"control period of a {per['chord_m']} m plate at {per['speed_m_s']:g} m/s: "
-          f"{per['seconds'] * 1e6:.0f} us (dt_control {per['dt_control']:g} x c/U); ONNX median "
-          f"is {100 * res['onnx_median_fraction_of_period']:.1f}% of it, p99 "
-          f"{100 * res['onnx_p99_fraction_of_period']:.1f}%")
-    return 0
 
 
 # -- internals -------------------------------------------------------------------------
