@@ -13,10 +13,6 @@ import json
 import sys
 from pathlib import Path
 
-# Importing gustctrl.deploy registers the "onnx" controller type (cheaply, by import path)
-# for every gustctrl sub-command, since the CLI imports each of its modules.
-import gustctrl.deploy  # noqa: F401
-
 __all__ = ["register"]
 
 

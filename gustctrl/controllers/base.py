@@ -123,10 +123,6 @@ class Reference:
                 raise ValueError("cl_ref samples must be a non-empty 1-D array of finite numbers")
             self._samples = samples
 
-    @property
-    def is_constant(self) -> bool:
-        return self._const is not None
-
     def __call__(self, t: float) -> float:
         if self._const is not None:
             return self._const

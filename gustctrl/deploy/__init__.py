@@ -5,8 +5,9 @@ Modules:
 - `metadata`: the keys an exported model carries (window, features, pivot, control step,
   limits, training config and hash, version) and their parser.
 - `export`: torch -> one self-contained, verified ``.onnx`` file (imports torch).
-- `runtime`: `OnnxController`, onnxruntime only (no torch anywhere on this path),
-  registered as controller type ``"onnx"``.
+- `runtime`: `OnnxController`, onnxruntime only (no torch anywhere on this path); the
+  controller spec type ``"onnx"`` builds one (registered by import path in
+  `gustctrl.controllers.spec`).
 - `registry`: the shipped controllers listed in ``controllers/registry.json``.
 - `bench`: per-decision latency of the ONNX controller, the torch policy, PID and P.
 
@@ -18,8 +19,6 @@ from __future__ import annotations
 
 import importlib
 from typing import Any
-
-from gustctrl.controllers import register_controller, registered_types
 
 _LAZY = {
     "OnnxController": "gustctrl.deploy.runtime",
@@ -36,11 +35,6 @@ _LAZY = {
     "default_comparison_specs": "gustctrl.deploy.registry",
     "bench_controllers": "gustctrl.deploy.bench",
 }
-
-# Registered by import path, so a spec can name "onnx" without loading onnxruntime until
-# one is built; the factory is pickled by reference into spawned evaluation workers.
-if "onnx" not in registered_types():
-    register_controller("onnx", "gustctrl.deploy.runtime:OnnxController")
 
 
 def __getattr__(name: str) -> Any:

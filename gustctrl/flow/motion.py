@@ -115,16 +115,3 @@ class ZeroOrderHoldPitch(Motion):
     def set_state(self, state: dict) -> None:
         self.t0, self.alpha0 = state["t0"], state["alpha0"]
         self.alpha_dot0, self.alpha_ddot = state["alpha_dot0"], state["alpha_ddot"]
-
-
-def motion_from_state(state: dict) -> Motion:
-    kind = state.get("type")
-    if kind == "fixed":
-        return FixedAngle(state["alpha"])
-    if kind == "ramp":
-        return PitchRamp(state["alpha_ddot"], state["t_start"], state["alpha0"])
-    if kind == "zoh":
-        m = ZeroOrderHoldPitch()
-        m.set_state(state)
-        return m
-    raise ValueError(f"cannot rebuild a motion of type {kind!r} from a saved state; pass motion=")

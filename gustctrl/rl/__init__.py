@@ -6,10 +6,9 @@ actor-critics), `checkpoint` (atomic, verified files), `seeding` (the run's seed
 `ppo` (CleanRL-style PPO and the resumable `Trainer`), `pretrain` (imitation of an expert
 controller), `training` (pretrain -> PPO, resume, transfer: what ``gustctrl train`` runs),
 `curves` (learning-curve CSV and plots) and `policy_controller` (a trained policy as a
-`Controller`, registered as spec type ``"policy"``).
+`Controller`; the spec type ``"policy"`` builds one, see `gustctrl.controllers.spec`).
 """
 
-from gustctrl.controllers import register_controller, registered_types
 from gustctrl.rl.checkpoint import CheckpointError, load_checkpoint, load_policy
 from gustctrl.rl.config import (
     EnvConfig,
@@ -24,9 +23,6 @@ from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.policy_controller import PolicyController
 from gustctrl.rl.ppo import Trainer
 from gustctrl.rl.training import pretrain, train
-
-if "policy" not in registered_types():
-    register_controller("policy", "gustctrl.rl.policy_controller:PolicyController.from_checkpoint")
 
 __all__ = [
     "ActorCritic",
