@@ -21,7 +21,7 @@ from gustctrl.env import GustLiftEnv
 from gustctrl.plant.base import pivot_offset
 from gustctrl.reward import RewardConfig
 
-#: Vector environments `gustctrl.rl.ppo.make_vector_env` builds in one process tree; a
+#: Vector environments `gustctrl.rl.rollout.make_vector_env` builds in one process tree; a
 #: Ray rollout actor builds its own environments with one of these. Absent (None): the
 #: batched plant for the IBPM plant, sync otherwise.
 LOCAL_VECTOR_MODES = ("batched", "sync", "async")

@@ -8,7 +8,7 @@ each actor (`RolloutWorker`) builds its environments once with
 
 1. puts the policy's state dict (weights and observation statistics, which live in the
    policy as buffers) into the object store once, and draws the iteration's action noise
-   exactly as a local rollout would (`gustctrl.rl.ppo.draw_noise`);
+   exactly as a local rollout would (`gustctrl.rl.rollout.draw_noise`);
 2. sends each actor that state, the reset seeds of its env indices and its env columns of
    the noise; the actor runs `collect_rollout` and returns its segment as numpy arrays;
 3. joins the segments along the env axis, in env order.
@@ -41,7 +41,7 @@ import torch
 from gustctrl.cluster import connect, require_ray
 from gustctrl.rl.config import EnvConfig, RayConfig
 from gustctrl.rl.networks import ActorCritic
-from gustctrl.rl.ppo import Rollout, collect_rollout, draw_noise, make_vector_env
+from gustctrl.rl.rollout import Rollout, collect_rollout, draw_noise, make_vector_env
 
 __all__ = ["RayRolloutCollector", "RolloutError", "RolloutWorker", "join_segments"]
 
@@ -131,7 +131,7 @@ class RolloutWorker:
 class RayRolloutCollector:
     """Collects PPO rollouts on Ray actors, one per block of env indices.
 
-    The interface is `gustctrl.rl.ppo.LocalCollector`'s: `env_attr`, `collect`, `close`.
+    The interface is `gustctrl.rl.rollout.LocalCollector`'s: `env_attr`, `collect`, `close`.
 
     Parameters
     ----------
