@@ -23,9 +23,9 @@ Info
     The full measurement (`Measurement.to_dict`, C_dp as an array), the step index, the
     commanded and applied physical actions; at reset also the episode's gusts.
 
-Importing this module registers the environment as ``"gustctrl/GustLift-v0"``, so
-``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` works after ``import
-gustctrl.env`` (or, without the import, ``gymnasium.make("gustctrl.env:gustctrl/GustLift-v0")``);
+``import gustctrl`` registers the environment as ``"gustctrl/GustLift-v0"`` (by import
+path, without loading this module; importing this module imports gustctrl first), so
+``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` or `make_env` builds it;
 ``gymnasium.make_vec(..., num_envs=24, vectorization_mode="vector_entry_point")`` builds
 `gustctrl.vector_env.GustLiftVectorEnv`, which marches all IBPM plates in one batched
 solver.
@@ -54,6 +54,7 @@ __all__ = [
     "ObservationWindow",
     "check_task",
     "default_episode_steps",
+    "make_env",
     "make_plant",
     "plant_meta",
     "step_info",
@@ -300,6 +301,11 @@ class GustLiftEnv(gym.Env):
         return step_info(m, self._steps, commanded)
 
 
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="gustctrl.env:GustLiftEnv",
-                 vector_entry_point="gustctrl.vector_env:GustLiftVectorEnv")
+def make_env(**kwargs: Any) -> gym.Env:
+    """``gymnasium.make("gustctrl/GustLift-v0", **kwargs)``: a `GustLiftEnv` with
+    gymnasium's standard wrappers (order enforcing, passive environment checker).
+
+    The keyword arguments are those of `GustLiftEnv` (``pivot``, ``n_gusts``, ``plant``, ...)
+    and of `gymnasium.make` (``max_episode_steps``, ...).
+    """
+    return gym.make(ENV_ID, **kwargs)
