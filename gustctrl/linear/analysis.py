@@ -311,7 +311,7 @@ def design_mixsyn(pivot: str | float = "mid", model: str | AeroModel = "classica
                   dt: float = 0.03, bandwidth: float = 1.0, peak: float = 2.0,
                   low_freq_gain: float = 0.01, effort_weight: float = 0.5,
                   integrator_shift: float = 0.01) -> control.StateSpace:
-    """H-infinity mixed-sensitivity (control.mixsyn) lift regulator; needs slycot.
+    """H-infinity mixed-sensitivity lift regulator (``control.hinfsyn``); needs slycot.
 
     Continuous design on alpha_ddot -> C_L with W1 = (s/peak + bandwidth) /
     (s + bandwidth low_freq_gain) on the sensitivity and a constant W2 = effort_weight on
@@ -341,7 +341,7 @@ def design_mixsyn(pivot: str | float = "mid", model: str | AeroModel = "classica
     s = control.tf("s")
     w1 = control.ss((s / peak + bandwidth) / (s + bandwidth * low_freq_gain))
     w2 = control.ss(control.tf([effort_weight], [1]))
-    K, _, _ = control.mixsyn(G, w1, w2, None)
+    K, _, _, _ = control.hinfsyn(_mixed_sensitivity_plant(G, w1, w2), 1, 1)
     # mixsyn's u = K (r - y) with r = 0: the controller acts on -C_L
     Kd = control.c2d(-K, dt, "tustin")
     Ak, Bk, Ck, Dk = (np.asarray(m) for m in (Kd.A, Kd.B, Kd.C, Kd.D))
@@ -349,6 +349,23 @@ def design_mixsyn(pivot: str | float = "mid", model: str | AeroModel = "classica
     Dfull = np.hstack([Dk, np.zeros((1, 2))])
     return control.ss(Ak, Bfull, Ck, Dfull, dt, inputs=["cl", "alpha", "action"],
                       outputs=["alpha_ddot"], name="mixsyn")
+
+
+def _mixed_sensitivity_plant(g: control.StateSpace, w1: control.StateSpace,
+                             w2: control.StateSpace) -> control.StateSpace:
+    """The generalised plant of S/KS mixed sensitivity, inputs [w, u], outputs
+    [z1, z2, e]: z1 = W1 e, z2 = W2 u, e = w - g u.
+
+    What ``control.mixsyn`` builds with ``control.augw`` (the same matrices, states in the
+    same order: W1, W2, g), written with ``interconnect``: augw calls the deprecated
+    ``connect()`` (a FutureWarning in python-control 0.10).
+    """
+    named = [control.ss(sys.A, sys.B, sys.C, sys.D, inputs=[i], outputs=[o], name=n)
+             for sys, i, o, n in ((w1, "e", "z1", "W1"), (w2, "u", "z2", "W2"),
+                                  (g, "u", "y", "G"))]
+    error = control.summing_junction(inputs=["w", "-y"], output="e", name="error")
+    return control.interconnect([*named, error], inplist=["w", "u"],
+                                outlist=["z1", "z2", "e"])
 
 
 def _spec_signal(label: str) -> str:
