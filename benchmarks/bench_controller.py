@@ -1,6 +1,7 @@
 """Per-decision latency of the deployable controllers: ONNX vs torch policy vs PID vs P.
 
-The same measurement as ``gustctrl bench controller`` (see `gustctrl.deploy.bench`):
+The same measurement as ``gustctrl bench controller`` (`gustctrl.deploy.bench`, options in
+`gustctrl.cli.bench`):
 median and p99 microseconds per ``controller(measurement)`` call, batch 1, one thread,
 for the first shipped ONNX controller and its torch checkpoint; the bar is an ONNX
 median of at most 100 microseconds, shown against the 300 microsecond control period of
@@ -15,13 +16,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from gustctrl.deploy.bench import register_bench
+from gustctrl.cli.bench import register
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench_controller.py", description=__doc__)
-    register_bench(parser.add_subparsers(dest="target"))
-    args = parser.parse_args(["controller", *(sys.argv[1:] if argv is None else argv)])
+    register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["bench", "controller", *(sys.argv[1:] if argv is None else argv)])
     return args.func(args)
 
 

@@ -29,8 +29,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
+from gustctrl.controllers.window import ObservationWindow
 from gustctrl.env import (
-    ObservationWindow,
     _reward_config,
     check_task,
     default_episode_steps,

@@ -18,8 +18,8 @@ __all__ = ["ObservationWindow"]
 class ObservationWindow:
     """The last ``length`` observation vectors, oldest first; padded by repetition at reset.
 
-    Shared by `GustLiftEnv` and the deployed `PolicyController`, so that a policy sees at
-    evaluation exactly the window layout it was trained on.
+    Shared by `GustLiftEnv` and the deployed `PolicyController` and `OnnxController`, so
+    that a policy sees at evaluation exactly the window layout it was trained on.
     """
 
     def __init__(self, length: int, size: int) -> None:
