@@ -13,23 +13,17 @@ size, with a checksum: a damaged table is recomputed with a warning, never used.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import scipy.fft as sfft
 import torch
 
 from gustctrl import cache
+from gustctrl.cache import cache_dir  # re-exported: its old home, for older imports
 from gustctrl.flow.grid import Grid, cache_blocks
 
 __all__ = ["LGFPoisson", "cache_dir", "lgf_table"]
 
 _TABLE_VERSION = 1
-
-
-def cache_dir() -> Path:
-    """The gustctrl cache root (`gustctrl.cache.cache_dir`), kept here for older imports."""
-    return cache.cache_dir()
 
 
 def _lgf_quadrature(m_max: int, n_max: int) -> np.ndarray:
