@@ -121,6 +121,7 @@ def _cli(args: list[str], **env: str) -> subprocess.CompletedProcess:
                           env={**os.environ, **env})
 
 
+@pytest.mark.slow
 def test_installed_entry_point_and_debug(work):
     bad = ["simulate", "--plant", "linear", "--controller", "p:kq=3", "--out", "o"]
     done = _cli(bad)

@@ -36,6 +36,7 @@ def _plates(n):
     return motions, forcings
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("batch", [3, 7])   # 7: the streamfunction-table projection
 def test_each_plate_of_a_batch_is_the_single_plate_solver(batch):
     motions, forcings = _plates(batch)
@@ -57,6 +58,7 @@ def test_each_plate_of_a_batch_is_the_single_plate_solver(batch):
         np.testing.assert_allclose(cdp[b], s.pressure_jump([-0.3, 0.1]), atol=1e-10)
 
 
+@pytest.mark.slow
 def test_a_diverging_plate_is_reported_by_index_and_the_others_go_on():
     huge = Gust(Dx=50.0, Dy=50.0, x0=-0.2, y0=0.05, sigma_x=0.05, sigma_y=0.05, t0=0.3,
                 sigma_t=0.05, strength=1.0)
@@ -75,6 +77,7 @@ def test_a_diverging_plate_is_reported_by_index_and_the_others_go_on():
     assert bat.loads()["cl"][0] == pytest.approx(out.cl, abs=1e-11)
 
 
+@pytest.mark.slow
 def test_float32_follows_float64():
     runs = {}
     for dtype in ("float64", "float32"):
@@ -129,6 +132,7 @@ def test_batched_plant_slots_reset_step_and_restore_independently():
     np.testing.assert_allclose(res.measurements[0].cdp, m.cdp, atol=1e-10)
 
 
+@pytest.mark.slow
 def test_pitch_limit_ends_one_slot_only():
     plant = BatchedIBPMPlant(batch=2, grid=COARSE)
     plant.reset([None, None])
@@ -142,6 +146,7 @@ def test_pitch_limit_ends_one_slot_only():
     plant.step([0.0, 0.0])                               # the other slot goes on
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("plant,kwargs", [("ibpm", IBPM_COARSE), ("linear", {})])
 def test_vector_env_is_the_single_env_step_for_step(plant, kwargs):
     n, k = 3, 1
@@ -214,6 +219,7 @@ def test_precision_block_sets_the_default_and_the_plate_case_passes_in_float32()
     assert rows and all(r.passed for r in rows), [r for r in rows if not r.passed]
 
 
+@pytest.mark.slow
 def test_bench_plant_batch_prints_plate_steps_beside_the_single_plate(capsys):
     import json
 

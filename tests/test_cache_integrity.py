@@ -87,6 +87,7 @@ def test_lgf_table(root, damage):
         np.testing.assert_array_equal(lgf_table(24, 24), fresh)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", DAMAGE)
 def test_developed_flow(root, damage):
     kw = dict(grid=Grid((-1.0, 1.5), (-0.6, 0.6), 0.05), dt=0.025, warmup_time=1.05)

@@ -9,6 +9,7 @@ from gustctrl.cli import main
 from gustctrl.sim import Trajectory
 
 
+@pytest.mark.slow
 def test_simulate_episode_writes_history_summary_and_pictures(tmp_path):
     out = tmp_path / "ep"
     rc = main(["simulate", "--dx", "0.03", "--gusts", "1", "--seed", "3", "--pivot", "quarter",

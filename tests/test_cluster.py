@@ -33,6 +33,9 @@ from gustctrl.rl.distributed import RayRolloutCollector, RolloutError, RolloutWo
 from gustctrl.rl.ppo import LocalCollector, Trainer, collect_rollout, draw_noise
 from gustctrl.rl.seeding import env_seeds
 
+# every test here starts Ray actors or trains: the whole module is slow
+pytestmark = pytest.mark.slow
+
 torch.set_num_threads(1)
 
 CONFIG = {

@@ -95,6 +95,7 @@ def test_parity_on_the_linear_plant(trained):
     assert runs[1].rewards.sum() > free.rewards.sum() + 5
 
 
+@pytest.mark.slow
 def test_parity_on_a_coarse_ibpm_plant(trained):
     ckpt, onnx_path = trained
     # An early gust, so that it reaches the plate within the 20 steps (t = 0.6).
@@ -106,6 +107,7 @@ def test_parity_on_a_coarse_ibpm_plant(trained):
     assert len({str(w.message) for w in caught}) == 2  # the torch policy and the ONNX file
 
 
+@pytest.mark.slow
 def test_the_runtime_path_never_imports_torch(trained):
     _, onnx_path = trained
     code = f"""
@@ -131,6 +133,7 @@ print(json.dumps({{"torch": "torch" in sys.modules, "gymnasium": "gymnasium" in 
     assert out["reward"] == pytest.approx(float(here.rewards.sum()), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_onnx_specs_run_in_spawned_workers(trained):
     _, onnx_path = trained
     spec = {"type": "onnx", "path": str(onnx_path)}

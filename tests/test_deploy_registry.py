@@ -188,6 +188,7 @@ def test_export_cli(root, capsys):
     assert ".onnx" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_the_embedding_example_runs_without_torch():
     import subprocess
     import sys

@@ -94,6 +94,7 @@ def test_make_plant(monkeypatch):
 
 
 # -- evaluate -------------------------------------------------------------------------
+@pytest.mark.slow
 def test_parallel_evaluation_equals_serial_and_is_deterministic():
     spec = "pid:kp=8,ki=2,kd=0.1"
     serial = evaluate(spec, "single-6", TOY, n_workers=1, progress=False)
@@ -163,6 +164,7 @@ def test_evaluator_refuses_a_mismatched_control_step():
 
 
 # -- studies --------------------------------------------------------------------------
+@pytest.mark.slow
 def test_kp_sweep_shows_the_quarter_chord_delay_instability():
     # With the one-step delay and the -pi/8 feedthrough, the sampled P loop has the pole
     # -pi Kp / 8, so it turns unstable at Kp = 8/pi = 2.55 (paper: between 2 and 3).

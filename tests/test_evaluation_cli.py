@@ -80,6 +80,7 @@ def test_compare_writes_figure_table_and_trajectories(tmp_path, capsys):
     assert main(["compare", "none", "--case", "nonsense", "--out", str(tmp_path), *TOY]) == 2
 
 
+@pytest.mark.slow
 def test_compare_several_cases_and_the_builtin_comparison(tmp_path, capsys):
     rc = main(["compare", "none", "p:kp=5", "--case", "single-15:1,4", "--out",
                str(tmp_path / "two"), *TOY])

@@ -8,9 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_pitching_plate_example_writes_its_outputs_and_restarts_exactly(tmp_path):
     res = subprocess.run([sys.executable, str(REPO / "examples" / "pitching_plate_flow.py"),
                           "--t-end", "0.3", "--out", str(tmp_path)],

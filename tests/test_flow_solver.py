@@ -183,6 +183,7 @@ def test_user_force_field_and_user_point_body():
         FlowSolver(COARSE, dt=0.012, forcing=[object()])
 
 
+@pytest.mark.slow
 def test_setup_memory_does_not_scale_with_points_times_nodes():
     # dense (2 x points) x nodes operators would take ~0.5 GB here (and tens of GB on the
     # fine cylinder grids of benchmarks/cylinder_domain_study.py); the set-up works on

@@ -28,6 +28,7 @@ from gustctrl.studies.validation import (
 
 @pytest.mark.parametrize("case", [case_plate_convergence, case_cylinder40, case_cylinder100,
                                   case_momentum])
+@pytest.mark.slow
 def test_coarse_validation_case_passes(case, tmp_path):
     if case is case_cylinder100:
         # through run_cases, which hands the resumable case its checkpoint folder; the

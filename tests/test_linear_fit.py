@@ -41,6 +41,7 @@ def test_fast_recursion_matches_the_plant(pivot, model):
     assert plant.config()["upwash_point"] == [resolve_model(model).gust_point, 0.0]
 
 
+@pytest.mark.slow
 def test_fit_recovers_a_known_model_from_its_own_responses():
     runs = [record(LinearPlant("mid", model=TRUTH), fit.step_and_hold(300), label="hold"),
             record(LinearPlant("mid", model=TRUTH), fit.pulse_train(150), label="p-mid"),

@@ -14,6 +14,9 @@ from gustctrl.plant.linear import LinearPlant
 from gustctrl.studies import linear_fit as fit
 from gustctrl.studies.responses import record, relative_error
 
+# every test here records IBPM responses: the whole module is slow
+pytestmark = pytest.mark.slow
+
 COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
 
 

@@ -9,6 +9,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[1]
 
 PROBE = """
@@ -21,6 +23,7 @@ print(json.dumps({"package": gustctrl.__file__, "registry": str(default_registry
 """
 
 
+@pytest.mark.slow
 def test_a_built_wheel_ships_and_verifies_every_registered_controller(tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(tmp_path / "dist"), str(REPO)], check=True)

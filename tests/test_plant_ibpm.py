@@ -125,6 +125,7 @@ def test_diverged_solver_raises_and_leaves_the_plant_state_untouched(plants):
     assert np.isfinite(after.flow.omega).all() and after.steps == before.steps
 
 
+@pytest.mark.slow
 def test_pressure_taps_are_smooth_in_space_and_time(plants):
     plant = plants["mid"]
     plant.reset(sample_gusts(1, np.random.default_rng(2), strength=0.2))
@@ -167,6 +168,7 @@ def test_lift_decomposition_adds_up_and_matches_the_added_mass_formula(plants):
         decompose_lift(cl, alpha, rate, np.array(actions), np.array(ref[:5]), d=-0.25)
 
 
+@pytest.mark.slow
 def test_render_and_animation_are_written(plants, tmp_path):
     from gustctrl.viz import FrameRecorder, animate
 

@@ -29,6 +29,7 @@ def cfg_path(tmp_path):
     return path
 
 
+@pytest.mark.slow
 def test_train_resume_and_curves(tmp_path, cfg_path, capsys):
     out = tmp_path / "run"
     assert main(["train", str(cfg_path), "--out", str(out), "--iterations", "1", "--quiet"]) == 0

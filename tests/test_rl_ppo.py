@@ -120,6 +120,7 @@ def test_rollout_with_pitch_limit_cut():
 
 
 # -- learning ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_short_ppo_run_improves_on_its_starting_policy(tmp_path):
     cfg = TrainConfig.from_dict({
         "seed": 1,
@@ -139,6 +140,7 @@ def test_short_ppo_run_improves_on_its_starting_policy(tmp_path):
 
 
 # -- checkpoints and resume ----------------------------------------------------------------
+@pytest.mark.slow
 def test_resume_continues_exactly(tmp_path):
     full = train(_small(), tmp_path / "full")
     part = train(_small(), tmp_path / "part", iterations=2)
@@ -157,6 +159,7 @@ def test_resume_continues_exactly(tmp_path):
     assert (tmp_path / "part" / "learning_curve.png").is_file()
 
 
+@pytest.mark.slow
 def test_kill_and_resume_equals_uninterrupted(tmp_path):
     cfg = _small(**{"ppo.iterations": 1000})
     cfg_path = tmp_path / "cfg.json"
@@ -280,6 +283,7 @@ def test_config_files_json_and_toml_and_errors(tmp_path):
         load_config(tmp_path / "none.json")
 
 
+@pytest.mark.slow
 def test_async_vector_training_equals_sync(tmp_path):
     sync = train(_small(**{"ppo.iterations": 2}), tmp_path / "sync")
     asyn = train(_small(**{"ppo.iterations": 2, "ppo.vector": "async"}), tmp_path / "async")

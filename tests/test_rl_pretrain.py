@@ -12,6 +12,9 @@ from gustctrl.rl import TrainConfig, load_checkpoint, load_policy, pretrain, tra
 from gustctrl.rl.ppo import Trainer
 from gustctrl.rl.pretrain import collect_expert_data, evaluate_controller
 
+# every test here pretrains or trains a policy (a shared fixture): the whole module is slow
+pytestmark = pytest.mark.slow
+
 torch.set_num_threads(1)
 
 # Kp = 20 is a well-damped gain on the classical linear mid-chord plant.
