@@ -1,12 +1,13 @@
 """gustctrl: learned and classical lift controllers for a pitching plate in vortex gusts.
 
-An implementation of Liu & Eldredge, "Attention on flow control: transformer-based
-reinforcement learning for lift regulation in highly disturbed flows". The names a user
-of the examples needs are importable from here:
+An implementation of Zhecheng Liu and Jeff D. Eldredge, "Attention on flow control:
+transformer-based reinforcement learning for lift regulation in highly disturbed flows"
+(arXiv:2506.10153). The names a user of the examples needs are importable from here:
 
+>>> import numpy as np
 >>> import gustctrl
->>> plant = gustctrl.LinearPlant("mid")
->>> traj = gustctrl.simulate(plant, gustctrl.P(kp=60), gustctrl.sample_gusts(1, rng))
+>>> gusts = gustctrl.sample_gusts(1, np.random.default_rng(0))
+>>> traj = gustctrl.simulate(gustctrl.LinearPlant("mid"), gustctrl.P(kp=60), gusts)
 
 They load their module on first use, so ``import gustctrl`` stays light: it imports
 neither torch, nor python-control, nor gymnasium. It does register the gymnasium
