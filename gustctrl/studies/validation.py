@@ -1,4 +1,6 @@
-"""Validation cases of the flow solver against exact solutions and published numbers.
+"""Validation cases of the flow solver against exact solutions and published numbers: the
+study behind ``gustctrl validate`` and docs/validation.md (it uses `gustctrl.flow`; the
+solver never imports it).
 
 Each case runs at one of two resolutions: ``coarse`` (seconds, used by the test suite
 and ``gustctrl validate``) or ``full`` (the resolution the issue's bars refer to, run by
