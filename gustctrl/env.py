@@ -23,9 +23,9 @@ Info
     The full measurement (`Measurement.to_dict`, C_dp as an array), the step index, the
     commanded and applied physical actions; at reset also the episode's gusts.
 
-Importing this module registers the environment as ``"gustctrl/GustLift-v0"``, so
-``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` works after ``import
-gustctrl.env`` (or, without the import, ``gymnasium.make("gustctrl.env:gustctrl/GustLift-v0")``);
+``import gustctrl`` registers the environment as ``"gustctrl/GustLift-v0"`` (by import
+path, without loading this module; importing this module imports gustctrl first), so
+``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` or `make_env` builds it;
 ``gymnasium.make_vec(..., num_envs=24, vectorization_mode="vector_entry_point")`` builds
 `gustctrl.vector_env.GustLiftVectorEnv`, which marches all IBPM plates in one batched
 solver.
@@ -42,6 +42,7 @@ import gymnasium as gym
 import numpy as np
 
 from gustctrl.controllers.base import DT_CONTROL
+from gustctrl.controllers.window import ObservationWindow
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.base import Measurement, Plant, pivot_offset
 from gustctrl.plant.factory import make_plant
@@ -54,6 +55,7 @@ __all__ = [
     "ObservationWindow",
     "check_task",
     "default_episode_steps",
+    "make_env",
     "make_plant",
     "plant_meta",
     "step_info",
@@ -108,50 +110,6 @@ def step_info(m: Measurement, step: int, commanded: float) -> dict[str, Any]:
     info["step"] = int(step)
     info["commanded_action"] = float(commanded)
     return info
-
-
-class ObservationWindow:
-    """The last ``length`` observation vectors, oldest first; padded by repetition at reset.
-
-    Shared by `GustLiftEnv` and the deployed `PolicyController`, so that a policy sees at
-    evaluation exactly the window layout it was trained on.
-    """
-
-    def __init__(self, length: int, size: int) -> None:
-        if not isinstance(length, int | np.integer) or length < 1:
-            raise ValueError(f"window length must be a positive integer, got {length!r}")
-        self._buf = np.zeros((int(length), int(size)), dtype=np.float32)
-        self._filled = False
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return self._buf.shape
-
-    def reset(self, obs: np.ndarray) -> np.ndarray:
-        """Fill the whole window with the first observation; return a copy."""
-        self._buf[:] = self._checked(obs)
-        self._filled = True
-        return self._buf.copy()
-
-    def push(self, obs: np.ndarray) -> np.ndarray:
-        """Append the newest observation (dropping the oldest); return a copy."""
-        if not self._filled:
-            return self.reset(obs)
-        row = self._checked(obs)
-        self._buf[:-1] = self._buf[1:]
-        self._buf[-1] = row
-        return self._buf.copy()
-
-    def clear(self) -> None:
-        self._filled = False
-
-    def _checked(self, obs: np.ndarray) -> np.ndarray:
-        row = np.asarray(obs, dtype=np.float32).reshape(-1)
-        if row.shape[0] != self._buf.shape[1]:
-            raise ValueError(
-                f"observation has {row.shape[0]} entries, the window expects {self._buf.shape[1]}"
-            )
-        return row
 
 
 def _reward_config(reward: RewardConfig | Mapping[str, float] | None,
@@ -318,6 +276,11 @@ class GustLiftEnv(gym.Env):
         return step_info(m, self._steps, commanded)
 
 
-if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="gustctrl.env:GustLiftEnv",
-                 vector_entry_point="gustctrl.vector_env:GustLiftVectorEnv")
+def make_env(**kwargs: Any) -> gym.Env:
+    """``gymnasium.make("gustctrl/GustLift-v0", **kwargs)``: a `GustLiftEnv` with
+    gymnasium's standard wrappers (order enforcing, passive environment checker).
+
+    The keyword arguments are those of `GustLiftEnv` (``pivot``, ``n_gusts``, ``plant``, ...)
+    and of `gymnasium.make` (``max_episode_steps``, ...).
+    """
+    return gym.make(ENV_ID, **kwargs)

@@ -22,9 +22,9 @@ from gustctrl.cache import CacheWarning
 from gustctrl.evaluation import Evaluator, PlantSpec, evaluate
 from gustctrl.flow import Grid
 from gustctrl.flow.lgf import lgf_table
-from gustctrl.linear.responses import record
 from gustctrl.plant.ibpm import developed_flow
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.studies.responses import record
 
 TOY = PlantSpec("test_sim_plants:toy_factory", "mid")
 REPO = Path(__file__).resolve().parents[1]
@@ -87,6 +87,7 @@ def test_lgf_table(root, damage):
         np.testing.assert_array_equal(lgf_table(24, 24), fresh)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", DAMAGE)
 def test_developed_flow(root, damage):
     kw = dict(grid=Grid((-1.0, 1.5), (-0.6, 0.6), 0.05), dt=0.025, warmup_time=1.05)

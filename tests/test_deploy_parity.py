@@ -95,6 +95,7 @@ def test_parity_on_the_linear_plant(trained):
     assert runs[1].rewards.sum() > free.rewards.sum() + 5
 
 
+@pytest.mark.slow
 def test_parity_on_a_coarse_ibpm_plant(trained):
     ckpt, onnx_path = trained
     # An early gust, so that it reaches the plate within the 20 steps (t = 0.6).
@@ -106,6 +107,7 @@ def test_parity_on_a_coarse_ibpm_plant(trained):
     assert len({str(w.message) for w in caught}) == 2  # the torch policy and the ONNX file
 
 
+@pytest.mark.slow
 def test_the_runtime_path_never_imports_torch(trained):
     _, onnx_path = trained
     code = f"""
@@ -119,17 +121,19 @@ from gustctrl.plant.linear import LinearPlant
 from gustctrl.sim import simulate
 ctrl = controller_from_spec({{"type": "onnx", "path": {str(onnx_path)!r}}})
 traj = simulate(LinearPlant("mid"), ctrl, sample_gusts(1, np.random.default_rng(11)))
-print(json.dumps({{"torch": "torch" in sys.modules, "reward": float(traj.rewards.sum())}}))
+print(json.dumps({{"torch": "torch" in sys.modules, "gymnasium": "gymnasium" in sys.modules,
+                  "reward": float(traj.rewards.sum())}}))
 """
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    assert out["torch"] is False
+    assert out["torch"] is False and out["gymnasium"] is False
     here = simulate(LinearPlant("mid"), OnnxController(onnx_path),
                     sample_gusts(1, np.random.default_rng(11)))
     assert out["reward"] == pytest.approx(float(here.rewards.sum()), abs=1e-9)
 
 
+@pytest.mark.slow
 def test_onnx_specs_run_in_spawned_workers(trained):
     _, onnx_path = trained
     spec = {"type": "onnx", "path": str(onnx_path)}

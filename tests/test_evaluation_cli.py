@@ -91,6 +91,7 @@ def test_compare_batched_gives_the_same_runs(tmp_path, capsys):
     assert "--batch and --ray" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_compare_several_cases_and_the_builtin_comparison(tmp_path, capsys):
     rc = main(["compare", "none", "p:kp=5", "--case", "single-15:1,4", "--out",
                str(tmp_path / "two"), *TOY])

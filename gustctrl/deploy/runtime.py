@@ -3,7 +3,8 @@
 This is the deployment path, so nothing on it imports torch (a test checks): the model
 file holds the whole policy, its metadata say what plant it expects, and the controller
 keeps the observation window itself, padded exactly as in training
-(`gustctrl.env.ObservationWindow`: the first measurement after `reset` fills the window).
+(`gustctrl.controllers.window.ObservationWindow`, the environment's own: the first
+measurement after `reset` fills the window). Neither torch nor gymnasium is imported.
 
 `OnnxController` implements the `gustctrl.controllers.Controller` protocol and is
 registered as controller type ``"onnx"``, so ``controller_from_spec("onnx:path=m.onnx")``,
@@ -22,8 +23,8 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
+from gustctrl.controllers.window import ObservationWindow
 from gustctrl.deploy.metadata import WEIGHTS_KEY, MetadataError, ModelInfo, weights_sha256
-from gustctrl.env import ObservationWindow
 from gustctrl.plant.base import Measurement, Plant, check_plant_kind
 
 __all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_weights", "open_session"]
