@@ -266,6 +266,7 @@ def test_simulate_batch_on_a_plant_list_is_simulate_bit_for_bit():
         assert traj.meta == ref.meta
 
 
+@pytest.mark.slow
 def test_simulate_batch_on_the_batched_ibpm_plant_follows_the_single_plate():
     from gustctrl.controllers import P
     from gustctrl.sim import simulate, simulate_batch

@@ -107,7 +107,7 @@ def test_parallel_evaluation_equals_serial_and_is_deterministic():
     assert serial.std["reward"] == pytest.approx(np.std(serial.values("reward")))
 
 
-@pytest.mark.parametrize("n_workers", [1, 2])
+@pytest.mark.parametrize("n_workers", [1, pytest.param(2, marks=pytest.mark.slow)])
 def test_batched_evaluation_equals_per_case_and_has_its_own_cache_key(tmp_path, n_workers):
     specs = ["pid:kp=8,ki=2,kd=0.1", "p:kp=5"]
     per_case = Evaluator(TOY, n_workers=1, progress=False).evaluate_many(specs, "single-7")

@@ -80,6 +80,7 @@ def test_compare_writes_figure_table_and_trajectories(tmp_path, capsys):
     assert main(["compare", "none", "--case", "nonsense", "--out", str(tmp_path), *TOY]) == 2
 
 
+@pytest.mark.slow
 def test_compare_batched_gives_the_same_runs(tmp_path, capsys):
     args = ["compare", "none", "pid:kp=8,ki=2,kd=0.1", "p:kp=1@quarter", "--case",
             "single-15:1,4", *TOY, "--no-progress"]
