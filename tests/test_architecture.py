@@ -85,7 +85,7 @@ def test_old_module_paths_of_the_linear_models_are_the_aero_modules():
 
 #: Files checked elsewhere for now: docs/training.md is being rewritten on another branch,
 #: which drops its "NOTES §5"; remove it from here once that branch is in.
-_CHECKED_ELSEWHERE = {"docs/training.md"}
+_CHECKED_ELSEWHERE: set[str] = set()
 
 
 def test_nothing_refers_to_files_outside_the_repository():
