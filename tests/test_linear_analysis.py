@@ -120,7 +120,7 @@ def test_spec_roundtrip_and_linear_controller():
     ctrl = analysis.design_lqg("quarter", measure_sensors=True)
     spec = json.loads(json.dumps(analysis.controller_spec(ctrl)))
     assert spec["inputs"][:3] == ["cl", "alpha", "cdp[0]"] and spec["inputs"][-1] == "action"
-    back = analysis.controller_from_spec(spec)
+    back = analysis.statespace_from_spec(spec)
     for a, b in zip((ctrl.A, ctrl.B, ctrl.C, ctrl.D), (back.A, back.B, back.C, back.D),
                     strict=True):
         np.testing.assert_array_equal(a, b)

@@ -31,7 +31,6 @@ __all__ = [
     "StabilityRange",
     "closed_loop_matrix",
     "closed_loop_poles",
-    "controller_from_spec",
     "controller_spec",
     "design_lqg",
     "design_mixsyn",
@@ -40,6 +39,7 @@ __all__ = [
     "plot_spectral_radius_sweep",
     "spectral_radius",
     "stable_gain_range",
+    "statespace_from_spec",
 ]
 
 # |rho - 1| below this counts as marginal (the free plate is a double integrator, whose
@@ -389,7 +389,7 @@ def controller_spec(controller: control.StateSpace, cl_ref: float = 0.0) -> dict
     }
 
 
-def controller_from_spec(spec: dict) -> control.StateSpace:
+def statespace_from_spec(spec: dict) -> control.StateSpace:
     """The discrete StateSpace of a `controller_spec` dict (inverse of it)."""
     if spec.get("type") != "linear":
         raise ValueError(f"not a linear controller spec (type={spec.get('type')!r})")

@@ -1,0 +1,226 @@
+"""Parameter studies over a case set: P-gain sweeps and the budgeted PID tuner."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from gustctrl.controllers.spec import format_spec
+from gustctrl.evaluation.cases import parse_cases
+from gustctrl.evaluation.evaluator import EvaluationResult, Evaluator, PlantLike
+
+
+@dataclass
+class SweepResult:
+    """Mean/std of a metric over cases as one controller parameter varies."""
+
+    parameter: str
+    values: np.ndarray
+    results: list[EvaluationResult]
+    metric: str = "reward"
+
+    @property
+    def matrix(self) -> np.ndarray:
+        """(n_values, n_cases) array of the metric."""
+        return np.array([r.values(self.metric) for r in self.results])
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.matrix.mean(axis=1)
+
+    @property
+    def std(self) -> np.ndarray:
+        return self.matrix.std(axis=1)
+
+    @property
+    def best(self) -> tuple[float, float]:
+        """(value, mean metric) of the best value."""
+        i = int(np.argmax(self.mean))
+        return float(self.values[i]), float(self.mean[i])
+
+    @property
+    def plant(self) -> dict[str, Any]:
+        return self.results[0].plant if self.results else {}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"parameter": self.parameter, "metric": self.metric,
+                "values": self.values.tolist(), "mean": self.mean.tolist(),
+                "std": self.std.tolist(), "best": self.best, "plant": self.plant,
+                "cases": self.results[0].cases if self.results else [],
+                "per_value": [r.to_dict() for r in self.results]}
+
+    def to_csv(self) -> str:
+        lines = [f"{self.parameter},mean_{self.metric},std_{self.metric},cut_fraction"]
+        for v, m, s, r in zip(self.values, self.mean, self.std, self.results, strict=True):
+            # repr of a plain float round-trips exactly (numpy scalars would print np.float64)
+            lines.append(f"{float(v)!r},{float(m)!r},{float(s)!r},{float(r.mean['cut'])!r}")
+        return "\n".join(lines) + "\n"
+
+
+def sweep(make_spec: Callable[[float], Any], values: Iterable[float], cases: Any,
+          plant: PlantLike = "linear", *, parameter: str = "value",
+          evaluator: Evaluator | None = None, **kw: Any) -> SweepResult:
+    """Evaluate ``make_spec(v)`` for every value ``v``, all in one parallel batch."""
+    values = np.asarray(list(values), dtype=float)
+    if values.size == 0:
+        raise ValueError("sweep needs at least one value")
+    own = evaluator is None
+    ev = Evaluator(plant, **kw) if own else evaluator
+    try:
+        results = ev.evaluate_many([make_spec(float(v)) for v in values], cases)
+    finally:
+        if own:
+            ev.close()
+    return SweepResult(parameter=parameter, values=values, results=results)
+
+
+def sweep_kp(values: Iterable[float], cases: Any = "single-15", plant: PlantLike = "linear",
+             **kw: Any) -> SweepResult:
+    """The paper's P-gain sweep: alpha_ddot = Kp C_L for each Kp in ``values``."""
+    return sweep(lambda kp: {"type": "p", "kp": kp}, values, cases, plant, parameter="kp", **kw)
+
+
+@dataclass
+class TuneResult:
+    """Outcome of `tune_pid`: the best spec found and what the search cost."""
+
+    spec: dict[str, Any]
+    mean_reward: float
+    std_reward: float
+    n_evaluations: int
+    n_simulations: int
+    wall_time: float
+    history: list[dict[str, float]]
+    method: str
+    cases: list[str]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"spec": self.spec, "spec_string": format_spec(self.spec),
+                "mean_reward": self.mean_reward, "std_reward": self.std_reward,
+                "n_evaluations": self.n_evaluations, "n_simulations": self.n_simulations,
+                "wall_time": self.wall_time, "method": self.method, "cases": self.cases,
+                "history": self.history}
+
+
+_LOG_FLOOR = -4.0  # log10 gain below which a term counts as off (10^-4 ~ 0)
+_START_KP = (1.0, 3.0, 10.0, 30.0, 100.0)
+_START_KI = (0.1, 3.0, 30.0)  # ki / kp of the start grid
+
+
+def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
+             x0: Sequence[float] | None = None, tf: float | None = None,
+             method: str = "nelder-mead", max_evals: int = 60, seed: int = 0,
+             evaluator: Evaluator | None = None, **kw: Any) -> TuneResult:
+    """Tune PID gains (kp, ki, kd) to maximise the mean episode reward over ``cases``.
+
+    The search runs on log10 of the gains, so gains stay positive and scales from 0.01
+    to 1000 are equally easy to reach; a gain below 10^-4 is taken as 0.
+
+    Parameters
+    ----------
+    cases
+        A TRAINING case set (default ``"train:single-30"``); report the tuned controller
+        on an evaluation set separately.
+    plant
+        As for `evaluate`.
+    x0 : (kp, ki, kd), optional
+        Start point. Default: the best of a 15-point grid, kp in {1, 3, 10, 30, 100} times
+        ki / kp in {0.1, 3, 30}, kd = kp / 100 (evaluated in one parallel batch and
+        counted in the cost).
+    tf : float, optional
+        Derivative filter time constant (fixed during the search; default one step).
+    method : {"nelder-mead", "random"}
+        scipy's Nelder-Mead from ``x0`` with a half-decade initial simplex, or a seeded
+        log-uniform random search within one decade of ``x0``.
+    max_evals : int
+        Budget of objective evaluations (each is one run per case); points the search
+        revisits are answered from memory and not counted in ``n_evaluations``.
+    seed : int
+        Seed of the random search.
+    evaluator : Evaluator, optional
+        Reuse a pool and cache; otherwise one is made from ``plant`` and ``kw``.
+    """
+    import scipy.optimize
+
+    if method not in ("nelder-mead", "random"):
+        raise ValueError(f"method must be 'nelder-mead' or 'random', got {method!r}")
+    if isinstance(max_evals, bool) or not isinstance(max_evals, int) or max_evals < 1:
+        raise ValueError(f"max_evals must be a positive integer, got {max_evals!r}")
+    t_start = time.perf_counter()
+    own = evaluator is None
+    ev = Evaluator(plant, **kw) if own else evaluator
+    cases = parse_cases(cases)
+    sims_before = ev.n_simulated
+    history: list[dict[str, float]] = []
+    best: dict[str, Any] = {"reward": -math.inf}
+
+    def gains(u: np.ndarray) -> tuple[float, float, float]:
+        return tuple(0.0 if ui <= _LOG_FLOOR else float(10.0**ui) for ui in u)
+
+    def spec_of(g: tuple[float, float, float]) -> dict[str, Any]:
+        s = {"type": "pid", "kp": g[0], "ki": g[1], "kd": g[2]}
+        if tf is not None:
+            s["tf"] = tf
+        return s
+
+    seen: dict[tuple[float, float, float], float] = {}
+
+    def objective(u: np.ndarray) -> float:
+        g = gains(np.asarray(u))
+        if g in seen:  # Nelder-Mead revisits points; they cost nothing
+            return seen[g]
+        res = ev.evaluate(spec_of(g), cases)
+        r = res.mean["reward"]
+        history.append({"kp": g[0], "ki": g[1], "kd": g[2], "reward": r,
+                        "std": res.std["reward"]})
+        if r > best["reward"]:
+            best.update(reward=r, std=res.std["reward"], spec=res.controller)
+        seen[g] = -r
+        return -r
+
+    try:
+        if x0 is None:
+            # One parallel batch over a coarse grid; integral-dominant points matter at the
+            # quarter chord, where the proportional loop alone goes unstable near Kp = 2.5.
+            grid = [(kp, ratio * kp, kp / 100.0) for kp in _START_KP for ratio in _START_KI]
+            coarse = ev.evaluate_many([spec_of(g) for g in grid], cases)
+            for g, res in zip(grid, coarse, strict=True):
+                seen[g] = -res.mean["reward"]
+                history.append({"kp": g[0], "ki": g[1], "kd": g[2], "std": res.std["reward"],
+                                "reward": res.mean["reward"]})
+                if res.mean["reward"] > best["reward"]:
+                    best.update(reward=res.mean["reward"], std=res.std["reward"],
+                                spec=res.controller)
+            x0 = grid[int(np.argmax([r.mean["reward"] for r in coarse]))]
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (3,) or not np.all(np.isfinite(x0)) or np.any(x0 < 0):
+            raise ValueError(f"x0 must be three non-negative gains (kp, ki, kd), got {x0!r}")
+        u0 = np.log10(np.maximum(x0, 10.0**_LOG_FLOOR))
+        budget = max_evals - len(history)
+        if budget < 1:
+            raise ValueError(f"max_evals = {max_evals} leaves no budget after the "
+                             f"{len(history)} start-point evaluations")
+        if method == "nelder-mead":
+            simplex = np.vstack([u0] + [u0 + 0.5 * np.eye(3)[i] for i in range(3)])
+            scipy.optimize.minimize(objective, u0, method="Nelder-Mead",
+                                    options={"maxfev": budget, "initial_simplex": simplex,
+                                             "xatol": 0.01, "fatol": 0.01})
+        else:
+            rng = np.random.default_rng(seed)
+            objective(u0)
+            for _ in range(budget - 1):
+                objective(u0 + rng.uniform(-1.0, 1.0, size=3))
+    finally:
+        if own:
+            ev.close()
+    n_evals = len(history)
+    return TuneResult(spec=best["spec"], mean_reward=float(best["reward"]),
+                      std_reward=float(best["std"]), n_evaluations=n_evals,
+                      n_simulations=ev.n_simulated - sims_before,
+                      wall_time=time.perf_counter() - t_start, history=history, method=method,
+                      cases=[c.name for c in cases])
