@@ -207,3 +207,18 @@ def test_the_ibpm_plant_refuses_the_same_gusts():
     plant.reset(sample_gusts(2, np.random.default_rng(3)))
     with pytest.raises(ValueError, match=r"domain edge x = -1\.395"):
         plant.reset(GustSequence((Gust(x0=-1.2, sigma_x=0.1, sigma_y=0.1),)))
+
+
+@pytest.mark.parametrize("argv", [
+    ["export", "missing.pt", "out.onnx"],
+    ["controllers", "list", "--registry", "missing.json"],
+    ["controllers", "ship", "x", "missing.pt", "--registry", "reg.json"],
+    ["train", "--resume"],
+])
+def test_debug_shows_the_traceback_of_every_command(work, argv, capsys):
+    # the commands leave their errors to the CLI's one policy, so --debug reaches them
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and ": error: " in err
+    with pytest.raises(Exception):  # noqa: B017 (whichever error the command raises)
+        main([*argv, "--debug"])

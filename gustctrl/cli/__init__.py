@@ -95,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = [a for a in argv if a != "--debug"]
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.debug = debug  # for commands that add advice to an error they catch themselves
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 __all__ = ["register"]
@@ -47,13 +46,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_list(args: argparse.Namespace) -> int:
-    from gustctrl.deploy.registry import RegistryError, default_registry_path, shipped_controllers
+    from gustctrl.deploy.registry import default_registry_path, shipped_controllers
 
-    try:
-        entries = shipped_controllers(args.pivot, args.plant, registry=args.registry)
-    except (RegistryError, ValueError) as exc:
-        print(f"gustctrl controllers: {exc}", file=sys.stderr)
-        return 2
+    entries = shipped_controllers(args.pivot, args.plant, registry=args.registry)
     if args.json:
         print(json.dumps([{"name": e.name, "label": e.label, "description": e.description,
                            "encoder": e.encoder, "trained_on": e.trained_on,
@@ -78,13 +73,9 @@ def run_list(args: argparse.Namespace) -> int:
 
 
 def run_verify(args: argparse.Namespace) -> int:
-    from gustctrl.deploy.registry import RegistryError, load_registry
+    from gustctrl.deploy.registry import load_registry
 
-    try:
-        entries = load_registry(args.registry)
-    except RegistryError as exc:
-        print(f"gustctrl controllers: {exc}", file=sys.stderr)
-        return 2
+    entries = load_registry(args.registry)
     bad = 0
     for e in entries:
         problems = e.verify(deep=True)
@@ -94,17 +85,15 @@ def run_verify(args: argparse.Namespace) -> int:
 
 
 def run_ship(args: argparse.Namespace) -> int:
-    from gustctrl.deploy.registry import RegistryError, ship
-    from gustctrl.rl.checkpoint import CheckpointError
+    from gustctrl.deploy.registry import ship
 
+    files = dict(_role(item) for item in args.file)
     try:
-        files = dict(_role(item) for item in args.file)
         summary = json.loads(args.summary) if args.summary else None
-        entry = ship(args.name, args.checkpoint, description=args.description, files=files,
-                     summary=summary, registry=args.registry, replace=args.replace)
-    except (RegistryError, ValueError, CheckpointError, OSError) as exc:
-        print(f"gustctrl controllers ship: {exc}", file=sys.stderr)
-        return 2
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--summary is not a JSON object: {exc}") from None
+    entry = ship(args.name, args.checkpoint, description=args.description, files=files,
+                 summary=summary, registry=args.registry, replace=args.replace)
     print(f"shipped {entry.name}: {entry.onnx} ({entry.label})")
     return 0
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 __all__ = ["register"]
@@ -31,16 +30,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gustctrl.deploy.export import DEFAULT_OPSET, ExportError, export_checkpoint
+    from gustctrl.deploy.export import DEFAULT_OPSET, export_checkpoint
     from gustctrl.deploy.runtime import OnnxController
-    from gustctrl.rl.checkpoint import CheckpointError
 
-    try:
-        path = export_checkpoint(args.checkpoint, args.out, opset=args.opset or DEFAULT_OPSET)
-        info = OnnxController(path).info
-    except (ValueError, CheckpointError, ExportError, OSError) as exc:
-        print(f"gustctrl export: {exc}", file=sys.stderr)
-        return 2
+    path = export_checkpoint(args.checkpoint, args.out, opset=args.opset or DEFAULT_OPSET)
+    info = OnnxController(path).info
     summary = {
         "out": str(path), "bytes": path.stat().st_size, "encoder": info.encoder,
         "input": [None, info.window, info.n_features], "pivot": info.pivot,

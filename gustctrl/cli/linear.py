@@ -80,13 +80,9 @@ def _compare(args: argparse.Namespace) -> int:
         from gustctrl.flow import Grid
 
         grid = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
-    try:
-        results = run_comparison(args.case or ["single-15:0"], args.pivot, args.models, grid,
-                                 args.weak_strength, use_cache=not args.no_cache,
-                                 progress=args.progress)
-    except ValueError as exc:
-        print(f"gustctrl linear compare: {exc}", file=sys.stderr)
-        return 2
+    results = run_comparison(args.case or ["single-15:0"], args.pivot, args.models, grid,
+                             args.weak_strength, use_cache=not args.no_cache,
+                             progress=args.progress)
     paths = write_comparison(results, args.out, stem=f"compare_{args.pivot}")
     names = list(args.models)
     print(f"{'input':<24}{'peak |C_L| IBPM':>16}" + "".join(f"{'err ' + m:>16}" for m in names))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from gustctrl.cli import _args
 from gustctrl.cli.evaluate import add_ray_arg
+from gustctrl.errors import UsageError
 
 
 def _out_dir(args: argparse.Namespace, cfg) -> Path:
@@ -49,8 +50,6 @@ def _load(args: argparse.Namespace):
 
 
 def run_train(args: argparse.Namespace) -> int:
-    from gustctrl.cluster import ClusterError
-    from gustctrl.rl.checkpoint import CheckpointError
     from gustctrl.rl.distributed import RolloutError
     from gustctrl.rl.training import train
 
@@ -65,13 +64,11 @@ def run_train(args: argparse.Namespace) -> int:
             execution = {**(execution or {}), "env.plant_kwargs.device": args.device}
         if args.resume and args.config is None:
             if not args.out:
-                print("gustctrl train: --resume without CONFIG needs --out DIR", file=sys.stderr)
-                return 2
+                raise UsageError("--resume without CONFIG needs --out DIR")
             cfg, out = None, Path(args.out)
         else:
             if args.config is None:
-                print("gustctrl train: CONFIG is required (or --resume --out DIR)", file=sys.stderr)
-                return 2
+                raise UsageError("CONFIG is required (or --resume --out DIR)")
             cfg = _load(args)
             out = _out_dir(args, cfg)
         if args.resume:
@@ -81,15 +78,15 @@ def run_train(args: argparse.Namespace) -> int:
             trainer = train(cfg, out, from_checkpoint=args.from_checkpoint,
                             iterations=args.iterations, progress=not args.quiet,
                             execution=execution)
-    except (ValueError, FileNotFoundError, FileExistsError, CheckpointError,
-            ClusterError) as exc:
-        print(f"gustctrl train: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
     except RolloutError as exc:
+        if args.debug:
+            raise
         print(f"gustctrl train: error: {' '.join(str(exc).split())}; the last finished "
               "iteration is checkpointed, continue with --resume", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
+        if args.debug:
+            raise
         print("gustctrl train: interrupted; the last finished iteration is checkpointed, "
               "continue with --resume", file=sys.stderr)
         return 130
@@ -102,20 +99,16 @@ def run_train(args: argparse.Namespace) -> int:
 def run_pretrain(args: argparse.Namespace) -> int:
     from gustctrl.rl.training import pretrain
 
-    try:
-        cfg = _load(args)
-        if cfg.pretrain is None:
-            from dataclasses import replace
+    cfg = _load(args)
+    if cfg.pretrain is None:
+        from dataclasses import replace
 
-            from gustctrl.rl.config import PretrainConfig
+        from gustctrl.rl.config import PretrainConfig
 
-            cfg = replace(cfg, pretrain=PretrainConfig()).validate()
-        out = _out_dir(args, cfg)
-        out.mkdir(parents=True, exist_ok=True)
-        _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes)
-    except (ValueError, FileNotFoundError) as exc:
-        print(f"gustctrl pretrain: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
+        cfg = replace(cfg, pretrain=PretrainConfig()).validate()
+    out = _out_dir(args, cfg)
+    out.mkdir(parents=True, exist_ok=True)
+    _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes)
     print(json.dumps({"out": str(out / "pretrained.pt"), **report.to_dict()}, indent=2))
     return 0
 

@@ -32,6 +32,7 @@ KNOWN_DIGESTS: dict[str, str] = {
     "single-15": "96a8a65a7c9a7222",
     "three-45": "22dfe5adb3ba1ac0",
     "eight-10": "c0e7c7e579121dc2",
+    "eight-15": "eb7e87db311c00a7",  # the eight-gust generalisation set (200 steps)
 }
 
 
