@@ -5,7 +5,7 @@ result per controller, e.g. the last five policies of a training run) and prints
 reward as mean ± std over all (policy, case) pairs, the std over the policies' means,
 and each policy's own mean ± std over cases.
 
-    python benchmarks/policy_table.py controllers/quarter_single_scratch/eval_last5_single15.json
+    python benchmarks/policy_table.py controllers/ibpm_quarter_single/eval_last5_single15.json
 """
 
 from __future__ import annotations
