@@ -31,34 +31,27 @@ import math
 import numpy as np
 
 from gustctrl.flow import FlowSolver, Grid
-from gustctrl.flow import solver as solver_module
 from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.motion import FixedAngle
 from gustctrl.studies.validation import _impulse_balance
 
 
-class _Recording(FlowSolver):
-    """Keeps the last stage's multiplier, as a force, next to the step force."""
-
-    def _step_force(self, z1, z2, z3, t):
-        self.last_stage = _last_stage_force(self, z1, z2, z3, t)[0].numpy()
-        return super()._step_force(z1, z2, z3, t)
-
-
-def _deficit(solver: _Recording, component: int, t0: float = 0.5, t1: float = 1.0) -> float:
-    nb, ds = solver.body.n, solver.body.ds
+def _deficit(make, component: int, t0: float = 0.5, t1: float = 1.0) -> float:
+    """Relative deficit of the last-stage force against the step force over [t0, t1]:
+    two copies of the same flow, one reporting each force (the flow does not depend on
+    which one is reported)."""
+    step, last = make(), make()
+    last.force_definition = "last-stage"
+    nb, ds = step.body.n, step.body.ds
     sl = slice(component * nb, (component + 1) * nb)
     old, new = [], []
-    while solver.t < t1 - 1e-12:
-        solver.step()
-        if solver.t > t0:
-            old.append(solver.last_stage[sl] @ ds)
-            new.append(solver.f[sl] @ ds)
+    while step.t < t1 - 1e-12:
+        step.step()
+        last.step()
+        if step.t > t0:
+            old.append(last.f[sl] @ ds)
+            new.append(step.f[sl] @ ds)
     return float(1.0 - np.mean(old) / np.mean(new))
-
-
-def _last_stage_force(self, z1, z2, z3, t):
-    return z3 / (self.dt * solver_module._A33)
 
 
 def _smooth(k: int) -> float:
@@ -74,22 +67,18 @@ def plant_episode(command=_smooth, label: str = "smooth command") -> None:
     from gustctrl.plant.ibpm import IBPMPlant
 
     case = parse_cases("single-15:0")[0]
-    step_force = FlowSolver._step_force
     runs = {}
-    try:
-        for name, force in (("step", step_force), ("last stage", _last_stage_force)):
-            FlowSolver._step_force = force
-            plant = IBPMPlant()
-            plant.reset(case.gusts)
-            cl, cdp = [], []
-            for k in range(150):
-                m, _ = plant.step(command(k))
-                cl.append(m.cl)
-                cdp.append(m.cdp)
-            runs[name] = np.array(cl), np.array(cdp)
-    finally:
-        FlowSolver._step_force = step_force
-    (cl_new, p_new), (cl_old, p_old) = runs["step"], runs["last stage"]
+    for name in ("step", "last-stage"):
+        plant = IBPMPlant()
+        plant.solver.force_definition = name
+        plant.reset(case.gusts)
+        cl, cdp = [], []
+        for k in range(150):
+            m, _ = plant.step(command(k))
+            cl.append(m.cl)
+            cdp.append(m.cdp)
+        runs[name] = np.array(cl), np.array(cdp)
+    (cl_new, p_new), (cl_old, p_old) = runs["step"], runs["last-stage"]
     rel = np.linalg.norm(cl_new - cl_old) / np.linalg.norm(cl_new)
     scale = np.sum(cl_new * cl_old) / np.sum(cl_old**2)
     prel = np.linalg.norm(p_new - p_old) / np.linalg.norm(p_new)
@@ -125,15 +114,15 @@ def main() -> None:
         if label == "cylinder":
             # wide enough that no vorticity reaches the edge by t = 1
             grid = Grid((-3.0, 3.9), (-2.4, 2.4), dx)
-            make = lambda g=grid, d=dx, r=re, s=dt: _Recording(  # noqa: E731
+            make = lambda g=grid, d=dx, r=re, s=dt: FlowSolver(  # noqa: E731
                 g, body=cylinder(0.5, dx=d), Re=r, dt=s)
             component = 0  # drag
         else:
-            make = lambda r=re, s=dt: _Recording(  # noqa: E731
+            make = lambda r=re, s=dt: FlowSolver(  # noqa: E731
                 Re=r, dt=s, motion=FixedAngle(math.radians(10.0)))
             component = 1  # body-normal force, ~ lift
         gap = _impulse_balance(make(), round(1.0 / dt))
-        deficit = _deficit(make(), component)
+        deficit = _deficit(make, component)
         a = dt / re / dx**2
         print(f"{label:>13} {re:5g} {dx:7g} {dt:6g} {a:6.3f} {gap:14.1e} {deficit:19.2%}",
               flush=True)

@@ -225,3 +225,16 @@ def test_windowed_schur_complements_equal_a_dense_build():
     for dense, windowed in ((np.array(zero).T, s.s_zero_inv), (np.array(half).T, s.s_half_inv)):
         inv = np.linalg.pinv(dense, rcond=1e-12)
         assert np.abs(inv - windowed).max() < 1e-10 * np.abs(windowed).max()
+
+
+def test_force_definition_changes_the_reported_force_not_the_flow():
+    step = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(math.radians(10.0)))
+    last = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(math.radians(10.0)))
+    last.force_definition = "last-stage"
+    for _ in range(10):
+        a, b = step.step(), last.step()
+    np.testing.assert_array_equal(step.omega, last.omega)
+    assert a.cl != b.cl and abs(a.cl - b.cl) < 0.05 * abs(a.cl)  # revision 1 vs 2: a few %
+    last.force_definition = "nonsense"
+    with pytest.raises(ValueError, match="force_definition"):
+        last.step()

@@ -215,7 +215,18 @@ class BatchedFlowSolver:
     device : "cpu", "cuda" or "cuda:N", optional
         Where the fields live; CUDA only when asked for and present (default the CPU, or
         what an enclosing `precision` block sets).
+
+    Attributes
+    ----------
+    force_definition : {"step", "last-stage"}
+        What `step` reports as the force on the body: ``"step"`` (the default, solver
+        revision 2), the momentum the whole step gave the fluid; ``"last-stage"``
+        (revision 1), the last stage's multiplier alone. The flow does not depend on it;
+        the older definition is kept to measure the difference
+        (benchmarks/force_balance.py).
     """
+
+    force_definition: str = "step"
 
     def __init__(
         self,
@@ -708,6 +719,11 @@ class BatchedFlowSolver:
         its own is short of it by roughly O((nu dt/dx^2)^2), 1.6 % at nu dt/dx^2 = 0.27
         (benchmarks/force_balance.py), an error that grows under refinement at fixed dt/dx.
         """
+        if self.force_definition == "last-stage":
+            return z3 * (1.0 / (self.dt * _A33))
+        if self.force_definition != "step":
+            raise ValueError("force_definition must be 'step' or 'last-stage', got "
+                             f"{self.force_definition!r}")
         z1 = self._stage1_in_end_frame(z1, angles)
         return ((_A31 / _A11) * z1 + (_A32 / _A22) * z2 + z3) * (1.0 / self.dt)
 
