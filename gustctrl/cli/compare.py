@@ -23,6 +23,7 @@ from gustctrl.cli import _args
 from gustctrl.cli.evaluate import (
     add_common_args,
     cases_from_args,
+    check_batch_or_ray,
     plant_from_args,
     runner_from_args,
 )
@@ -123,12 +124,16 @@ def describe_run(traj, pivot: str | float | None) -> str:
 _PLANTS: dict[str, object] = {}
 
 
+def _plant_key(plant_spec) -> str:
+    return json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
+
+
 def _simulate_job(plant_spec, spec: str, gusts, n_steps: int | None, progress: bool):
     """One controller on one case (in this process or as a Ray task)."""
     from gustctrl.controllers import controller_from_spec
     from gustctrl.sim import simulate
 
-    key = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
+    key = _plant_key(plant_spec)
     if key not in _PLANTS:
         _PLANTS[key] = plant_spec()
     return simulate(_PLANTS[key], controller_from_spec(spec), gusts, n_steps=n_steps,
@@ -137,8 +142,7 @@ def _simulate_job(plant_spec, spec: str, gusts, n_steps: int | None, progress: b
 
 def _simulate_all(args, cases, jobs) -> dict:
     """Trajectories by (case index, controller index), here or as Ray tasks (``--ray``)."""
-    if args.ray is not None and args.batch > 1:
-        raise UsageError("--batch and --ray: give one of them (Ray runs one case per task)")
+    check_batch_or_ray(args)
     runner = runner_from_args(args)
     items = [((j, i), (plant_from_args(args, pivot), spec, case.gusts, args.steps,
                        runner is None and not args.no_progress))
@@ -160,8 +164,8 @@ def _simulate_batched(args, items) -> dict:
 
     by_plant: dict[str, list] = {}
     for key, (plant_spec, spec, gusts, n_steps, _) in items:
-        name = json.dumps(plant_spec.to_dict(), sort_keys=True, default=str)
-        by_plant.setdefault(name, []).append((key, plant_spec, spec, gusts, n_steps))
+        group = by_plant.setdefault(_plant_key(plant_spec), [])
+        group.append((key, plant_spec, spec, gusts, n_steps))
     out = {}
     for group in by_plant.values():
         plants = group[0][1].batch(min(args.batch, len(group)))

@@ -16,7 +16,7 @@ from gustctrl.controllers.spec import parse_value
 from gustctrl.errors import UsageError
 
 __all__ = ["add_common_args", "add_ray_arg", "cache_dir_from_args", "cases_from_args",
-           "evaluator_options",
+           "check_batch_or_ray", "evaluator_options",
            "plant_from_args", "register", "runner_from_args"]
 
 
@@ -52,10 +52,15 @@ def add_common_args(p: argparse.ArgumentParser,
     g.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def evaluator_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The `gustctrl.evaluation.Evaluator` options of `add_common_args` (all but the plant)."""
+def check_batch_or_ray(args: argparse.Namespace) -> None:
+    """Refuse ``--batch B`` beside ``--ray`` before Ray starts (Ray runs one case per task)."""
     if args.ray is not None and args.batch > 1:
         raise UsageError("--batch and --ray: give one of them (Ray runs one case per task)")
+
+
+def evaluator_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The `gustctrl.evaluation.Evaluator` options of `add_common_args` (all but the plant)."""
+    check_batch_or_ray(args)
     return {"n_workers": args.workers, "cache_dir": cache_dir_from_args(args),
             "progress": not args.no_progress, "runner": runner_from_args(args),
             "batch": args.batch}

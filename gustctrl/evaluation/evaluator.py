@@ -131,6 +131,17 @@ _WORKER_PLANTS: dict[str, Plant] = {}
 _WORKER_CONTROLLERS: dict[str, Controller] = {}
 
 
+def _worker_controller(ctrl_factory: Callable[..., Any], spec: dict[str, Any],
+                       ctrl_key: str) -> Controller:
+    """This process's controller for ``spec``, built once per key. ctrl_key also hashes
+    the files the spec names, so an edited checkpoint is reloaded."""
+    controller = _WORKER_CONTROLLERS.get(ctrl_key)
+    if controller is None:
+        params = {k: v for k, v in spec.items() if k != "type"}
+        controller = _WORKER_CONTROLLERS[ctrl_key] = ctrl_factory(**params)
+    return controller
+
+
 def _run_case(factory: Callable[[], Plant], plant_key: str, ctrl_factory: Callable[..., Any],
               spec: dict[str, Any], ctrl_key: str, gusts: list[dict[str, float]],
               n_steps: int, reward: dict[str, float]) -> dict[str, Any]:
@@ -142,11 +153,7 @@ def _run_case(factory: Callable[[], Plant], plant_key: str, ctrl_factory: Callab
     plant = _WORKER_PLANTS.get(plant_key)
     if plant is None:
         plant = _WORKER_PLANTS[plant_key] = factory()
-    # ctrl_key also hashes the files the spec names, so an edited checkpoint is reloaded.
-    controller = _WORKER_CONTROLLERS.get(ctrl_key)
-    if controller is None:
-        params = {k: v for k, v in spec.items() if k != "type"}
-        controller = _WORKER_CONTROLLERS[ctrl_key] = ctrl_factory(**params)
+    controller = _worker_controller(ctrl_factory, spec, ctrl_key)
     traj = simulate(plant, controller, GustSequence.from_list(gusts), n_steps=n_steps,
                     reward=RewardConfig(**reward))
     return traj.metrics()
@@ -485,11 +492,7 @@ def _iter_batch_cases(factory: Callable[[], Plant], plant_key: str, batch: int,
     controllers, gusts, steps = [], [], []
     reward = None
     for _, (_, _, ctrl_factory, spec, ctrl_key, g, n_steps, rew) in items:
-        controller = _WORKER_CONTROLLERS.get(ctrl_key)
-        if controller is None:
-            params = {k: v for k, v in spec.items() if k != "type"}
-            controller = _WORKER_CONTROLLERS[ctrl_key] = ctrl_factory(**params)
-        controllers.append(controller)
+        controllers.append(_worker_controller(ctrl_factory, spec, ctrl_key))
         gusts.append(GustSequence.from_list(g))
         steps.append(n_steps)
         reward = rew
