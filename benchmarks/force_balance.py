@@ -33,7 +33,7 @@ import numpy as np
 from gustctrl.flow import FlowSolver, Grid
 from gustctrl.flow.bodies import cylinder
 from gustctrl.flow.motion import FixedAngle
-from gustctrl.studies.validation import _impulse_balance
+from gustctrl.studies.validation import impulse_balance
 
 
 def _deficit(make, component: int, t0: float = 0.5, t1: float = 1.0) -> float:
@@ -121,7 +121,7 @@ def main() -> None:
             make = lambda r=re, s=dt: FlowSolver(  # noqa: E731
                 Re=r, dt=s, motion=FixedAngle(math.radians(10.0)))
             component = 1  # body-normal force, ~ lift
-        gap = _impulse_balance(make(), round(1.0 / dt))
+        gap = impulse_balance(make(), round(1.0 / dt))
         deficit = _deficit(make, component)
         a = dt / re / dx**2
         print(f"{label:>13} {re:5g} {dx:7g} {dt:6g} {a:6.3f} {gap:14.1e} {deficit:19.2%}",

@@ -88,6 +88,11 @@ def test_compare_batched_gives_the_same_runs(tmp_path, capsys):
     assert main([*args, "--out", str(tmp_path / "batch"), "--batch", "2"]) == 0
     assert (tmp_path / "one" / "compare.csv").read_text() == \
         (tmp_path / "batch" / "compare.csv").read_text()
+    # --workers 2 (the last --workers wins): the same runs from a pool, batched or not
+    for extra in (["--workers", "2"], ["--workers", "2", "--batch", "2"]):
+        assert main([*args, "--out", str(tmp_path / "pool"), *extra]) == 0
+        assert (tmp_path / "pool" / "compare.csv").read_text() == \
+            (tmp_path / "one" / "compare.csv").read_text()
     assert main([*args, "--out", str(tmp_path / "x"), "--batch", "2", "--ray", "local"]) == 2
     assert "--batch and --ray" in capsys.readouterr().err
 

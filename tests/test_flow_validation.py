@@ -15,11 +15,11 @@ from gustctrl.flow.bodies import cylinder
 from gustctrl.studies.validation import (
     CYLINDER100,
     WakeRun,
-    _impulse_balance,
     case_cylinder40,
     case_cylinder100,
     case_momentum,
     case_plate_convergence,
+    impulse_balance,
     run_cases,
     shedding_cycles,
     shedding_stats,
@@ -62,7 +62,7 @@ def test_the_last_stage_multiplier_alone_misses_the_momentum_balance():
         dx = 0.05
         s = cls(Grid((-3.0, 4.0), (-2.5, 2.5), dx), body=cylinder(0.5, dx=dx), Re=40.0,
                 dt=0.4 * dx)
-        return _impulse_balance(s, 20)
+        return impulse_balance(s, 20)
 
     assert gap(FlowSolver) < 1e-12
     assert gap(LastStage) > 5e-3
@@ -81,7 +81,7 @@ def test_a_pitching_plate_needs_the_stage_force_in_its_own_frame():
         dx = 0.03
         s = cls(Grid((-1.44, 2.16), (-0.96, 0.96), dx), Re=200.0, dt=0.4 * dx, pivot=-0.25,
                 motion=PitchRamp(2.0, t_start=0.0))
-        return _impulse_balance(s, 40)
+        return impulse_balance(s, 40)
 
     assert gap(FlowSolver) < 1e-3 < gap(Unrotated)
 

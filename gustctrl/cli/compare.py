@@ -141,39 +141,81 @@ def _simulate_job(plant_spec, spec: str, gusts, n_steps: int | None, progress: b
 
 
 def _simulate_all(args, cases, jobs) -> dict:
-    """Trajectories by (case index, controller index), here or as Ray tasks (``--ray``)."""
+    """Trajectories by (case index, controller index): as Ray tasks (``--ray``), in
+    ``--workers`` processes, or here; with ``--batch`` on batched plants."""
     check_batch_or_ray(args)
     runner = runner_from_args(args)
-    items = [((j, i), (plant_from_args(args, pivot), spec, case.gusts, args.steps,
-                       runner is None and not args.no_progress))
+    workers = 1 if runner is not None else max(1, int(args.workers))
+    progress = runner is None and workers == 1 and not args.no_progress
+    items = [((j, i), (plant_from_args(args, pivot), spec, case.gusts, args.steps, progress))
              for j, case in enumerate(cases) for i, (spec, pivot) in enumerate(jobs)]
     if runner is not None:
         return dict(runner.map(_simulate_job, items))
     if args.batch > 1:
-        return _simulate_batched(args, items)
-    try:
-        return {key: _simulate_job(*task) for key, task in items}
-    finally:
-        _PLANTS.clear()
+        chunks = _batch_chunks(items, args.batch, workers)
+        run_chunk = _simulate_chunk
+    else:
+        chunks = [([key], task) for key, task in items]
+        run_chunk = _simulate_one
+    if workers == 1 or len(chunks) == 1:
+        try:
+            return {k: t for keys, task in chunks
+                    for k, t in zip(keys, run_chunk(*task), strict=True)}
+        finally:
+            _PLANTS.clear()
+    return _in_pool(args, workers, chunks, run_chunk)
 
 
-def _simulate_batched(args, items) -> dict:
-    """The jobs of `_simulate_all` on one batched plant per pivot (``--batch B``)."""
+def _in_pool(args, workers: int, chunks: list, run_chunk) -> dict:
+    """The chunks in a pool of ``workers`` processes, with one bar over the runs."""
+    import concurrent.futures as cf
+
+    from tqdm.auto import tqdm
+
+    from gustctrl.evaluation.evaluator import process_pool
+
+    out = {}
+    n_runs = sum(len(keys) for keys, _ in chunks)
+    with process_pool(min(workers, len(chunks))) as pool, \
+            tqdm(total=n_runs, disable=args.no_progress, desc="compare", leave=False) as bar:
+        futures = {pool.submit(run_chunk, *task): keys for keys, task in chunks}
+        for fut in cf.as_completed(futures):
+            keys = futures[fut]
+            out.update(zip(keys, fut.result(), strict=True))
+            bar.update(len(keys))
+    return out
+
+
+def _simulate_one(plant_spec, spec: str, gusts, n_steps: int | None, progress: bool) -> list:
+    return [_simulate_job(plant_spec, spec, gusts, n_steps, progress)]
+
+
+def _batch_chunks(items, batch: int, workers: int) -> list:
+    """The jobs grouped by plant, each group split into at most ``workers`` chunks of
+    whole batches; a chunk is ``(keys, (plant_spec, specs, gusts, steps, batch, progress))``."""
+    by_plant: dict[str, list] = {}
+    for key, task in items:
+        by_plant.setdefault(_plant_key(task[0]), []).append((key, task))
+    chunks = []
+    for group in by_plant.values():
+        n = min(workers, -(-len(group) // batch))
+        for part in (group[i::n] for i in range(n)):
+            keys = [k for k, _ in part]
+            tasks = [t for _, t in part]
+            chunks.append((keys, (tasks[0][0], [t[1] for t in tasks], [t[2] for t in tasks],
+                                  [t[3] for t in tasks], batch, tasks[0][4])))
+    return chunks
+
+
+def _simulate_chunk(plant_spec, specs: list[str], gusts: list, n_steps: list, batch: int,
+                    progress: bool) -> list:
+    """Several runs on one batched plant of ``min(batch, runs)`` slots (here or in a worker)."""
     from gustctrl.controllers import controller_from_spec
     from gustctrl.sim import simulate_batch
 
-    by_plant: dict[str, list] = {}
-    for key, (plant_spec, spec, gusts, n_steps, _) in items:
-        group = by_plant.setdefault(_plant_key(plant_spec), [])
-        group.append((key, plant_spec, spec, gusts, n_steps))
-    out = {}
-    for group in by_plant.values():
-        plants = group[0][1].batch(min(args.batch, len(group)))
-        trajs = simulate_batch(plants, [controller_from_spec(g[2]) for g in group],
-                               [g[3] for g in group], n_steps=[g[4] for g in group],
-                               progress=not args.no_progress)
-        out.update({g[0]: t for g, t in zip(group, trajs, strict=True)})
-    return out
+    plants = plant_spec.batch(min(batch, len(specs)))
+    return simulate_batch(plants, [controller_from_spec(s) for s in specs], gusts,
+                          n_steps=n_steps, progress=progress)
 
 
 def _write_case(args, case, runs: dict, out: Path) -> list[dict]:

@@ -108,7 +108,7 @@ def run_pretrain(args: argparse.Namespace) -> int:
         cfg = replace(cfg, pretrain=PretrainConfig()).validate()
     out = _out_dir(args, cfg)
     out.mkdir(parents=True, exist_ok=True)
-    _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes)
+    _, report = pretrain(cfg, out, eval_episodes=args.eval_episodes, progress=not args.quiet)
     print(json.dumps({"out": str(out / "pretrained.pt"), **report.to_dict()}, indent=2))
     return 0
 
@@ -171,6 +171,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
     p.add_argument("--seed", type=_args.non_negative_int, default=None,
                    help="override the config's seed")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=run_pretrain)
 
     p = sub.add_parser("curves", help="plot learning curves (mean/std over seeds, moving average)")

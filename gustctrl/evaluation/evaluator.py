@@ -207,6 +207,17 @@ def _one_thread() -> None:
     torch.set_num_threads(1)
 
 
+def process_pool(n_workers: int) -> cf.ProcessPoolExecutor:
+    """A pool of ``n_workers`` spawned processes, one torch thread each.
+
+    Spawned, not forked: a forked child inherits torch's thread pool in whatever state the
+    parent left it, which can deadlock. `Evaluator` and ``gustctrl compare`` use it.
+    """
+    return cf.ProcessPoolExecutor(max_workers=n_workers,
+                                  mp_context=multiprocessing.get_context("spawn"),
+                                  initializer=_one_thread)
+
+
 def _file_digests(spec: Any) -> dict[str, str]:
     """sha256 of every existing file a spec names, so a changed checkpoint misses the cache."""
     out: dict[str, str] = {}
@@ -312,9 +323,7 @@ class Evaluator:
 
     def _get_pool(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
-            self._pool = cf.ProcessPoolExecutor(
-                max_workers=self.n_workers, mp_context=multiprocessing.get_context("spawn"),
-                initializer=_one_thread)
+            self._pool = process_pool(self.n_workers)
         return self._pool
 
     def _cache_path(self, key: str) -> Path | None:

@@ -124,14 +124,19 @@ def _discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def collect_expert_data(env: GustLiftEnv, expert: Any, seeds: list[int],
-                        gamma: float = 0.99) -> ExpertData:
-    """Run ``expert`` for one episode per seed; record windows, actions and returns."""
+                        gamma: float = 0.99, progress: bool = False) -> ExpertData:
+    """Run ``expert`` for one episode per seed; record windows, actions and returns.
+
+    ``progress`` shows a tqdm bar over the episodes.
+    """
+    from tqdm.auto import tqdm
+
     check = getattr(expert, "bind", None) or getattr(expert, "check_plant", None)
     if check is not None:
         check(env.plant)
     act = _expert_act(env, expert)
     episodes = []
-    for seed in seeds:
+    for seed in tqdm(seeds, desc="expert episodes", disable=not progress, leave=False):
         expert.reset()
         episodes.append(run_episode(env, act, seed))
     return ExpertData(
@@ -145,7 +150,7 @@ def collect_expert_data(env: GustLiftEnv, expert: Any, seeds: list[int],
 
 
 def _fit(params: list[torch.nn.Parameter], loss_fn: Callable[[torch.Tensor], torch.Tensor],
-         n: int, cfg: PretrainConfig, rng: np.random.Generator) -> None:
+         n: int, cfg: PretrainConfig, rng: np.random.Generator, bar: Any = None) -> None:
     opt = torch.optim.Adam(params, lr=cfg.learning_rate, eps=1e-5)
     n_batches = max(1, int(np.ceil(n / cfg.batch_size)))
     # Cosine decay to zero: the closed loop is sensitive to small gain errors, and the
@@ -158,11 +163,18 @@ def _fit(params: list[torch.nn.Parameter], loss_fn: Callable[[torch.Tensor], tor
             loss.backward()
             opt.step()
             sched.step()
+        if bar is not None:
+            bar.update(1)
 
 
 def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
-                    seed: int = 0) -> PretrainReport:
-    """Fit ``policy`` to the expert data in place (see the module docstring)."""
+                    seed: int = 0, progress: bool = False) -> PretrainReport:
+    """Fit ``policy`` to the expert data in place (see the module docstring).
+
+    ``progress`` shows a tqdm bar over the epochs (of the action fit, then the value fit).
+    """
+    from tqdm.auto import tqdm
+
     if len(data) == 0:
         raise ValueError("pretraining needs at least one expert transition")
     rng = np.random.default_rng(seed)
@@ -176,8 +188,10 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
 
     actor_params = [p for n, p in policy.named_parameters()
                     if not n.startswith(("critic.", "critic_encoder.", "actor_logstd"))]
+    bar = tqdm(total=cfg.epochs * (2 if cfg.fit_value else 1), desc="pretrain epochs",
+               disable=not progress, leave=False)
     _fit(actor_params, lambda i: ((policy.action_mean(obs[i]) - target_a[i]) ** 2).mean(),
-         len(data), cfg, rng)
+         len(data), cfg, rng, bar)
     value_mse = None
     if cfg.fit_value:
         with torch.no_grad():
@@ -187,7 +201,8 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
         critic_params = [p for n, p in policy.named_parameters()
                          if n.startswith(("critic.", "critic_encoder."))]
         _fit(critic_params, lambda i: ((policy.get_value(obs[i]) - target_v[i]) ** 2).mean(),
-             len(data), cfg, rng)
+             len(data), cfg, rng, bar)
+    bar.close()
     with torch.no_grad():
         mse = float(((torch.clamp(policy.action_mean(obs), -1, 1) - target_a) ** 2).mean())
         if cfg.fit_value:

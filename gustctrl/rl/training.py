@@ -37,12 +37,14 @@ PRETRAINED_NAME = "pretrained.pt"
 
 
 def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
-             eval_episodes: int = 16) -> tuple[ActorCritic, PretrainReport]:
+             eval_episodes: int = 16, progress: bool = False
+             ) -> tuple[ActorCritic, PretrainReport]:
     """Imitate ``config.pretrain.expert`` on the training environment.
 
     The expert data come from the "pretrain" seed stream, round 0; the report compares the
     deterministic policy with the expert on ``eval_episodes`` other episodes (round 1).
     With ``out_dir`` the policy is saved as ``pretrained.pt`` with ``pretrain_report.json``.
+    ``progress`` shows tqdm bars over the expert episodes and the fit's epochs.
     """
     cfg = config.validate().pretrain
     if cfg is None:
@@ -51,13 +53,13 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
     env = config.env.make()
     expert = make_expert(cfg.expert)
     data = collect_expert_data(env, expert, env_seeds(config.seed, "pretrain", 0, cfg.episodes),
-                               cfg.gamma)
+                               cfg.gamma, progress=progress)
     torch.manual_seed(config.seed)
     lo, hi = env.plant.action_limits
     policy = ActorCritic(env.plant_meta["window"], env.plant.observation_size, config.network,
                          lo, hi)
     fit_seed = stream_seed(config.seed, "pretrain", 2)
-    report = pretrain_policy(policy, data, cfg, seed=fit_seed)
+    report = pretrain_policy(policy, data, cfg, seed=fit_seed, progress=progress)
     if eval_episodes > 0:
         seeds = env_seeds(config.seed, "pretrain", 1, eval_episodes)
         policy_rewards = evaluate_policy(policy, env, seeds)
@@ -125,7 +127,7 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
             extra["init"] = config.init.checkpoint
         elif config.pretrain is not None:
             out.mkdir(parents=True, exist_ok=True)
-            policy, report = pretrain(config, out)
+            policy, report = pretrain(config, out, progress=progress)
             extra["pretrain"] = report.to_dict()
         trainer = Trainer(config, out, policy, optimizer_state, extra)
     try:

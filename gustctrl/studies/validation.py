@@ -31,8 +31,8 @@ from gustctrl.flow.sponge import OutflowSponge
 from gustctrl.flow.state import FlowState
 from gustctrl.gusts import Gust
 
-__all__ = ["CASES", "CYLINDER100", "Check", "WakeRun", "run_cases", "shedding_cycles",
-           "shedding_stats", "steady_drag"]
+__all__ = ["CASES", "CYLINDER100", "Check", "WakeRun", "impulse_balance", "run_cases",
+           "shedding_cycles", "shedding_stats", "steady_drag"]
 
 
 @dataclass
@@ -652,7 +652,7 @@ def case_added_mass(level: str = "coarse") -> list[Check]:
     return rows
 
 
-def _impulse_balance(solver: FlowSolver, n: int) -> float:
+def impulse_balance(solver: FlowSolver, n: int) -> float:
     """Largest gap over ``n`` steps between the force on the body and minus the rate of
     change of the vorticity impulse P = (int y omega, -int x omega), relative to the
     largest force; lab components (the grid turns with a pitching body about its pivot)."""
@@ -696,7 +696,7 @@ def case_momentum(level: str = "coarse") -> list[Check]:
     rows = []
     for label, solver in (("plate, alpha = 10 deg, Re = 200", plate_solver),
                           ("cylinder, Re = 40", cyl_solver)):
-        gap = _impulse_balance(solver, round(0.6 / solver.dt))
+        gap = impulse_balance(solver, round(0.6 / solver.dt))
         tol = _roundoff(1e-9, 1e-5)
         rows.append(Check(
             "momentum", f"max |F + dP/dt| / max |F|, {label} (dx={solver.grid.dx})",
@@ -706,7 +706,7 @@ def case_momentum(level: str = "coarse") -> list[Check]:
     for factor in (0.4, 0.2):
         pitching = FlowSolver(box, Re=200.0, dt=factor * dx, pivot=-0.25,
                               motion=PitchRamp(2.0, t_start=0.0))
-        gaps.append(_impulse_balance(pitching, round(0.48 / pitching.dt)))
+        gaps.append(impulse_balance(pitching, round(0.48 / pitching.dt)))
     order = math.log2(gaps[0] / gaps[1])
     rows += [
         Check("momentum", f"same, plate pitching about c/4 from rest, alpha_ddot = 2 "
