@@ -6,8 +6,13 @@ float64 plant (the reference) and on the float32 plant, with the same P controll
 lift histories and the difference of the episode rewards. The bar of the batched-plant
 issue is 1e-3 relative L2 and 0.1 in reward.
 
+``--gain-twin EPS`` adds a third run per case: float64 again, with the gain changed by a
+relative EPS (1e-7 is float32's round-off). How far that twin drifts from the reference
+is the closed loop's own sensitivity to a perturbation of that size, the yardstick for
+what float32 can be expected to match.
+
     python benchmarks/float32_accuracy.py [--cases single-15 --runs mid:50,mid:60,quarter:2]
-    [--json docs/results/float32_accuracy.json]
+    [--gain-twin 1e-7] [--json docs/results/float32_accuracy.json]
 """
 
 from __future__ import annotations
@@ -37,12 +42,20 @@ def episode(plant: IBPMPlant, gusts, kp: float, steps: int) -> tuple[np.ndarray,
     return np.array(cl), total
 
 
+def _rel_l2(ref: np.ndarray, other: np.ndarray) -> float:
+    """Relative L2 difference over the common length (a cut run is shorter)."""
+    n = min(len(ref), len(other))
+    return float(np.linalg.norm(ref[:n] - other[:n]) / np.linalg.norm(ref[:n]))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="single-15")
     parser.add_argument("--runs", default="mid:50,mid:60,quarter:2",
                         help="PIVOT:KP pairs")
     parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--gain-twin", type=float, default=None, metavar="EPS",
+                        help="also run float64 with Kp (1 + EPS) (see the module docstring)")
     parser.add_argument("--json", default=None, help="also write the rows as JSON")
     args = parser.parse_args()
     cases = parse_cases(args.cases)
@@ -55,14 +68,19 @@ def main() -> None:
         for case in cases:
             (a, ra), (b, rb) = (episode(plants[d], case.gusts, kp, args.steps)
                                 for d in ("float64", "float32"))
-            n = min(len(a), len(b))
-            rel = float(np.linalg.norm(a[:n] - b[:n]) / np.linalg.norm(a[:n]))
+            rel = _rel_l2(a, b)
             rows.append({"case": case.name, "rel_l2_cl": rel, "reward64": ra, "reward32": rb,
                          "reward_diff": rb - ra, "cl_norm": float(np.linalg.norm(a)),
-                         "max_abs_cl_diff": float(np.abs(a[:n] - b[:n]).max())})
+                         "max_abs_cl_diff": float(np.abs(a[:len(b)] - b[:len(a)]).max())})
+            twin = ""
+            if args.gain_twin is not None:
+                c, rc = episode(plants["float64"], case.gusts, kp * (1 + args.gain_twin),
+                                args.steps)
+                rows[-1].update(rel_l2_cl_twin=_rel_l2(a, c), reward_diff_twin=rc - ra)
+                twin = f"  twin rel L2 {rows[-1]['rel_l2_cl_twin']:.2e}"
             print(f"{pivot:8s} Kp={kp:5g} {case.name:14s} rel L2 {rel:.2e}  max|dC_L| "
                   f"{rows[-1]['max_abs_cl_diff']:.1e}  reward {ra:8.3f} / {rb:8.3f} "
-                  f"(diff {rb - ra:+.4f})", flush=True)
+                  f"(diff {rb - ra:+.4f}){twin}", flush=True)
         rels = [r["rel_l2_cl"] for r in rows]
         diffs = [abs(r["reward_diff"]) for r in rows]
         summary = {"pivot": pivot, "kp": kp, "cases": args.cases,
@@ -71,10 +89,17 @@ def main() -> None:
                    "mean_reward64": statistics.mean(r["reward64"] for r in rows),
                    "mean_reward32": statistics.mean(r["reward32"] for r in rows),
                    "cases_within_1e-3": sum(r <= 1e-3 for r in rels), "rows": rows}
+        if args.gain_twin is not None:
+            twins = [r["rel_l2_cl_twin"] for r in rows]
+            summary.update(gain_twin=args.gain_twin, median_rel_l2_twin=statistics.median(twins),
+                           max_rel_l2_twin=max(twins))
         print(f"{pivot} Kp={kp:g}: rel L2 median {summary['median_rel_l2']:.2e}, max "
               f"{summary['max_rel_l2']:.2e} ({summary['cases_within_1e-3']}/{len(rows)} within "
               f"1e-3); |reward diff| max {summary['max_abs_reward_diff']:.4f}; mean reward "
               f"{summary['mean_reward64']:.3f} (float64) / {summary['mean_reward32']:.3f}")
+        if args.gain_twin is not None:
+            print(f"  float64 twin, Kp (1 + {args.gain_twin:g}): rel L2 median "
+                  f"{summary['median_rel_l2_twin']:.2e}, max {summary['max_rel_l2_twin']:.2e}")
         out.append(summary)
     if args.json:
         with open(args.json, "w") as fh:

@@ -217,3 +217,20 @@ def test_pid_tuner_respects_its_budget_and_is_reproducible():
     assert r.n_evaluations == 5 and r.history[0]["kp"] == pytest.approx(5.0)
     with pytest.raises(ValueError, match="no budget"):
         tune_pid(**{**kw, "max_evals": 15})
+
+
+def test_pid_tuner_rejects_gains_unstable_on_a_linear_model():
+    from gustctrl.linear.analysis import loop_spectral_radius, pid_statespace
+
+    kw = dict(cases="train:single-2", plant=TOY_Q, max_evals=20, n_workers=1, progress=False)
+    res = tune_pid(stable_on="classical", **kw)
+    assert res.stable_on == "classical" and res.n_rejected > 0
+    assert 0 < res.n_evaluations <= 20
+    for h in res.history:  # only stable gains were simulated
+        ss = pid_statespace(h["kp"], h["ki"], h["kd"])
+        assert loop_spectral_radius(ss, "quarter", "classical") < 1.0
+    assert res.to_dict()["n_rejected"] == res.n_rejected
+    with pytest.raises(ValueError, match="not a stable loop"):
+        tune_pid(stable_on="classical", x0=(5.85, 304.0, 0.035), **kw)
+    with pytest.raises(ValueError, match="model"):
+        tune_pid(stable_on="nonsense", **kw)

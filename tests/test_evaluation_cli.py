@@ -110,7 +110,7 @@ def test_compare_several_cases_and_the_builtin_comparison(tmp_path, capsys):
                "--no-progress"])
     assert rc == 0
     table = (tmp_path / "builtin" / "compare.md").read_text()
-    assert "no control" in table and "three-45:0" in table
+    assert "no control" in table and "three-45:0" in table and "eight-15:11" in table
 
 
 def test_helpers():

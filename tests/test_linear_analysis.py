@@ -165,3 +165,52 @@ def test_cli(tmp_path, capsys):
     assert main(["linear", "design", "lqg", "--pivot", "mid", "--out", str(spec)]) == 0
     data = json.loads(spec.read_text())
     assert data["inputs"] == ["cl", "alpha", "action"] and data["dt"] == 0.03
+
+
+def test_pid_statespace_is_the_pid_controller_off_saturation():
+    from gustctrl.controllers import PID
+    from gustctrl.plant.base import Measurement
+
+    kp, ki, kd, tf, dt = 5.85, 304.0, 0.035, 0.02, 0.03
+    pid = PID(kp, ki, kd, tf=tf, bumpless=False)
+    ss = analysis.pid_statespace(kp, ki, kd, tf=tf, dt=dt)
+    y = np.random.default_rng(0).normal(scale=0.1, size=40)
+    out = [pid(Measurement(t=k * dt, cdp=np.zeros(0), cl=y[k], cd=0.0, alpha=0.0,
+                       alpha_dot=0.0))
+           for k in range(len(y))]
+    # from the PID's state after its first call (which has no derivative yet) on,
+    # the state space reproduces every output
+    pid2 = PID(kp, ki, kd, tf=tf, bumpless=False)
+    pid2(Measurement(t=0.0, cdp=np.zeros(0), cl=y[0], cd=0.0, alpha=0.0, alpha_dot=0.0))
+    st = pid2.state
+    x = np.array([st["integral"], st["derivative"], st["y_prev"]])
+    A, B, C, D = (np.asarray(m) for m in (ss.A, ss.B, ss.C, ss.D))
+    for k in range(1, len(y)):
+        u = np.array([y[k], 0.0])
+        assert (C @ x + D @ u)[0] == pytest.approx(out[k], rel=1e-12, abs=1e-12)
+        x = A @ x + B @ u
+    # unused terms carry no states, so a P law is the P loop of spectral_radius
+    assert analysis.pid_statespace(2.0).nstates == 0
+    s = analysis.pitch_model("quarter")
+    for k in (1.0, 3.0):
+        assert analysis.loop_spectral_radius(analysis.pid_statespace(k), "quarter") == \
+            pytest.approx(analysis.spectral_radius(k, s), rel=1e-12)
+
+
+def test_the_first_tuned_quarter_chord_pid_is_an_unstable_loop():
+    # Tuned on 100-step episodes, where it scored 98.5, this PID diverges in longer runs:
+    # the loop is unstable on every plate model, and the linear plant shows the growth.
+    ss = analysis.pid_statespace(5.85, 304.0, 0.035, tf=0.03)
+    for model in ("classical", "br", "fitted"):
+        assert analysis.loop_spectral_radius(ss, "quarter", model) > 1.03
+    stable = analysis.pid_statespace(4.717, 251.19, 0.035, tf=0.03)
+    assert analysis.loop_spectral_radius(stable, "quarter", "classical") < 1.0
+    from gustctrl.controllers import PID
+    from gustctrl.evaluation import case_set
+    from gustctrl.sim import simulate
+
+    gusts = case_set("single-15")[0].gusts
+    growth = [simulate(LinearPlant("quarter"), PID(*g, tf=0.03), gusts, n_steps=400).cl
+              for g in ((5.85, 304.0, 0.035), (4.717, 251.19, 0.035))]
+    assert np.abs(growth[0][-50:]).max() > 10 * np.abs(growth[0][100:150]).max()
+    assert np.abs(growth[1][-50:]).max() < np.abs(growth[1][100:150]).max()

@@ -31,8 +31,10 @@ from gustctrl.errors import UsageError
 
 __all__ = ["DEFAULT_CASES", "register", "split_pivot"]
 
-#: Cases of the built-in comparison: two single-gust and one three-gust evaluation case.
-DEFAULT_CASES = "single-15:1,4+three-45:0"
+#: Cases of the built-in comparison: two single-gust, one three-gust and one eight-gust
+#: evaluation case (eight-15:11, whose no-control reward, -800, is the set's nearest to the
+#: paper's representative eight-gust case, -755).
+DEFAULT_CASES = "single-15:1,4+three-45:0+eight-15:11"
 
 
 def split_pivot(spec: str) -> tuple[str, str | float | None]:

@@ -105,6 +105,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     pid.add_argument("--tf", type=_args.positive_float, default=None,
                      help="derivative filter time constant")
     pid.add_argument("--seed", type=int, default=0)
+    pid.add_argument("--stable-on", default=None, choices=("classical", "br", "fitted"),
+                     metavar="MODEL",
+                     help="reject gains whose loop with this linear plate model (classical, "
+                     "br, fitted) is unstable, without simulating them; 100-step episodes "
+                     "do not show a slowly growing instability")
     pid.add_argument("--compare-kp", default="0:100:5", type=_arg_type(_values_text),
                      help="P gains searched for the best-P baseline on the training set")
     pid.add_argument("--out", type=Path, default=None, help="write tune.json here")
@@ -174,7 +179,8 @@ def run_pid(args: argparse.Namespace) -> int:
         _args.output_dir(args.out, "--out")
     with Evaluator(plant_from_args(args), **evaluator_options(args)) as ev:
         tuned = tune_pid(cases, x0=args.x0, tf=args.tf, method=args.method,
-                         max_evals=args.budget, seed=args.seed, evaluator=ev)
+                         max_evals=args.budget, seed=args.seed, stable_on=args.stable_on,
+                         evaluator=ev)
         best_p = sweep_kp(args.compare_kp, cases, evaluator=ev)
         kp_best, kp_train = best_p.best
         report = {"tuned": tuned.to_dict(), "best_p_train": {"kp": kp_best,
@@ -193,6 +199,9 @@ def run_pid(args: argparse.Namespace) -> int:
           f"{tuned.mean_reward:.2f} ± {tuned.std_reward:.2f}")
     print(f"  cost: {tuned.n_evaluations} evaluations, {tuned.n_simulations} simulations, "
           f"{tuned.wall_time:.1f} s ({tuned.method})")
+    if tuned.stable_on is not None:
+        print(f"  {tuned.n_rejected} gain sets rejected as unstable on the {tuned.stable_on} "
+              "model")
     print(f"  best P on {args.cases}: Kp = {kp_best:g}, mean sum r_t = {kp_train:.2f}")
     if "eval" in report:
         pid_r, p_r = report["eval"]["pid"], report["eval"]["best_p"]

@@ -98,13 +98,21 @@ class TuneResult:
     history: list[dict[str, float]]
     method: str
     cases: list[str]
+    stable_on: str | None = None
+    n_rejected: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"spec": self.spec, "spec_string": format_spec(self.spec),
                 "mean_reward": self.mean_reward, "std_reward": self.std_reward,
                 "n_evaluations": self.n_evaluations, "n_simulations": self.n_simulations,
                 "wall_time": self.wall_time, "method": self.method, "cases": self.cases,
+                "stable_on": self.stable_on, "n_rejected": self.n_rejected,
                 "history": self.history}
+
+
+class _BudgetSpent(Exception):
+    """The search has used its evaluations (rejected points are free, so the optimiser's
+    own call count cannot stop it)."""
 
 
 _LOG_FLOOR = -4.0  # log10 gain below which a term counts as off (10^-4 ~ 0)
@@ -115,7 +123,8 @@ _START_KI = (0.1, 3.0, 30.0)  # ki / kp of the start grid
 def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
              x0: Sequence[float] | None = None, tf: float | None = None,
              method: str = "nelder-mead", max_evals: int = 60, seed: int = 0,
-             evaluator: Evaluator | None = None, **kw: Any) -> TuneResult:
+             stable_on: str | None = None, evaluator: Evaluator | None = None,
+             **kw: Any) -> TuneResult:
     """Tune PID gains (kp, ki, kd) to maximise the mean episode reward over ``cases``.
 
     The search runs on log10 of the gains, so gains stay positive and scales from 0.01
@@ -142,6 +151,14 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
         revisits are answered from memory and not counted in ``n_evaluations``.
     seed : int
         Seed of the random search.
+    stable_on : str, optional
+        A linear plate model (``"classical"``, ``"br"``, ``"fitted"``; see
+        `gustctrl.aero.models.PRESETS`). Gains whose loop with it, at the plant's pivot and
+        control step, is not asymptotically stable (`gustctrl.linear.analysis.
+        loop_spectral_radius` >= 1) are rejected without a simulation. Episodes of 100
+        steps cannot see an instability that grows by a factor of e only every half time
+        unit, yet it wrecks longer runs; the quarter-chord PID tuned without this check
+        was such a loop.
     evaluator : Evaluator, optional
         Reuse a pool and cache; otherwise one is made from ``plant`` and ``kw``.
     """
@@ -169,11 +186,20 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
         return s
 
     seen: dict[tuple[float, float, float], float] = {}
+    stable = _stability_check(ev, stable_on, tf)
+    rejected = [0]
+    budget = max_evals
 
     def objective(u: np.ndarray) -> float:
         g = gains(np.asarray(u))
         if g in seen:  # Nelder-Mead revisits points; they cost nothing
             return seen[g]
+        if not stable(g):
+            rejected[0] += 1
+            seen[g] = _REJECTED
+            return _REJECTED
+        if len(history) >= budget:
+            raise _BudgetSpent
         res = ev.evaluate(spec_of(g), cases)
         r = res.mean["reward"]
         history.append({"kp": g[0], "ki": g[1], "kd": g[2], "reward": r,
@@ -188,6 +214,11 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
             # One parallel batch over a coarse grid; integral-dominant points matter at the
             # quarter chord, where the proportional loop alone goes unstable near Kp = 2.5.
             grid = [(kp, ratio * kp, kp / 100.0) for kp in _START_KP for ratio in _START_KI]
+            grid = [g for g in grid if stable(g)]
+            rejected[0] += len(_START_KP) * len(_START_KI) - len(grid)
+            if not grid:
+                raise ValueError(f"no point of the start grid is stable on the {stable_on} "
+                                 "model; give x0")
             coarse = ev.evaluate_many([spec_of(g) for g in grid], cases)
             for g, res in zip(grid, coarse, strict=True):
                 seen[g] = -res.mean["reward"]
@@ -201,20 +232,31 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
         if x0.shape != (3,) or not np.all(np.isfinite(x0)) or np.any(x0 < 0):
             raise ValueError(f"x0 must be three non-negative gains (kp, ki, kd), got {x0!r}")
         u0 = np.log10(np.maximum(x0, 10.0**_LOG_FLOOR))
-        budget = max_evals - len(history)
-        if budget < 1:
+        if not stable(gains(u0)):
+            raise ValueError(f"x0 = {tuple(x0)} is not a stable loop on the {stable_on} "
+                             "model; start from stable gains")
+        left = max_evals - len(history)
+        if left < 1:
             raise ValueError(f"max_evals = {max_evals} leaves no budget after the "
                              f"{len(history)} start-point evaluations")
-        if method == "nelder-mead":
-            simplex = np.vstack([u0] + [u0 + 0.5 * np.eye(3)[i] for i in range(3)])
-            scipy.optimize.minimize(objective, u0, method="Nelder-Mead",
-                                    options={"maxfev": budget, "initial_simplex": simplex,
-                                             "xatol": 0.01, "fatol": 0.01})
-        else:
-            rng = np.random.default_rng(seed)
-            objective(u0)
-            for _ in range(budget - 1):
-                objective(u0 + rng.uniform(-1.0, 1.0, size=3))
+        # rejected points cost no simulation, so they get their own, generous allowance
+        tries = left + 10 * max_evals
+        try:
+            if method == "nelder-mead":
+                simplex = np.vstack([u0] + [u0 + 0.5 * np.eye(3)[i] for i in range(3)])
+                scipy.optimize.minimize(objective, u0, method="Nelder-Mead",
+                                        options={"maxfev": left if stable_on is None else tries,
+                                                 "initial_simplex": simplex,
+                                                 "xatol": 0.01, "fatol": 0.01})
+            else:
+                rng = np.random.default_rng(seed)
+                objective(u0)
+                for _ in range(tries - 1):
+                    if len(history) >= budget:
+                        break
+                    objective(u0 + rng.uniform(-1.0, 1.0, size=3))
+        except _BudgetSpent:
+            pass
     finally:
         if own:
             ev.close()
@@ -223,4 +265,27 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
                       std_reward=float(best["std"]), n_evaluations=n_evals,
                       n_simulations=ev.n_simulated - sims_before,
                       wall_time=time.perf_counter() - t_start, history=history, method=method,
-                      cases=[c.name for c in cases])
+                      cases=[c.name for c in cases], stable_on=stable_on,
+                      n_rejected=rejected[0])
+
+
+# The objective of a rejected (unstable) point: worse than any simulated reward.
+_REJECTED = 1e12
+
+
+def _stability_check(ev: Evaluator, model: str | None,
+                     tf: float | None) -> Callable[[tuple[float, float, float]], bool]:
+    """``gains -> bool``: is the PID loop stable on the linear ``model`` (always True
+    without a model)?"""
+    if model is None:
+        return lambda g: True
+    from gustctrl.linear.analysis import loop_spectral_radius, pid_statespace
+
+    plant = ev.plant
+    pivot, dt = float(plant.pivot), float(plant.dt_control)
+    loop_spectral_radius(pid_statespace(0.0, dt=dt), pivot, model)  # a bad model name fails now
+
+    def stable(g: tuple[float, float, float]) -> bool:
+        return loop_spectral_radius(pid_statespace(*g, tf=tf, dt=dt), pivot, model) < 1.0
+
+    return stable

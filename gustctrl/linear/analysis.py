@@ -34,7 +34,9 @@ __all__ = [
     "controller_spec",
     "design_lqg",
     "design_mixsyn",
+    "loop_spectral_radius",
     "p_loop_matrix",
+    "pid_statespace",
     "pitch_model",
     "plot_spectral_radius_sweep",
     "spectral_radius",
@@ -213,6 +215,46 @@ def closed_loop_matrix(sampled: SampledModel, controller: control.StateSpace,
     M[-1, n:n + nc] = ka_c
     M[-1, -1] = ka_a
     return M
+
+
+def pid_statespace(kp: float, ki: float = 0.0, kd: float = 0.0, tf: float | None = None,
+                   dt: float = 0.03) -> control.StateSpace:
+    """`gustctrl.controllers.PID` (reference 0) as a discrete StateSpace, while unsaturated.
+
+    The state is [I_k, D_{k-1}, y_{k-1}] (those in use: no integrator when ki = 0, no
+    derivative states when kd = 0) and the input [cl, action], the form
+    `closed_loop_matrix` takes (the action input is unused). Off saturation the
+    back-calculation term is zero, so this is the controller the loop sees near
+    equilibrium; a loop it makes unstable is unstable for the PID too, whatever the
+    saturation does later. The first step after a reset differs (no derivative yet, a
+    bumpless integrator), which changes the initial condition, not the stability.
+    """
+    tf = dt if tf is None else float(tf)
+    a, b = tf / (tf + dt), kd / (tf + dt)
+    A = np.array([[1.0, 0.0, 0.0], [0.0, a, -b], [0.0, 0.0, 0.0]])
+    B = np.array([[dt * ki, 0.0], [b, 0.0], [1.0, 0.0]])
+    C = np.array([[1.0, a, -b]])
+    D = np.array([[kp + b, 0.0]])
+    # Keep only the states in use: an integrator with ki = 0 would be a pole at z = 1 that
+    # nothing drives and nothing reads, and would make every loop look marginal.
+    keep = ([0] if ki > 0 else []) + ([1, 2] if kd > 0 else [])
+    names = ["integral", "derivative", "cl_prev"]
+    return control.ss(A[np.ix_(keep, keep)], B[keep], C[:, keep], D, dt,
+                      inputs=["cl", "action"], outputs=["alpha_ddot"],
+                      states=[names[i] for i in keep])
+
+
+def loop_spectral_radius(controller: control.StateSpace, pivot: str | float = "mid",
+                         model: str | AeroModel = "classical") -> float:
+    """Spectral radius of ``controller`` (input [cl, action]) in loop with the sampled
+    plate model at ``pivot``; below 1 the linearised closed loop is asymptotically stable.
+
+    The plate model's slowest wake state sits just inside the unit circle, so a
+    stable loop reads about 0.997 at dt = 0.03, not much less.
+    """
+    sampled = pitch_model(pivot, model, float(controller.dt))
+    M = closed_loop_matrix(sampled, controller, measured=(0,))
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
 def design_lqg(pivot: str | float = "mid", model: str | AeroModel = "classical",
