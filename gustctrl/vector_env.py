@@ -97,6 +97,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._prev_applied = np.zeros(self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._measurements: list[Any] = [None] * self.num_envs
         self._started = False
 
     # -- what the trainer reads -----------------------------------------------------------
@@ -112,6 +113,17 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     def to_physical(self, action: np.ndarray) -> np.ndarray:
         """Physical pitch accelerations of normalised actions (clipped to [-1, 1] first)."""
         return self._action_mid + self._action_half * np.clip(action, -1.0, 1.0)
+
+    def to_normalised(self, alpha_ddot: float) -> float:
+        """Normalised action of a physical pitch acceleration (not clipped), as
+        `gustctrl.env.GustLiftEnv.to_normalised`."""
+        return (float(alpha_ddot) - self._action_mid) / self._action_half
+
+    @property
+    def measurements(self) -> tuple[Any, ...]:
+        """The latest `Measurement` of every sub-environment (what a classical controller
+        would be given there; None before the first reset)."""
+        return tuple(self._measurements)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
@@ -171,6 +183,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             terminated[i] = cut
             truncated[i] = not cut and self._steps[i] >= self.episode_steps
             self._obs[i] = self._windows[i].push(m.observation())
+            self._measurements[i] = m
             infos = self._add_info(infos, step_info(m, self._steps[i], commanded[i]), i)
         if restart:
             infos = self._start(restart, infos)
@@ -187,6 +200,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             self._steps[i] = 0
             self._prev_applied[i] = 0.0
             self._obs[i] = self._windows[i].reset(m.observation())
+            self._measurements[i] = m
             info = step_info(m, 0, 0.0)
             info["gusts"] = g.to_list()
             infos = self._add_info(infos, info, i)

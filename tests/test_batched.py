@@ -294,3 +294,19 @@ def test_simulate_batch_checks_its_arguments():
         simulate_batch(plants, P(kp=1.0), _cases(2), n_steps=[5])
     with pytest.raises(ValueError, match="batch must be a positive integer"):
         make_plant_batch("linear", "mid", 0)
+
+
+def test_expert_episodes_on_the_batched_ibpm_plant_match_the_single_plant():
+    from gustctrl.controllers import PID
+    from gustctrl.rl.pretrain import collect_expert_data
+
+    cfg = EnvConfig(plant="ibpm", plant_kwargs=IBPM_COARSE, episode_steps=3)
+    single, vec = cfg.make(), make_vector_env(cfg, 2)
+    expert = PID(20.0, 50.0, 0.5)
+    a = collect_expert_data(single, expert, [3, 8, 9])  # two batches, the second padded
+    b = collect_expert_data(vec, expert, [3, 8, 9])
+    assert b.obs.shape == a.obs.shape == (9, 20, 12)
+    np.testing.assert_allclose(b.obs, a.obs, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(b.actions, a.actions, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(b.episode_rewards, a.episode_rewards, rtol=1e-9)
+    vec.close()

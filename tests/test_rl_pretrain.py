@@ -72,6 +72,30 @@ def test_expert_data_are_saturated_normalised_actions():
 
 
 
+def test_expert_episodes_on_a_vector_env_are_the_single_env_episodes():
+    from gustctrl.controllers import PID
+    from gustctrl.rl.pretrain import evaluate_policy
+    from gustctrl.vector_env import GustLiftVectorEnv
+
+    single = GustLiftEnv(plant="linear", n_gusts=1, episode_steps=30)
+    vec = GustLiftVectorEnv(3, plant="linear", n_gusts=1, episode_steps=30)
+    expert = PID(20.0, 50.0, 0.5)  # stateful: each episode needs its own copy
+    seeds = [4, 11, 12, 30, 31]    # two chunks on 3 plates, the second padded
+    a = collect_expert_data(single, expert, seeds)
+    b = collect_expert_data(vec, expert, seeds, progress=True)
+    for name in ("obs", "actions", "returns", "episode_rewards", "episode_cut"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(evaluate_controller(expert, single, seeds),
+                                  evaluate_controller(expert, vec, seeds))
+    from gustctrl.rl.config import NetworkConfig
+    from gustctrl.rl.networks import ActorCritic
+
+    torch.manual_seed(0)
+    policy = ActorCritic(20, single.plant.observation_size, NetworkConfig(), -10.0, 10.0)
+    np.testing.assert_array_equal(evaluate_policy(policy, single, seeds),
+                                  evaluate_policy(policy, vec, seeds))
+
+
 def test_ppo_continues_from_pretraining_and_transfer_keeps_what_is_asked(tmp_path, pretrained):
     cfg, out, _, _ = pretrained
     # PPO from the pretrained file: its first rollout acts with the pretrained policy.

@@ -12,11 +12,18 @@
 3. `evaluate_policy` and `evaluate_controller` run the deterministic policy and the
    expert on the same gusts, so the report says how much of the expert's reward the
    imitation keeps.
+
+Each function takes a `GustLiftEnv` (one episode after another) or a
+`gustctrl.vector_env.GustLiftVectorEnv` (``num_envs`` episodes at a time on one batched
+plant, each with its own copy of a stateful expert). Sub-environment i of the vector sees
+what a single environment seeded alike sees, so both give the same episodes, to the
+round-off of the batched solver.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import copy
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -27,6 +34,7 @@ from gustctrl.env import GustLiftEnv
 from gustctrl.plant.base import Measurement
 from gustctrl.rl.config import PretrainConfig
 from gustctrl.rl.networks import ActorCritic
+from gustctrl.vector_env import GustLiftVectorEnv
 
 __all__ = [
     "ExpertData",
@@ -37,7 +45,10 @@ __all__ = [
     "make_expert",
     "pretrain_policy",
     "run_episode",
+    "run_episodes",
 ]
+
+Act = Callable[[np.ndarray, Measurement], float]
 
 
 def make_expert(spec: str | dict[str, Any]) -> Any:
@@ -99,11 +110,77 @@ def run_episode(env: GustLiftEnv, act: Callable[[np.ndarray, Measurement], float
             "rewards": np.array(rewards), "cut": bool(cut)}
 
 
-def _expert_act(env: GustLiftEnv, expert: Any) -> Callable[[np.ndarray, Measurement], float]:
-    def act(_: np.ndarray, m: Measurement) -> float:
-        return float(np.clip(env.to_normalised(expert(m)), -1.0, 1.0))
+def run_episodes(env: GustLiftEnv | GustLiftVectorEnv, make_act: Callable[[], Act],
+                 seeds: Sequence[int], progress: bool = False,
+                 desc: str = "episodes") -> list[dict[str, Any]]:
+    """One episode per seed, each acted on by a fresh ``make_act()`` (see `run_episode`);
+    on a vector environment ``num_envs`` at a time. ``progress`` shows a tqdm bar."""
+    from tqdm.auto import tqdm
 
-    return act
+    out: list[dict[str, Any]] = []
+    with tqdm(total=len(seeds), desc=desc, disable=not progress, leave=False) as bar:
+        if not isinstance(env, GustLiftVectorEnv):
+            for seed in seeds:
+                out.append(run_episode(env, make_act(), seed))
+                bar.update(1)
+            return out
+        n = env.num_envs
+        for start in range(0, len(seeds), n):
+            chunk = [int(s) for s in seeds[start:start + n]]
+            out.extend(_vector_episodes(env, make_act, chunk))
+            bar.update(len(chunk))
+    return out
+
+
+def _vector_episodes(env: GustLiftVectorEnv, make_act: Callable[[], Act],
+                     seeds: list[int]) -> list[dict[str, Any]]:
+    """The episodes of ``seeds`` (at most ``num_envs``) side by side on the vector."""
+    n, k = env.num_envs, len(seeds)
+    # A batch steps all its plates: the slots past the chunk run too, on seeds of their
+    # own, and what they do is dropped.
+    obs, _ = env.reset(seed=seeds + [max(seeds) + 1 + i for i in range(n - k)])
+    acts = [make_act() for _ in range(k)]
+    rec: list[dict[str, Any]] = [{"obs": [], "actions": [], "rewards": [], "cut": False}
+                                 for _ in range(k)]
+    running = np.ones(k, dtype=bool)
+    while running.any():
+        measurements = env.measurements
+        a = np.zeros(n, dtype=np.float32)
+        for i in np.flatnonzero(running):
+            a[i] = float(acts[i](obs[i], measurements[i]))
+            rec[i]["obs"].append(obs[i])
+            rec[i]["actions"].append(float(a[i]))
+        obs, r, terminated, truncated, _ = env.step(a[:, None])
+        for i in np.flatnonzero(running):
+            rec[i]["rewards"].append(r[i])
+            if terminated[i] or truncated[i]:
+                running[i] = False
+                rec[i]["cut"] = bool(terminated[i])
+    return [{"obs": np.stack(e["obs"]), "actions": np.array(e["actions"]),
+             "rewards": np.array(e["rewards"]), "cut": e["cut"]} for e in rec]
+
+
+def _plant_of(env: GustLiftEnv | GustLiftVectorEnv) -> Any:
+    return env.plants if isinstance(env, GustLiftVectorEnv) else env.plant
+
+
+def _expert_acts(env: GustLiftEnv | GustLiftVectorEnv, expert: Any) -> Callable[[], Act]:
+    """A factory of expert actors: each gets its own reset copy of ``expert`` (checked
+    against the plant first), so concurrent episodes do not share controller state."""
+    check = getattr(expert, "bind", None) or getattr(expert, "check_plant", None)
+    if check is not None:
+        check(_plant_of(env))
+
+    def make() -> Act:
+        own = copy.deepcopy(expert)
+        own.reset()
+
+        def act(_: np.ndarray, m: Measurement) -> float:
+            return float(np.clip(env.to_normalised(own(m)), -1.0, 1.0))
+
+        return act
+
+    return make
 
 
 def _policy_act(policy: ActorCritic) -> Callable[[np.ndarray, Measurement], float]:
@@ -123,22 +200,14 @@ def _discounted(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out
 
 
-def collect_expert_data(env: GustLiftEnv, expert: Any, seeds: list[int],
+def collect_expert_data(env: GustLiftEnv | GustLiftVectorEnv, expert: Any, seeds: list[int],
                         gamma: float = 0.99, progress: bool = False) -> ExpertData:
     """Run ``expert`` for one episode per seed; record windows, actions and returns.
 
     ``progress`` shows a tqdm bar over the episodes.
     """
-    from tqdm.auto import tqdm
-
-    check = getattr(expert, "bind", None) or getattr(expert, "check_plant", None)
-    if check is not None:
-        check(env.plant)
-    act = _expert_act(env, expert)
-    episodes = []
-    for seed in tqdm(seeds, desc="expert episodes", disable=not progress, leave=False):
-        expert.reset()
-        episodes.append(run_episode(env, act, seed))
+    episodes = run_episodes(env, _expert_acts(env, expert), seeds, progress,
+                            desc="expert episodes")
     return ExpertData(
         obs=np.concatenate([e["obs"] for e in episodes]).astype(np.float32),
         actions=np.concatenate([e["actions"] for e in episodes])[:, None].astype(np.float32),
@@ -215,17 +284,17 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
     )
 
 
-def evaluate_policy(policy: ActorCritic, env: GustLiftEnv, seeds: list[int]) -> np.ndarray:
+def evaluate_policy(policy: ActorCritic, env: GustLiftEnv | GustLiftVectorEnv,
+                    seeds: list[int], progress: bool = False) -> np.ndarray:
     """Episode rewards of the deterministic (mean, clipped) policy, one episode per seed."""
     act = _policy_act(policy)
-    return np.array([run_episode(env, act, s)["rewards"].sum() for s in seeds])
+    episodes = run_episodes(env, lambda: act, seeds, progress, desc="policy episodes")
+    return np.array([e["rewards"].sum() for e in episodes])
 
 
-def evaluate_controller(controller: Any, env: GustLiftEnv, seeds: list[int]) -> np.ndarray:
+def evaluate_controller(controller: Any, env: GustLiftEnv | GustLiftVectorEnv,
+                        seeds: list[int], progress: bool = False) -> np.ndarray:
     """Episode rewards of a classical controller on the same episodes as `evaluate_policy`."""
-    act = _expert_act(env, controller)
-    out = []
-    for s in seeds:
-        controller.reset()
-        out.append(run_episode(env, act, s)["rewards"].sum())
-    return np.array(out)
+    episodes = run_episodes(env, _expert_acts(env, controller), seeds, progress,
+                            desc="expert episodes")
+    return np.array([e["rewards"].sum() for e in episodes])

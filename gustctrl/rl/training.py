@@ -20,7 +20,13 @@ import torch
 from gustctrl.rl.checkpoint import save_checkpoint
 from gustctrl.rl.config import InitConfig, TrainConfig
 from gustctrl.rl.networks import ActorCritic
-from gustctrl.rl.ppo import CHECKPOINT_NAME, Trainer, execution_overrides, policy_state
+from gustctrl.rl.ppo import (
+    CHECKPOINT_NAME,
+    Trainer,
+    execution_overrides,
+    make_vector_env,
+    policy_state,
+)
 from gustctrl.rl.pretrain import (
     PretrainReport,
     collect_expert_data,
@@ -43,6 +49,9 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
 
     The expert data come from the "pretrain" seed stream, round 0; the report compares the
     deterministic policy with the expert on ``eval_episodes`` other episodes (round 1).
+    On the IBPM plant the episodes run side by side on batched plants (at most
+    ``ppo.num_envs`` at a time, in the plant's configured precision), elsewhere one after
+    another.
     With ``out_dir`` the policy is saved as ``pretrained.pt`` with ``pretrain_report.json``.
     ``progress`` shows tqdm bars over the expert episodes and the fit's epochs.
     """
@@ -50,30 +59,41 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
     if cfg is None:
         raise ValueError("the configuration has no 'pretrain' section")
     torch.set_num_threads(config.torch_threads)
-    env = config.env.make()
+    env = _episode_env(config, cfg.episodes)
     expert = make_expert(cfg.expert)
     data = collect_expert_data(env, expert, env_seeds(config.seed, "pretrain", 0, cfg.episodes),
                                cfg.gamma, progress=progress)
+    meta = env.plant_meta
+    env.close()
     torch.manual_seed(config.seed)
-    lo, hi = env.plant.action_limits
-    policy = ActorCritic(env.plant_meta["window"], env.plant.observation_size, config.network,
-                         lo, hi)
+    lo, hi = meta["action_limits"]
+    policy = ActorCritic(meta["window"], meta["observation_size"], config.network, lo, hi)
     fit_seed = stream_seed(config.seed, "pretrain", 2)
     report = pretrain_policy(policy, data, cfg, seed=fit_seed, progress=progress)
     if eval_episodes > 0:
         seeds = env_seeds(config.seed, "pretrain", 1, eval_episodes)
-        policy_rewards = evaluate_policy(policy, env, seeds)
-        expert_rewards = evaluate_controller(expert, env, seeds)
+        env = _episode_env(config, eval_episodes)
+        policy_rewards = evaluate_policy(policy, env, seeds, progress=progress)
+        expert_rewards = evaluate_controller(expert, env, seeds, progress=progress)
+        env.close()
         report.expert_mean_reward = float(np.mean(expert_rewards))
         report.policy_mean_reward = float(np.mean(policy_rewards))
         report.reward_ratio = report.policy_mean_reward / report.expert_mean_reward
     if out_dir is not None:
         out = Path(out_dir)
         save_checkpoint(out / PRETRAINED_NAME, policy_state(
-            policy, env.plant_meta, config, pretrain_report=report.to_dict()))
+            policy, meta, config, pretrain_report=report.to_dict()))
         (out / "pretrain_report.json").write_text(json.dumps(report.to_dict(), indent=2))
-    env.close()
     return policy, report
+
+
+def _episode_env(config: TrainConfig, episodes: int) -> Any:
+    """Where pretraining runs ``episodes`` episodes: a batched vector environment of at
+    most ``ppo.num_envs`` plates on the IBPM plant (whose step costs milliseconds), the
+    single environment elsewhere."""
+    if config.env.plant != "ibpm":
+        return config.env.make()
+    return make_vector_env(config.env, min(episodes, config.ppo.num_envs), "batched")
 
 
 def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = False,
