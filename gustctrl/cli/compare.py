@@ -181,10 +181,16 @@ def _in_pool(args, workers: int, chunks: list, run_chunk) -> dict:
     with process_pool(min(workers, len(chunks))) as pool, \
             tqdm(total=n_runs, disable=args.no_progress, desc="compare", leave=False) as bar:
         futures = {pool.submit(run_chunk, *task): keys for keys, task in chunks}
-        for fut in cf.as_completed(futures):
-            keys = futures[fut]
-            out.update(zip(keys, fut.result(), strict=True))
-            bar.update(len(keys))
+        try:
+            for fut in cf.as_completed(futures):
+                keys = futures[fut]
+                out.update(zip(keys, fut.result(), strict=True))
+                bar.update(len(keys))
+        except BaseException:
+            # a failed run or Ctrl-C: do not start the rest before the pool shuts down
+            for fut in futures:
+                fut.cancel()
+            raise
     return out
 
 
@@ -195,13 +201,14 @@ def _simulate_one(plant_spec, spec: str, gusts, n_steps: int | None, progress: b
 def _batch_chunks(items, batch: int, workers: int) -> list:
     """The jobs grouped by plant, each group split into at most ``workers`` chunks of
     whole batches; a chunk is ``(keys, (plant_spec, specs, gusts, steps, batch, progress))``."""
+    from gustctrl.evaluation.evaluator import deal_batches
+
     by_plant: dict[str, list] = {}
     for key, task in items:
         by_plant.setdefault(_plant_key(task[0]), []).append((key, task))
     chunks = []
     for group in by_plant.values():
-        n = min(workers, -(-len(group) // batch))
-        for part in (group[i::n] for i in range(n)):
+        for part in deal_batches(group, batch, workers):
             keys = [k for k, _ in part]
             tasks = [t for _, t in part]
             chunks.append((keys, (tasks[0][0], [t[1] for t in tasks], [t[2] for t in tasks],

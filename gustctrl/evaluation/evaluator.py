@@ -218,6 +218,15 @@ def process_pool(n_workers: int) -> cf.ProcessPoolExecutor:
                                   initializer=_one_thread)
 
 
+def deal_batches(items: Sequence[Any], batch: int, n_workers: int) -> list[list[Any]]:
+    """``items`` split for ``n_workers`` workers running batches of ``batch``: as many
+    chunks as there are workers with a whole batch to do (at least one), the items dealt
+    round-robin so that the chunks take alike. `Evaluator` and ``gustctrl compare`` use it.
+    """
+    n = max(1, min(n_workers, -(-len(items) // batch)))
+    return [list(items[c::n]) for c in range(n)]
+
+
 def _file_digests(spec: Any) -> dict[str, str]:
     """sha256 of every existing file a spec names, so a changed checkpoint misses the cache."""
     out: dict[str, str] = {}
@@ -465,14 +474,13 @@ class Evaluator:
 
     def _run_batched(self, items: list[tuple[str, tuple[Any, ...]]]
                      ) -> Iterable[tuple[str, dict[str, Any]]]:
-        n_chunks = min(self.n_workers, -(-len(items) // self.batch))
-        if n_chunks <= 1:
+        chunks = deal_batches(items, self.batch, self.n_workers)
+        if len(chunks) <= 1:
             yield from _iter_batch_cases(self.factory, self.plant_key, self.batch, items)
             return
-        # one batch per worker, cases dealt round-robin so that the chunks take alike
         pool = self._get_pool()
         futures = [pool.submit(_run_batch_cases, self.factory, self.plant_key, self.batch,
-                               items[c::n_chunks]) for c in range(n_chunks)]
+                               chunk) for chunk in chunks]
         try:
             for fut in cf.as_completed(futures):
                 yield from fut.result()

@@ -188,7 +188,6 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
     seen: dict[tuple[float, float, float], float] = {}
     stable = _stability_check(ev, stable_on, tf)
     rejected = [0]
-    budget = max_evals
 
     def objective(u: np.ndarray) -> float:
         g = gains(np.asarray(u))
@@ -198,7 +197,7 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
             rejected[0] += 1
             seen[g] = _REJECTED
             return _REJECTED
-        if len(history) >= budget:
+        if len(history) >= max_evals:
             raise _BudgetSpent
         res = ev.evaluate(spec_of(g), cases)
         r = res.mean["reward"]
@@ -251,9 +250,7 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
             else:
                 rng = np.random.default_rng(seed)
                 objective(u0)
-                for _ in range(tries - 1):
-                    if len(history) >= budget:
-                        break
+                for _ in range(tries - 1):  # ends with _BudgetSpent once max_evals are spent
                     objective(u0 + rng.uniform(-1.0, 1.0, size=3))
         except _BudgetSpent:
             pass
