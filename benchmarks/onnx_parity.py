@@ -5,7 +5,7 @@ Runs the checkpoint's policy (``policy:checkpoint=...``) and the ONNX file
 grid) and prints, per case, the largest difference of their actions and of the lift over
 the whole episode. The deployment bar is actions within 1e-5 of each other.
 
-    python benchmarks/onnx_parity.py controllers/quarter_single_scratch/checkpoint.pt \\
+    python benchmarks/onnx_parity.py controllers/runs/quarter_single_scratch/checkpoint.pt \\
         exported/ibpm_quarter_single.onnx --pivot quarter --cases single-15:0,7 \\
         --json docs/results/onnx_parity_quarter.json
 """

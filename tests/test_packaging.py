@@ -30,7 +30,10 @@ def test_a_built_wheel_ships_and_verifies_every_registered_controller(tmp_path):
     (wheel,) = (tmp_path / "dist").glob("gustctrl-*.whl")
     site = tmp_path / "site"
     with zipfile.ZipFile(wheel) as z:
+        names = z.namelist()
         z.extractall(site)
+    # Unfinished runs in controllers/runs/ are tracked but never shipped.
+    assert not [n for n in names if n.startswith("gustctrl/_shipped/controllers/runs/")]
     env = {k: v for k, v in os.environ.items() if k != "GUSTCTRL_REGISTRY"}
     env["PYTHONPATH"] = str(site)
     out = subprocess.run([sys.executable, "-c", PROBE], cwd=tmp_path, env=env, check=True,
