@@ -36,14 +36,18 @@ _DASHES = ("-", "--", "-.", ":")
 
 
 def _styles(kinds: Sequence[str], colors: Sequence[str] | None) -> list[tuple[str, str]]:
-    """(colour, line style) per line; repeated types get other dash patterns."""
+    """(colour, line style) per line; lines that share a colour get other dash patterns.
+
+    Counted by colour, not by type: a policy checkpoint and an ONNX model are both RL
+    (blue), and two solid blue lines could not be told apart.
+    """
     seen: dict[str, int] = {}
     out = []
     fallback = iter(_FALLBACK * 10)
     for i, kind in enumerate(kinds):
-        n = seen.get(kind, 0)
-        seen[kind] = n + 1
         colour = colors[i] if colors else COLORS.get(kind) or next(fallback)
+        n = seen.get(colour, 0)
+        seen[colour] = n + 1
         out.append((colour, _DASHES[n % len(_DASHES)]))
     return out
 

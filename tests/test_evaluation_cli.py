@@ -141,6 +141,17 @@ def test_plot_functions_return_figures(tmp_path):
         plot_histories([])
 
 
+def test_lines_of_one_colour_get_different_dashes():
+    from gustctrl.plots import COLORS, _styles
+
+    # a policy checkpoint and an ONNX model are both RL, drawn in the same blue
+    styles = _styles(["none", "policy", "onnx", "p", "policy"], None)
+    assert [c for c, _ in styles] == [COLORS["none"], COLORS["policy"], COLORS["onnx"],
+                                      COLORS["p"], COLORS["policy"]]
+    blue = [d for c, d in styles if c == COLORS["policy"]]
+    assert len(set(blue)) == 3 and styles[0][1] == styles[3][1] == "-"
+
+
 def test_pid_start_gains_keep_their_order():
     from gustctrl.cli.sweep import _gains
 
