@@ -47,6 +47,11 @@ def test_train_resume_and_curves(tmp_path, cfg_path, capsys):
     assert main(["curves", str(out / "learning_curve.csv"), str(out / "learning_curve.csv"),
                  "--label", "a", "--label", "a", "--out", str(png)]) == 0
     assert png.stat().st_size > 1000
+    assert main(["curves", str(out / "learning_curve.csv"), "--out", str(png),
+                 "--ylim=-200,100"]) == 0
+    with pytest.raises(SystemExit):   # argparse: one line naming the option, exit 2
+        main(["curves", str(out / "learning_curve.csv"), "--out", str(png), "--ylim", "5,1"])
+    assert "--ylim" in capsys.readouterr().err
 
 
 def test_pretrain_command_and_transfer_from_it(tmp_path, cfg_path, capsys):

@@ -23,6 +23,7 @@ __all__ = [
     "pivot",
     "positive_float",
     "positive_int",
+    "range_pair",
     "ray_address",
     "torch_device",
 ]
@@ -66,6 +67,17 @@ def positive_float(text: str) -> float:
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
     return value
+
+
+def range_pair(text: str) -> tuple[float, float]:
+    """``LO,HI``: two finite numbers with LO < HI (an axis range)."""
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"expected LO,HI, got {text!r}")
+    lo, hi = (_number(v.strip(), float) for v in parts)
+    if not lo < hi:
+        raise argparse.ArgumentTypeError(f"expected LO < HI, got {text!r}")
+    return lo, hi
 
 
 def pivot(text: str) -> str | float:

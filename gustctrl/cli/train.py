@@ -125,7 +125,8 @@ def run_curves(args: argparse.Namespace) -> int:
     for label, path in zip(labels, args.csv, strict=True):
         groups.setdefault(label, []).append(path)
     try:
-        path = plot_learning_curves(groups, args.out, window=args.window, title=args.title)
+        path = plot_learning_curves(groups, args.out, window=args.window, title=args.title,
+                                    ylim=args.ylim)
     except (ValueError, FileNotFoundError) as exc:
         print(f"gustctrl curves: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
@@ -182,4 +183,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--window", type=_args.positive_int, default=50,
                    help="moving-average window (default 50)")
     p.add_argument("--title", default=None)
+    p.add_argument("--ylim", type=_args.range_pair, default=None, metavar="LO,HI",
+                   help="reward axis range, e.g. --ylim=-200,100 (a scratch run's first "
+                   "iterations otherwise squash the rest)")
     p.set_defaults(func=run_curves)
