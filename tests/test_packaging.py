@@ -32,8 +32,15 @@ def test_a_built_wheel_ships_and_verifies_every_registered_controller(tmp_path):
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
         z.extractall(site)
-    # Unfinished runs in controllers/runs/ are tracked but never shipped.
-    assert not [n for n in names if n.startswith("gustctrl/_shipped/controllers/runs/")]
+    # Only the registry's folders (and the top-level files) ship: unfinished runs in
+    # controllers/runs/ are tracked but never shipped, and a stale build/ directory must
+    # not smuggle in folders that no longer exist.
+    registry = json.loads((REPO / "controllers" / "registry.json").read_text())
+    folders = {Path(f).parts[1] for c in registry["controllers"] for f in c["files"].values()}
+    prefix = "gustctrl/_shipped/controllers/"
+    stray = [n for n in names if n.startswith(prefix) and "/" in n[len(prefix):]
+             and n[len(prefix):].split("/")[0] not in folders]
+    assert not stray, f"wheel ships unregistered controller files, e.g. {stray[:3]}"
     env = {k: v for k, v in os.environ.items() if k != "GUSTCTRL_REGISTRY"}
     env["PYTHONPATH"] = str(site)
     out = subprocess.run([sys.executable, "-c", PROBE], cwd=tmp_path, env=env, check=True,
