@@ -234,3 +234,18 @@ def test_pid_tuner_rejects_gains_unstable_on_a_linear_model():
         tune_pid(stable_on="classical", x0=(5.85, 304.0, 0.035), **kw)
     with pytest.raises(ValueError, match="model"):
         tune_pid(stable_on="nonsense", **kw)
+
+
+def test_cancel_on_error_cancels_the_runs_not_started():
+    import concurrent.futures as cf
+    import threading
+
+    from gustctrl.evaluation.evaluator import cancel_on_error
+
+    gate = threading.Event()
+    with cf.ThreadPoolExecutor(max_workers=1) as pool:
+        futures = [pool.submit(gate.wait, 10)] + [pool.submit(lambda: 1) for _ in range(3)]
+        with pytest.raises(RuntimeError, match="boom"), cancel_on_error(futures):
+            raise RuntimeError("boom")
+        gate.set()
+    assert not futures[0].cancelled() and all(f.cancelled() for f in futures[1:])

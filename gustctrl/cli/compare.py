@@ -174,23 +174,19 @@ def _in_pool(args, workers: int, chunks: list, run_chunk) -> dict:
 
     from tqdm.auto import tqdm
 
-    from gustctrl.evaluation.evaluator import process_pool
+    from gustctrl.evaluation.evaluator import cancel_on_error, process_pool
 
     out = {}
     n_runs = sum(len(keys) for keys, _ in chunks)
     with process_pool(min(workers, len(chunks))) as pool, \
             tqdm(total=n_runs, disable=args.no_progress, desc="compare", leave=False) as bar:
         futures = {pool.submit(run_chunk, *task): keys for keys, task in chunks}
-        try:
+        # a failed run or Ctrl-C: do not start the rest before the pool shuts down
+        with cancel_on_error(futures):
             for fut in cf.as_completed(futures):
                 keys = futures[fut]
                 out.update(zip(keys, fut.result(), strict=True))
                 bar.update(len(keys))
-        except BaseException:
-            # a failed run or Ctrl-C: do not start the rest before the pool shuts down
-            for fut in futures:
-                fut.cancel()
-            raise
     return out
 
 

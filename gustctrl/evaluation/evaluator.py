@@ -14,7 +14,7 @@ import pickle
 import platform
 import time
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -216,6 +216,19 @@ def process_pool(n_workers: int) -> cf.ProcessPoolExecutor:
     return cf.ProcessPoolExecutor(max_workers=n_workers,
                                   mp_context=multiprocessing.get_context("spawn"),
                                   initializer=_one_thread)
+
+
+@contextlib.contextmanager
+def cancel_on_error(futures: Iterable[cf.Future]) -> Iterator[None]:
+    """Cancel the futures not yet started if the block fails, is interrupted (Ctrl-C) or,
+    in a generator, is closed early: the pool then shuts down without running them.
+    `Evaluator` and ``gustctrl compare`` use it."""
+    try:
+        yield
+    except BaseException:
+        for fut in futures:
+            fut.cancel()
+        raise
 
 
 def deal_batches(items: Sequence[Any], batch: int, n_workers: int) -> list[list[Any]]:
@@ -460,14 +473,10 @@ class Evaluator:
                 return
             pool = self._get_pool()
             futures = {pool.submit(_run_case, *task): key for key, task in items}
-            try:
+            with cancel_on_error(futures):
                 for fut in cf.as_completed(futures):
                     yield futures[fut], fut.result()
                     bar.update()
-            except BaseException:
-                for fut in futures:
-                    fut.cancel()
-                raise
         finally:
             bar.close()
 
@@ -481,13 +490,9 @@ class Evaluator:
         pool = self._get_pool()
         futures = [pool.submit(_run_batch_cases, self.factory, self.plant_key, self.batch,
                                chunk) for chunk in chunks]
-        try:
+        with cancel_on_error(futures):
             for fut in cf.as_completed(futures):
                 yield from fut.result()
-        except BaseException:
-            for fut in futures:
-                fut.cancel()
-            raise
 
 
 def _plant_batch(factory: Callable[[], Plant], n: int) -> PlantBatch:
