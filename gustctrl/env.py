@@ -21,7 +21,8 @@ Termination and truncation
     the -100); ``truncated`` when the episode reaches ``episode_steps`` control steps.
 Info
     The full measurement (`Measurement.to_dict`, C_dp as an array), the step index, the
-    commanded and applied physical actions; at reset also the episode's gusts.
+    commanded and applied physical actions, the `critic_state` (what a privileged critic
+    may know: the episode's progress and its gusts); at reset also the episode's gusts.
 
 ``import gustctrl`` registers the environment as ``"gustctrl/GustLift-v0"`` (by import
 path, without loading this module; importing this module imports gustctrl first), so
@@ -43,17 +44,20 @@ import numpy as np
 
 from gustctrl.controllers.base import DT_CONTROL
 from gustctrl.controllers.window import ObservationWindow
-from gustctrl.gusts import GustSequence, sample_gusts
+from gustctrl.gusts import PAPER_GUST_STRENGTH, TABLE_I, GustSequence, sample_gusts
 from gustctrl.plant.base import Measurement, Plant, pivot_offset
 from gustctrl.plant.factory import make_plant
 from gustctrl.reward import RewardConfig, step_reward
 from gustctrl.sim import resolve_steps
 
 __all__ = [
+    "CRITIC_GUST_SLOTS",
+    "CRITIC_STATE_SIZE",
     "ENV_ID",
     "GustLiftEnv",
     "ObservationWindow",
     "check_task",
+    "critic_state",
     "default_episode_steps",
     "make_env",
     "make_plant",
@@ -64,6 +68,40 @@ __all__ = [
 ENV_ID = "gustctrl/GustLift-v0"
 
 PlantFactory = Callable[..., Plant]
+
+#: Gust slots of `critic_state` (the most gusts of any case set); later gusts are left out.
+CRITIC_GUST_SLOTS = 8
+_SLOT = 5
+#: Length of `critic_state`: the progress, then five numbers per gust slot.
+CRITIC_STATE_SIZE = 1 + _SLOT * CRITIC_GUST_SLOTS
+# How far from a gust's peak its time feature saturates, in temporal spreads: the force
+# is below 1e-10 of its peak there, so only "long before" and "long after" are left.
+_TIME_SPREADS = 5.0
+
+
+def critic_state(gusts: GustSequence, step: int, episode_steps: int,
+                 dt_control: float) -> np.ndarray:
+    """What a privileged critic may know at control step ``step``, float32 of length
+    `CRITIC_STATE_SIZE`: the episode's progress ``step / episode_steps``, then per gust
+    slot (by order of the sequence) whether it holds a gust, its vertical impulse Dy (times
+    its strength relative to `PAPER_GUST_STRENGTH`), its height y0 and spread sigma_x
+    (scaled to about [-1, 1] over Table I), and the time since its peak in temporal
+    spreads, clipped to +-5 and divided by 5.
+
+    The policy never sees this: it is for an asymmetric actor-critic, whose value
+    function knows the gusts still to come, so that the advantages of a step no longer
+    carry the unpredictable size of the next gust (`gustctrl.rl`, ``network.critic_state``).
+    """
+    out = np.zeros(CRITIC_STATE_SIZE, dtype=np.float32)
+    out[0] = step / episode_steps
+    t = step * dt_control
+    (s_lo, s_hi), y_hi = TABLE_I["sigma"], TABLE_I["y0"][1]
+    for k, g in enumerate(list(gusts)[:CRITIC_GUST_SLOTS]):
+        lag = np.clip((t - g.t0) / g.sigma_t, -_TIME_SPREADS, _TIME_SPREADS) / _TIME_SPREADS
+        out[1 + _SLOT * k:1 + _SLOT * (k + 1)] = (
+            1.0, g.Dy * g.strength / PAPER_GUST_STRENGTH, g.y0 / y_hi,
+            (2.0 * g.sigma_x - s_lo - s_hi) / (s_hi - s_lo), lag)
+    return out
 
 
 def default_episode_steps(n_gusts: int, dt_control: float = DT_CONTROL) -> int:
@@ -102,13 +140,17 @@ def plant_meta(plant: Any, window: int) -> dict[str, Any]:
     }
 
 
-def step_info(m: Measurement, step: int, commanded: float) -> dict[str, Any]:
+def step_info(m: Measurement, step: int, commanded: float,
+              critic: np.ndarray | None = None) -> dict[str, Any]:
     """The info dict of a step (or reset): the measurement (C_dp as an array), the step
-    index and the commanded physical action (shared by the single and vector envs)."""
+    index, the commanded physical action and the `critic_state` ``critic`` (shared by the
+    single and vector envs)."""
     info = m.to_dict()
     info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
     info["step"] = int(step)
     info["commanded_action"] = float(commanded)
+    if critic is not None:
+        info["critic_state"] = critic
     return info
 
 
@@ -273,7 +315,8 @@ class GustLiftEnv(gym.Env):
         return obs, float(reward), terminated, truncated, self._info(m, commanded)
 
     def _info(self, m: Measurement, commanded: float) -> dict[str, Any]:
-        return step_info(m, self._steps, commanded)
+        return step_info(m, self._steps, commanded, critic_state(
+            self._gusts, self._steps, self.episode_steps, self.plant.dt_control))
 
 
 def make_env(**kwargs: Any) -> gym.Env:

@@ -33,6 +33,7 @@ from gustctrl.controllers.window import ObservationWindow
 from gustctrl.env import (
     _reward_config,
     check_task,
+    critic_state,
     default_episode_steps,
     plant_meta,
     step_info,
@@ -98,6 +99,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         self._prev_applied = np.zeros(self.num_envs)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
         self._measurements: list[Any] = [None] * self.num_envs
+        self._gusts: list[Any] = [None] * self.num_envs
         self._started = False
 
     # -- what the trainer reads -----------------------------------------------------------
@@ -184,7 +186,8 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             truncated[i] = not cut and self._steps[i] >= self.episode_steps
             self._obs[i] = self._windows[i].push(m.observation())
             self._measurements[i] = m
-            infos = self._add_info(infos, step_info(m, self._steps[i], commanded[i]), i)
+            infos = self._add_info(infos, step_info(m, self._steps[i], commanded[i],
+                                                    self._critic_state(i)), i)
         if restart:
             infos = self._start(restart, infos)
         self._autoreset = terminated | truncated
@@ -201,10 +204,15 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             self._prev_applied[i] = 0.0
             self._obs[i] = self._windows[i].reset(m.observation())
             self._measurements[i] = m
-            info = step_info(m, 0, 0.0)
+            self._gusts[i] = g
+            info = step_info(m, 0, 0.0, self._critic_state(i))
             info["gusts"] = g.to_list()
             infos = self._add_info(infos, info, i)
         return infos
+
+    def _critic_state(self, i: int) -> np.ndarray:
+        return critic_state(self._gusts[i], int(self._steps[i]), self.episode_steps,
+                            self.plants.dt_control)
 
     def close_extras(self, **kwargs: Any) -> None:
         pass

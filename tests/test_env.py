@@ -210,3 +210,30 @@ def test_sync_and_async_vector_envs_agree_and_autoreset_next_step():
     assert np.all(fresh == fresh[:, :1, :])
     # Each env has its own seed, so its own gusts.
     assert not np.allclose(obs[3][0], obs[3][1])
+
+
+def test_critic_state_describes_progress_and_gusts():
+    from gustctrl.env import CRITIC_GUST_SLOTS, CRITIC_STATE_SIZE, critic_state
+
+    g = GustSequence((Gust(Dy=0.5, y0=0.25, sigma_x=0.1, sigma_y=0.1, t0=0.5),
+                      Gust(Dy=-1.0, y0=-0.125, sigma_x=0.05, sigma_y=0.05, t0=1.0)))
+    s = critic_state(g, 10, 100, 0.03)               # t = 0.3: 1 spread before the first
+    assert s.shape == (CRITIC_STATE_SIZE,) == (1 + 5 * CRITIC_GUST_SLOTS,)
+    assert s.dtype == np.float32
+    np.testing.assert_allclose(s[:11], [0.1, 1, 0.5, 1, 1, -0.2, 1, -1, -0.5, -1, -0.7],
+                               atol=1e-6)
+    assert not s[11:].any()                          # empty slots
+    assert critic_state(g, 100, 100, 0.03)[5] == 1.0  # long after: saturated
+    assert not critic_state(GustSequence(()), 0, 5, 0.03).any()
+
+
+def test_env_infos_carry_the_critic_state():
+    from gustctrl.env import critic_state
+
+    env = GustLiftEnv(n_gusts=3, episode_steps=12)
+    _, info = env.reset(seed=4)
+    np.testing.assert_array_equal(info["critic_state"], critic_state(env.gusts, 0, 12, 0.03))
+    for _ in range(3):
+        *_, info = env.step(np.zeros(1, dtype=np.float32))
+    np.testing.assert_array_equal(info["critic_state"], critic_state(env.gusts, 3, 12, 0.03))
+    assert info["critic_state"][0] == pytest.approx(0.25)

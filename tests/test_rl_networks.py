@@ -145,3 +145,32 @@ def test_onnx_export_with_symbolic_batch(encoder):
         x = torch.randn(batch, 20, 12) * 3
         out = session.run(None, {"obs": x.numpy()})[0]
         np.testing.assert_allclose(out, p(x).detach().numpy(), atol=1e-5)
+
+
+def test_critic_state_reaches_the_value_head_only():
+    from gustctrl.env import CRITIC_STATE_SIZE
+
+    p = _policy(critic_state=True)
+    assert p.critic_state_size == CRITIC_STATE_SIZE
+    x = torch.randn(8, 20, 12)
+    s1, s2 = torch.zeros(8, CRITIC_STATE_SIZE), torch.randn(8, CRITIC_STATE_SIZE)
+    assert not torch.allclose(p.get_value(x, s1), p.get_value(x, s2))
+    noise = torch.randn(8, 1)
+    a1, lp1, _, v1 = p.get_action_and_value(x, noise=noise, state=s1)
+    a2, lp2, _, v2 = p.get_action_and_value(x, noise=noise, state=s2)
+    torch.testing.assert_close(a1, a2)
+    torch.testing.assert_close(lp1, lp2)
+    assert not torch.allclose(v1, v2)
+    with pytest.raises(ValueError, match="critic state"):
+        p.get_value(x)
+    with pytest.raises(ValueError, match="critic state"):
+        p.get_value(x, s1[:, :3])
+    # the switch rebuilds the head (and only the head)
+    q = _policy()
+    mean = q.action_mean(x).clone()
+    q.reset_value_head(critic_state=True)
+    assert q.config.critic_state and q.get_value(x, s2).shape == (8,)
+    torch.testing.assert_close(q.action_mean(x), mean)
+    names = {n for n, _ in q.named_parameters()}
+    assert {id(t) for t in q.critic_parameters()} == {
+        id(t) for n, t in q.named_parameters() if n.startswith("critic.")} and names

@@ -288,3 +288,72 @@ def test_async_vector_training_equals_sync(tmp_path):
     sync = train(_small(**{"ppo.iterations": 2}), tmp_path / "sync")
     asyn = train(_small(**{"ppo.iterations": 2, "ppo.vector": "async"}), tmp_path / "async")
     _assert_same_params(_params(sync), _params(asyn))
+
+
+# -- asymmetric critic and critic warm-up -----------------------------------------------
+def test_rollout_records_the_critic_states_of_its_observations():
+    from gustctrl.env import critic_state
+    from gustctrl.rl.networks import ActorCritic
+
+    cfg = _small()
+    envs = make_vector_env(cfg.env, 2)
+    policy = ActorCritic(20, 12, cfg.network)
+    ro = collect_rollout(envs, policy, 25, [5, 6])
+    gusts = envs.get_attr("gusts")
+    envs.close()
+    # beside observation t of an episode its state of step t: the autoreset step (20)
+    # has the finished episode's last one, then the second episode starts from step 0
+    np.testing.assert_array_equal(ro.critic_states[23, 1].numpy(),
+                                  critic_state(gusts[1], 2, 20, 0.03))
+    assert ro.critic_states[7, 1, 0].item() == pytest.approx(7 / 20)
+    assert ro.critic_states[20, 0, 0].item() == pytest.approx(1.0)
+    assert ro.critic_states[21, 0, 0].item() == 0.0
+
+
+def test_critic_warmup_moves_the_value_head_only(tmp_path):
+    cfg = _small(**{"ppo.critic_warmup_iterations": 2, "ppo.iterations": 3,
+                    "network.critic_state": True, "ppo.clip_vloss": False})
+    trainer = Trainer(cfg, tmp_path / "run")
+    before = _params(trainer)
+    trainer.run_iteration()
+    after = _params(trainer)
+    moved = {k for k in before if not torch.equal(before[k], after[k])}
+    assert moved and all(k.startswith("critic.") for k in moved), moved
+    trainer.run_iteration()
+    trainer.run_iteration()                         # past the warm-up: everything learns
+    final = _params(trainer)
+    assert not torch.equal(final["actor_mean.0.weight"], after["actor_mean.0.weight"])
+    trainer.close()
+
+
+def test_transfer_to_a_critic_state_needs_a_new_value_head(tmp_path):
+    src = Trainer(_small(), tmp_path / "src")
+    src.run_iteration()
+    src.close()
+    ckpt = tmp_path / "src" / "checkpoint.pt"
+    cfg = _small(**{"network.critic_state": True, "init.checkpoint": str(ckpt)})
+    with pytest.raises(ValueError, match="keep_value_head"):
+        Trainer.initial_policy(cfg, ckpt)
+    policy, _ = Trainer.initial_policy(cfg.override(**{"init.keep_value_head": False}), ckpt)
+    assert policy.config.critic_state and policy.critic_state_size > 0
+    x = torch.randn(3, 20, 12)
+    torch.testing.assert_close(policy.action_mean(x), load_policy(load_checkpoint(ckpt))
+                               .action_mean(x))
+
+
+def test_warmup_starts_by_calibrating_the_value_to_zero_mean_advantage(tmp_path):
+    cfg = _small(**{"ppo.critic_warmup_iterations": 1, "ppo.iterations": 2})
+    trainer = Trainer(cfg, tmp_path / "run")
+    seeds = [11, 12, 13]
+    rollout = trainer.collector.collect(trainer.policy, trainer.num_steps, seeds,
+                                        torch.Generator().manual_seed(0))
+    bias = trainer.policy.critic[-1].bias.clone()
+    values = rollout.values.clone()
+    trainer._calibrate_value(rollout)
+    adv, _ = compute_gae(rollout.rewards, rollout.values, rollout.terminated, rollout.truncated,
+                         rollout.valid, rollout.next_value, cfg.ppo.gamma, cfg.ppo.gae_lambda)
+    shift = (trainer.policy.critic[-1].bias - bias).item()
+    assert abs(shift) > 1.0                       # rewards of ~1 a step: values of O(10)
+    assert abs(adv[rollout.valid].mean().item()) < 1e-3 * abs(shift)
+    torch.testing.assert_close(rollout.values, values + shift)
+    trainer.close()

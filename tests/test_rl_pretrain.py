@@ -131,3 +131,19 @@ def test_transfer_refuses_an_incompatible_policy(tmp_path, pretrained):
     other = cfg.override(**{"env.window": 10})
     with pytest.raises(ValueError, match="windows of shape"):
         train(other, tmp_path / "w", from_checkpoint=out / "pretrained.pt", iterations=1)
+
+
+def test_expert_data_carries_critic_states_for_an_asymmetric_critic():
+    from gustctrl.env import CRITIC_STATE_SIZE
+    from gustctrl.rl.config import NetworkConfig, PretrainConfig
+    from gustctrl.rl.networks import ActorCritic
+    from gustctrl.rl.pretrain import pretrain_policy
+
+    env = GustLiftEnv(n_gusts=2, episode_steps=30)
+    data = collect_expert_data(env, P(20), [1, 2, 3])
+    assert data.critic_states.shape == (90, CRITIC_STATE_SIZE)
+    np.testing.assert_allclose(data.critic_states[:30, 0], np.arange(30) / 30, atol=1e-6)
+    torch.manual_seed(0)
+    policy = ActorCritic(20, 12, NetworkConfig(critic_state=True))
+    report = pretrain_policy(policy, data, PretrainConfig(expert="p:kp=20", epochs=3))
+    assert report.value_mse is not None and np.isfinite(report.value_mse)

@@ -103,6 +103,11 @@ class NetworkConfig:
     whose initial standard deviation is ``init_action_std`` in physical units of
     alpha_ddot (the paper's 1, i.e. 0.1 of the half-range [-10, 10] in the normalised
     action space the policy acts in).
+
+    ``critic_state`` (beyond the paper; default off) makes the critic asymmetric: its head
+    also reads `gustctrl.env.critic_state`, the episode's progress and the parameters and
+    timing of its gusts, which the environment knows and the policy does not. The policy,
+    and so every exported controller, sees only the observation window either way.
     """
 
     encoder: str = "transformer"
@@ -119,6 +124,7 @@ class NetworkConfig:
     init_action_std: float = 1.0
     normalize_obs: bool = True
     obs_clip: float = 10.0
+    critic_state: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mlp_hidden", tuple(self.mlp_hidden))
@@ -154,6 +160,18 @@ class PPOConfig:
     plant in this process), ``"sync"`` (one after another in this process), ``"async"``
     (one spawned process each) or ``"ray"`` (Ray actors, see `RayConfig`); absent (None):
     ``"batched"`` on the IBPM plant, ``"sync"`` otherwise.
+
+    ``clip_vloss`` clips each value prediction's change to ``clip_coef`` per iteration,
+    as CleanRL does; off by default here, since CleanRL scales its rewards to returns of
+    O(1) and this task's returns are O(10-100): a clip of 0.1 lets the value move by 0.1
+    an iteration and the critic never catches up (docs/training.md, "The value clip").
+    The runs made before this default changed say ``"clip_vloss": true`` in their configs.
+    ``update_obs_norm`` false freezes the observation statistics (those of a pretrained
+    policy stay as it was fitted with). For the first ``critic_warmup_iterations``
+    iterations only the value head (and a separate critic encoder) learns, the policy and
+    the shared encoder are left as they are: a new critic, such as the asymmetric one of
+    ``network.critic_state`` on a pretrained actor, first learns the values of the policy
+    it is to judge.
     """
 
     iterations: int = 200
@@ -164,7 +182,7 @@ class PPOConfig:
     update_epochs: int = 8
     num_minibatches: int = 8
     clip_coef: float = 0.1
-    clip_vloss: bool = True
+    clip_vloss: bool = False
     vf_coef: float = 0.5
     ent_coef: float = 0.005
     max_grad_norm: float = 0.5
@@ -174,12 +192,18 @@ class PPOConfig:
     target_kl: float | None = None
     vector: str | None = None
     update_obs_norm: bool = True
+    critic_warmup_iterations: int = 0
 
     def validate(self) -> None:
         for name in ("iterations", "num_envs", "update_epochs", "num_minibatches"):
             _positive_int("ppo", name, getattr(self, name))
         if self.num_steps is not None:
             _positive_int("ppo", "num_steps", self.num_steps)
+        _require(isinstance(self.critic_warmup_iterations, int)
+                 and not isinstance(self.critic_warmup_iterations, bool)
+                 and 0 <= self.critic_warmup_iterations < self.iterations,
+                 "ppo.critic_warmup_iterations must be an integer from 0 to iterations - 1, "
+                 f"got {self.critic_warmup_iterations!r}")
         _in_range("ppo", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         _in_range("ppo", "clip_coef", self.clip_coef, 0.0, 1.0, lo_open=True)
         for name in ("vf_coef", "ent_coef"):

@@ -70,7 +70,7 @@ def join_segments(segments: list[dict[str, np.ndarray]]) -> Rollout:
     parts = {}
     for f in fields(Rollout):
         arrays = [s[f.name] for s in segments]
-        axis = 1 if arrays[0].ndim >= 2 else 0
+        axis = 0 if f.name == "next_value" or f.name.startswith("episode_") else 1
         joined = np.concatenate(arrays, axis=axis)  # a fresh, writable array
         parts[f.name] = joined if f.name.startswith("episode_") else torch.from_numpy(joined)
     return Rollout(**parts)

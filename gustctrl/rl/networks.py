@@ -12,7 +12,10 @@ it to the mean of a Gaussian over the normalised action and a value head to V(s)
 - `MLPEncoder`: the flattened window through an MLP.
 
 `ActorCritic` holds the observation normaliser, so the path raw window -> action has
-no preprocessing outside the module, and no data-dependent Python control flow.
+no preprocessing outside the module, and no data-dependent Python control flow. With
+``config.critic_state`` the value head also reads the environment's critic state
+(`gustctrl.env.critic_state`), given to `ActorCritic.get_value` and
+`ActorCritic.get_action_and_value` as ``state``; the policy path never reads it.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import torch
 from torch import nn
 from torch.distributions import Normal
 
+from gustctrl.env import CRITIC_STATE_SIZE
 from gustctrl.rl.config import NetworkConfig
 from gustctrl.rl.normalization import ObservationNormalizer
 
@@ -199,16 +203,35 @@ class ActorCritic(nn.Module):
         )
         hidden = [self.encoder.out_size, *config.head_hidden]
         self.actor_mean = _mlp(hidden, 1, out_std=0.01)
-        self.critic = _mlp(hidden, 1, out_std=1.0)
+        self.critic = self._value_head()
         self.register_buffer("action_mid", torch.tensor(0.5 * (action_high + action_low)))
         self.register_buffer("action_half", torch.tensor(0.5 * (action_high - action_low)))
         self.actor_logstd = nn.Parameter(torch.full((1, 1), self.initial_log_std()))
 
     # -- building blocks ------------------------------------------------------------------
+    @property
+    def critic_state_size(self) -> int:
+        """Length of the critic state the value head reads (0: none)."""
+        return CRITIC_STATE_SIZE if self.config.critic_state else 0
+
+    def _value_head(self) -> nn.Sequential:
+        return _mlp([self.encoder.out_size + self.critic_state_size, *self.config.head_hidden],
+                    1, out_std=1.0)
+
     def _beliefs(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = self.normalizer(obs)
         belief = self.encoder(x)
         return belief, belief if self.critic_encoder is None else self.critic_encoder(x)
+
+    def _value(self, belief_v: torch.Tensor, state: torch.Tensor | None) -> torch.Tensor:
+        if self.critic_state_size:
+            if state is None or state.shape != (*belief_v.shape[:-1], self.critic_state_size):
+                raise ValueError(
+                    f"this critic reads the critic state (network.critic_state): give state of "
+                    f"shape {(*belief_v.shape[:-1], self.critic_state_size)}, got "
+                    f"{None if state is None else tuple(state.shape)}")
+            belief_v = torch.cat([belief_v, state.to(belief_v.dtype)], dim=-1)
+        return self.critic(belief_v).squeeze(-1)
 
     def action_mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in the normalised action space, ``(batch, 1)``."""
@@ -219,19 +242,22 @@ class ActorCritic(nn.Module):
         a = torch.clamp(self.action_mean(obs), -1.0, 1.0)
         return self.action_mid + self.action_half * a
 
-    def get_value(self, obs: torch.Tensor) -> torch.Tensor:
+    def get_value(self, obs: torch.Tensor, state: torch.Tensor | None = None) -> torch.Tensor:
+        """V of raw windows ``obs`` (and critic states ``state``, if the critic reads them)."""
         _, belief_v = self._beliefs(obs)
-        return self.critic(belief_v).squeeze(-1)
+        return self._value(belief_v, state)
 
     def get_action_and_value(
         self, obs: torch.Tensor, action: torch.Tensor | None = None,
         generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
+        state: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Sample (or score) normalised actions: (action, log-prob, entropy, value).
 
         A sampled action is ``mean + std * noise``, with standard normal ``noise`` of shape
         ``(batch, 1)`` drawn from ``generator`` unless given (drawn elsewhere, as by a
-        rollout actor that must reproduce the learner's draws).
+        rollout actor that must reproduce the learner's draws). ``state`` is the critic
+        state, for a critic that reads it.
         """
         belief_pi, belief_v = self._beliefs(obs)
         mean = self.actor_mean(belief_pi)
@@ -242,17 +268,29 @@ class ActorCritic(nn.Module):
                 noise = torch.randn(mean.shape, generator=generator)
             action = mean + std * noise
         return (action, dist.log_prob(action).sum(-1), dist.entropy().sum(-1),
-                self.critic(belief_v).squeeze(-1))
+                self._value(belief_v, state))
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """The parameters only the value estimate depends on: the value head and a
+        separate critic encoder (a shared encoder belongs to the policy too)."""
+        return [p for n, p in self.named_parameters()
+                if n.startswith(("critic.", "critic_encoder."))]
 
     # -- transfer and persistence ---------------------------------------------------------
     def initial_log_std(self) -> float:
         """Log-std in the normalised action space for ``config.init_action_std`` (physical)."""
         return math.log(self.config.init_action_std / float(self.action_half))
 
-    def reset_value_head(self) -> None:
-        """Re-initialise the value head (and a separate critic encoder) for a new task."""
-        fresh = _mlp([self.encoder.out_size, *self.config.head_hidden], 1, out_std=1.0)
-        self.critic.load_state_dict(fresh.state_dict())
+    def reset_value_head(self, critic_state: bool | None = None) -> None:
+        """Re-initialise the value head (and a separate critic encoder) for a new task;
+        ``critic_state`` (if given) also sets whether the new head reads the critic state."""
+        if critic_state is not None and bool(critic_state) != self.config.critic_state:
+            from dataclasses import replace
+
+            self.config = replace(self.config, critic_state=bool(critic_state))
+            self.critic = self._value_head()
+        else:
+            self.critic.load_state_dict(self._value_head().state_dict())
         if self.critic_encoder is not None:
             new = make_encoder(self.config, self.window, self.obs_size)
             self.critic_encoder.load_state_dict(new.state_dict())

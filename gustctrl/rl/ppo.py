@@ -23,8 +23,9 @@ Conventions (paper Sec. II.B, Table II; CleanRL):
   step needs when the episode ended at the time limit.
 - The value is bootstrapped at time-limit truncation and at the end of the rollout, not at
   a pitch-limit termination. GAE never chains across episodes.
-- Advantages are normalised per minibatch; the value loss is clipped; the global gradient
-  norm is clipped; Adam with eps = 1e-5; orthogonal initialisation (`networks`).
+- Advantages are normalised per minibatch; the value loss is clipped only with
+  ``ppo.clip_vloss`` (off by default, see `PPOConfig`); the global gradient norm is
+  clipped; Adam with eps = 1e-5; orthogonal initialisation (`networks`).
 - Actions are sampled in the normalised space; the environment clips them to [-1, 1], and
   the log-probability is that of the unclipped sample.
 """
@@ -108,10 +109,16 @@ def compute_gae(rewards: torch.Tensor, values: torch.Tensor, terminated: torch.T
 
 def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: Rollout,
                advantages: torch.Tensor, returns: torch.Tensor, cfg: PPOConfig,
-               rng: np.random.Generator) -> dict[str, float]:
-    """``cfg.update_epochs`` passes of clipped-surrogate PPO over the valid samples."""
+               rng: np.random.Generator, critic_only: bool = False) -> dict[str, float]:
+    """``cfg.update_epochs`` passes of clipped-surrogate PPO over the valid samples.
+
+    With ``critic_only`` the loss is the value loss alone and only
+    `ActorCritic.critic_parameters` move (the critic warm-up).
+    """
     keep = rollout.valid.reshape(-1)
     b_obs = rollout.obs.reshape(-1, *rollout.obs.shape[2:])[keep]
+    b_states = (rollout.critic_states.reshape(-1, rollout.critic_states.shape[-1])[keep]
+                if policy.critic_state_size else None)
     b_actions = rollout.actions.reshape(-1, 1)[keep]
     b_logprobs = rollout.logprobs.reshape(-1)[keep]
     b_values = rollout.values.reshape(-1)[keep]
@@ -120,12 +127,14 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
     batch = b_obs.shape[0]
     n_mb = min(cfg.num_minibatches, batch)
 
+    params = policy.critic_parameters() if critic_only else list(policy.parameters())
     clipfracs, approx_kl = [], torch.tensor(0.0)
     pg_loss = v_loss = entropy_loss = torch.tensor(0.0)
     for _ in range(cfg.update_epochs):
         for mb in np.array_split(rng.permutation(batch), n_mb):
             mb = torch.as_tensor(mb)
-            _, newlogprob, entropy, newvalue = policy.get_action_and_value(b_obs[mb], b_actions[mb])
+            _, newlogprob, entropy, newvalue = policy.get_action_and_value(
+                b_obs[mb], b_actions[mb], state=None if b_states is None else b_states[mb])
             logratio = newlogprob - b_logprobs[mb]
             ratio = logratio.exp()
             with torch.no_grad():
@@ -148,10 +157,15 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
                 v_loss = 0.5 * ((newvalue - b_returns[mb]) ** 2).mean()
 
             entropy_loss = entropy.mean()
-            loss = pg_loss - cfg.ent_coef * entropy_loss + cfg.vf_coef * v_loss
+            loss = (cfg.vf_coef * v_loss if critic_only else
+                    pg_loss - cfg.ent_coef * entropy_loss + cfg.vf_coef * v_loss)
             optimizer.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
+            # Gradients only for ``params``: the others keep grad None, which Adam skips
+            # (moments and all), so a warm-up leaves the policy exactly as it was.
+            grads = torch.autograd.grad(loss, params, allow_unused=True)
+            for p, g in zip(params, grads, strict=True):
+                p.grad = g
+            nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
             optimizer.step()
         if cfg.target_kl is not None and approx_kl > cfg.target_kl:
             break
@@ -255,7 +269,15 @@ class Trainer:
         init = config.init
         if plant_meta is not None:
             check_policy_fits(policy, plant_meta)
-        if not init.keep_value_head:
+        wants = config.network.critic_state
+        if wants != policy.config.critic_state:
+            if init.keep_value_head:
+                raise ValueError(
+                    f"network.critic_state is {str(wants).lower()} but the critic of "
+                    f"{checkpoint} {'does not read' if wants else 'reads'} the critic state; "
+                    "set init.keep_value_head = false for a new value head")
+            policy.reset_value_head(critic_state=wants)
+        elif not init.keep_value_head:
             policy.reset_value_head()
         if not init.keep_obs_norm:
             policy.normalizer.reset_statistics()
@@ -282,12 +304,15 @@ class Trainer:
         seeds = env_seeds(self.config.seed, "rollout", self.iteration, cfg.num_envs)
         rollout = self.collector.collect(self.policy, self.num_steps, seeds, self.generator)
         t_rollout = time.perf_counter() - start
+        warmup = self.iteration < cfg.critic_warmup_iterations
+        if warmup and self.iteration == 0:
+            self._calibrate_value(rollout)
         advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.terminated,
                                           rollout.truncated, rollout.valid, rollout.next_value,
                                           cfg.gamma, cfg.gae_lambda)
         stats = ppo_update(self.policy, self.optimizer, rollout, advantages, returns, cfg,
-                           self.rng)
-        if cfg.update_obs_norm:
+                           self.rng, critic_only=warmup)
+        if cfg.update_obs_norm and not warmup:
             # After the update, so the stored log-probs belong to the policy that acted.
             self.policy.normalizer.update(rollout.obs[rollout.valid][:, -1])
 
@@ -316,6 +341,32 @@ class Trainer:
         self.save()
         self._log_tensorboard(row)
         return row
+
+    @torch.no_grad()
+    def _calibrate_value(self, rollout: Rollout) -> None:
+        """Shift the value head's output by the constant that makes the mean advantage of
+        the first rollout zero (the rollout's values are shifted alike).
+
+        A new value head starts near 0 where the values are O(10-100), and Adam moves the
+        output bias by about the learning rate per step: at 1e-4 and 64 steps an
+        iteration, tens of iterations of warm-up would go to the mean alone. GAE is
+        linear in the values, so two evaluations give the shift exactly.
+        """
+        cfg = self.config.ppo
+
+        def mean_advantage(shift: float) -> float:
+            adv, _ = compute_gae(rollout.rewards, rollout.values + shift, rollout.terminated,
+                                 rollout.truncated, rollout.valid, rollout.next_value + shift,
+                                 cfg.gamma, cfg.gae_lambda)
+            return float(adv[rollout.valid].double().mean())
+
+        a0, a1 = mean_advantage(0.0), mean_advantage(1.0)
+        if a0 == a1:   # gamma = 1 and no bootstrap: a shift changes no advantage
+            return
+        shift = a0 / (a0 - a1)
+        rollout.values += shift
+        rollout.next_value += shift
+        self.policy.critic[-1].bias += shift
 
     def train(self, iterations: int | None = None, progress: bool = False,
               callback: Any = None) -> list[dict[str, float]]:

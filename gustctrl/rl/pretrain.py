@@ -60,7 +60,8 @@ def make_expert(spec: str | dict[str, Any]) -> Any:
 
 @dataclass
 class ExpertData:
-    """Expert transitions: windows ``(M, N, F)``, actions ``(M, 1)`` in [-1, 1], returns ``(M,)``.
+    """Expert transitions: windows ``(M, N, F)``, actions ``(M, 1)`` in [-1, 1], returns
+    ``(M,)`` and the environment's critic states ``(M, CRITIC_STATE_SIZE)``.
 
     The returns are discounted rewards-to-go within each episode (not bootstrapped at the
     time limit).
@@ -71,6 +72,7 @@ class ExpertData:
     returns: np.ndarray
     episode_rewards: np.ndarray
     episode_cut: np.ndarray
+    critic_states: np.ndarray
 
     def __len__(self) -> int:
         return len(self.actions)
@@ -96,18 +98,19 @@ class PretrainReport:
 def run_episode(env: GustLiftEnv, act: Callable[[np.ndarray, Measurement], float],
                 seed: int | None = None, gusts: Any = None) -> dict[str, Any]:
     """One episode where ``act(window, measurement)`` returns the normalised action."""
-    obs, _ = env.reset(seed=seed, options=None if gusts is None else {"gusts": gusts})
-    windows, actions, rewards = [], [], []
+    obs, info = env.reset(seed=seed, options=None if gusts is None else {"gusts": gusts})
+    windows, actions, rewards, states = [], [], [], []
     done, cut = False, False
     while not done:
         a = float(act(obs, env.measurement))
         windows.append(obs)
         actions.append(a)
-        obs, r, cut, truncated, _ = env.step(np.array([a], dtype=np.float32))
+        states.append(info["critic_state"])
+        obs, r, cut, truncated, info = env.step(np.array([a], dtype=np.float32))
         rewards.append(r)
         done = cut or truncated
     return {"obs": np.stack(windows), "actions": np.array(actions),
-            "rewards": np.array(rewards), "cut": bool(cut)}
+            "rewards": np.array(rewards), "cut": bool(cut), "critic_states": np.stack(states)}
 
 
 def run_episodes(env: GustLiftEnv | GustLiftVectorEnv, make_act: Callable[[], Act],
@@ -138,10 +141,10 @@ def _vector_episodes(env: GustLiftVectorEnv, make_act: Callable[[], Act],
     n, k = env.num_envs, len(seeds)
     # A batch steps all its plates: the slots past the chunk run too, on seeds of their
     # own, and what they do is dropped.
-    obs, _ = env.reset(seed=seeds + [max(seeds) + 1 + i for i in range(n - k)])
+    obs, info = env.reset(seed=seeds + [max(seeds) + 1 + i for i in range(n - k)])
     acts = [make_act() for _ in range(k)]
-    rec: list[dict[str, Any]] = [{"obs": [], "actions": [], "rewards": [], "cut": False}
-                                 for _ in range(k)]
+    rec: list[dict[str, Any]] = [{"obs": [], "actions": [], "rewards": [], "cut": False,
+                                  "critic_states": []} for _ in range(k)]
     running = np.ones(k, dtype=bool)
     while running.any():
         measurements = env.measurements
@@ -150,14 +153,16 @@ def _vector_episodes(env: GustLiftVectorEnv, make_act: Callable[[], Act],
             a[i] = float(acts[i](obs[i], measurements[i]))
             rec[i]["obs"].append(obs[i])
             rec[i]["actions"].append(float(a[i]))
-        obs, r, terminated, truncated, _ = env.step(a[:, None])
+            rec[i]["critic_states"].append(info["critic_state"][i].copy())
+        obs, r, terminated, truncated, info = env.step(a[:, None])
         for i in np.flatnonzero(running):
             rec[i]["rewards"].append(r[i])
             if terminated[i] or truncated[i]:
                 running[i] = False
                 rec[i]["cut"] = bool(terminated[i])
     return [{"obs": np.stack(e["obs"]), "actions": np.array(e["actions"]),
-             "rewards": np.array(e["rewards"]), "cut": e["cut"]} for e in rec]
+             "rewards": np.array(e["rewards"]), "cut": e["cut"],
+             "critic_states": np.stack(e["critic_states"])} for e in rec]
 
 
 def _plant_of(env: GustLiftEnv | GustLiftVectorEnv) -> Any:
@@ -215,6 +220,7 @@ def collect_expert_data(env: GustLiftEnv | GustLiftVectorEnv, expert: Any, seeds
             np.float32),
         episode_rewards=np.array([e["rewards"].sum() for e in episodes]),
         episode_cut=np.array([e["cut"] for e in episodes]),
+        critic_states=np.concatenate([e["critic_states"] for e in episodes]).astype(np.float32),
     )
 
 
@@ -236,6 +242,10 @@ def _fit(params: list[torch.nn.Parameter], loss_fn: Callable[[torch.Tensor], tor
             bar.update(1)
 
 
+def _rows(x: torch.Tensor | None, i: torch.Tensor) -> torch.Tensor | None:
+    return None if x is None else x[i]
+
+
 def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
                     seed: int = 0, progress: bool = False) -> PretrainReport:
     """Fit ``policy`` to the expert data in place (see the module docstring).
@@ -249,6 +259,7 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     obs = torch.as_tensor(data.obs)
+    states = torch.as_tensor(data.critic_states) if policy.critic_state_size else None
     target_a = torch.as_tensor(data.actions)
     target_v = torch.as_tensor(data.returns)
     policy.train()
@@ -267,15 +278,14 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
             # Start the output at the mean return: the returns are O(10-100), far from the
             # initial output O(1), and Adam's steps of O(lr) would take long to get there.
             policy.critic[-1].bias.fill_(float(target_v.mean()))
-        critic_params = [p for n, p in policy.named_parameters()
-                         if n.startswith(("critic.", "critic_encoder."))]
-        _fit(critic_params, lambda i: ((policy.get_value(obs[i]) - target_v[i]) ** 2).mean(),
+        _fit(policy.critic_parameters(),
+             lambda i: ((policy.get_value(obs[i], _rows(states, i)) - target_v[i]) ** 2).mean(),
              len(data), cfg, rng, bar)
     bar.close()
     with torch.no_grad():
         mse = float(((torch.clamp(policy.action_mean(obs), -1, 1) - target_a) ** 2).mean())
         if cfg.fit_value:
-            value_mse = float(((policy.get_value(obs) - target_v) ** 2).mean())
+            value_mse = float(((policy.get_value(obs, states) - target_v) ** 2).mean())
     half = 0.5 * (policy.action_high - policy.action_low)
     return PretrainReport(
         samples=len(data), epochs=cfg.epochs, imitation_mse=mse,

@@ -62,7 +62,8 @@ class Rollout:
     ``valid`` is False for autoreset steps (see the module docstring). ``next_value`` is
     the value of the observation after the last step. ``episode_returns`` and
     ``episode_cut`` describe the first episode of every environment (NaN / False if it
-    did not finish within the rollout).
+    did not finish within the rollout). ``critic_states`` are the environments' critic
+    states (`gustctrl.env.critic_state`) beside ``obs``, ``(num_steps, num_envs, K)``.
     """
 
     obs: torch.Tensor
@@ -77,6 +78,7 @@ class Rollout:
     episode_returns: np.ndarray
     episode_lengths: np.ndarray
     episode_cut: np.ndarray
+    critic_states: torch.Tensor
 
     @property
     def n_valid(self) -> int:
@@ -103,8 +105,12 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     1)``, see `draw_noise`) when given.
     """
     n = envs.num_envs
-    next_obs = torch.as_tensor(envs.reset(seed=seeds)[0])
+    next_obs, info = envs.reset(seed=seeds)
+    next_obs, next_state = torch.as_tensor(next_obs), _critic_states(info, n)
     obs = torch.zeros((num_steps, *next_obs.shape))
+    states = torch.zeros((num_steps, *next_state.shape))
+    # the value head reads the states only if it was built to
+    use = policy.critic_state_size > 0
     actions = torch.zeros((num_steps, n, 1))
     logprobs, values, rewards = (torch.zeros((num_steps, n)) for _ in range(3))
     terminated, truncated, valid = (torch.zeros((num_steps, n), dtype=torch.bool) for _ in range(3))
@@ -116,12 +122,13 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     first_cut = np.zeros(n, dtype=bool)
 
     for t in range(num_steps):
-        obs[t] = next_obs
+        obs[t], states[t] = next_obs, next_state
         valid[t] = torch.as_tensor(~autoreset)
         action, logprob, _, value = policy.get_action_and_value(
-            next_obs, generator=generator, noise=None if noise is None else noise[t])
+            next_obs, generator=generator, noise=None if noise is None else noise[t],
+            state=next_state if use else None)
         actions[t], logprobs[t], values[t] = action, logprob, value
-        o, r, term, trunc, _ = envs.step(action.numpy())
+        o, r, term, trunc, info = envs.step(action.numpy())
         rewards[t] = torch.as_tensor(r, dtype=torch.float32)
         terminated[t], truncated[t] = torch.as_tensor(term), torch.as_tensor(trunc)
         running += np.where(autoreset, 0.0, r)
@@ -132,11 +139,20 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
             running[first], lengths[first], term[first])
         running[done], lengths[done] = 0.0, 0
         autoreset = done
-        next_obs = torch.as_tensor(o)
+        next_obs, next_state = torch.as_tensor(o), _critic_states(info, n)
 
-    next_value = policy.get_value(next_obs)
+    next_value = policy.get_value(next_obs, next_state if use else None)
     return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
-                   next_value, first_return, first_length, first_cut)
+                   next_value, first_return, first_length, first_cut, states)
+
+
+def _critic_states(info: dict[str, Any], n: int) -> torch.Tensor:
+    """The ``(n, K)`` critic states of a vector step's info (every sub-environment
+    reports one at each step, autoreset steps included)."""
+    if "critic_state" not in info or not np.all(info.get("_critic_state", True)):
+        raise ValueError("the environments report no critic_state in their infos; "
+                         "a gustctrl rollout needs GustLiftEnv or GustLiftVectorEnv")
+    return torch.as_tensor(np.asarray(info["critic_state"], dtype=np.float32).reshape(n, -1))
 
 
 class LocalCollector:
