@@ -26,6 +26,7 @@ import torch
 
 from gustctrl.cli import main
 from gustctrl.cluster import ClusterError, RayRunner, connect
+from gustctrl.env import CRITIC_STATE_SIZE
 from gustctrl.evaluation import Evaluator, PlantSpec
 from gustctrl.rl import TrainConfig, load_checkpoint, train
 from gustctrl.rl.config import RayConfig
@@ -134,6 +135,9 @@ def test_one_rollout_on_uneven_blocks_matches_the_local_one(tmp_path):
     torch.testing.assert_close(a.actions, b.actions, rtol=0, atol=1e-6)
     torch.testing.assert_close(a.rewards, b.rewards, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(a.episode_returns, b.episode_returns, rtol=1e-5)
+    # per-step critic states join along the env axis like the observations
+    assert b.critic_states.shape == a.critic_states.shape == (20, 5, CRITIC_STATE_SIZE)
+    torch.testing.assert_close(a.critic_states, b.critic_states, rtol=0, atol=1e-6)
     local.close()
     remote.close()
 

@@ -330,3 +330,16 @@ def test_a_static_batch_or_wrong_output_is_refused(exported, tmp_path):
     onnx.save_model(model, str(tmp_path / "wide.onnx"))
     with pytest.raises(OnnxModelError, match=r"expected float32 \(batch, 1\)"):
         OnnxController(tmp_path / "wide.onnx")
+
+
+def test_a_policy_with_an_asymmetric_critic_exports_its_actor_alone(tmp_path):
+    torch.manual_seed(5)
+    policy = ActorCritic(WINDOW, 12, NetworkConfig(encoder="mlp", critic_state=True))
+    cfg = TrainConfig.from_dict({"name": "cs", "env": {"pivot": "mid", "window": WINDOW},
+                                 "network": {"encoder": "mlp", "critic_state": True}})
+    save_checkpoint(tmp_path / "run" / "checkpoint.pt", policy_state(policy, META, cfg))
+    ctrl = OnnxController(export_checkpoint(tmp_path / "run", tmp_path / "cs.onnx"))
+    x = np.random.default_rng(0).normal(size=(3, WINDOW, 12)).astype(np.float32)
+    with torch.no_grad():
+        np.testing.assert_allclose(ctrl.predict(x), policy(torch.as_tensor(x)).numpy(),
+                                   rtol=1e-5, atol=1e-6)
