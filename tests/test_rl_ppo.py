@@ -324,6 +324,13 @@ def test_critic_warmup_moves_the_value_head_only(tmp_path):
     final = _params(trainer)
     assert not torch.equal(final["actor_mean.0.weight"], after["actor_mean.0.weight"])
     trainer.close()
+    # the checkpoint rebuilds the asymmetric critic, and a resumed run carries on with it
+    loaded = load_policy(load_checkpoint(tmp_path / "run" / "checkpoint.pt"))
+    x, state = torch.randn(4, 20, 12), torch.rand(4, loaded.critic_state_size)
+    torch.testing.assert_close(loaded.get_value(x, state), trainer.policy.get_value(x, state))
+    resumed = Trainer.resume(tmp_path / "run")
+    assert resumed.policy.critic_state_size == loaded.critic_state_size > 0
+    resumed.close()
 
 
 def test_transfer_to_a_critic_state_needs_a_new_value_head(tmp_path):
