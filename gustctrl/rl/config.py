@@ -161,11 +161,13 @@ class PPOConfig:
     (one spawned process each) or ``"ray"`` (Ray actors, see `RayConfig`); absent (None):
     ``"batched"`` on the IBPM plant, ``"sync"`` otherwise.
 
-    ``clip_vloss`` clips each value prediction's change to ``clip_coef`` per iteration,
-    as CleanRL does; off by default here, since CleanRL scales its rewards to returns of
-    O(1) and this task's returns are O(10-100): a clip of 0.1 lets the value move by 0.1
-    an iteration and the critic never catches up (docs/training.md, "The value clip").
-    The runs made before this default changed say ``"clip_vloss": true`` in their configs.
+    ``clip_vloss`` (default on, as in CleanRL) clips each value prediction's change to
+    ``clip_coef`` per iteration. CleanRL scales its rewards to returns of O(1); this
+    task's returns are O(10-100), so a clip of 0.1 lets the value move by only 0.1 an
+    iteration and the critic never catches up: turn it off for a run from a pretrained
+    policy (docs/training.md, "The value clip"). From scratch, where the first returns are
+    O(-1000), the unclipped value loss dominates the clipped gradient norm of a shared
+    encoder and the policy stops learning, so the clip stays the default.
     ``update_obs_norm`` false freezes the observation statistics (those of a pretrained
     policy stay as it was fitted with). For the first ``critic_warmup_iterations``
     iterations only the value head (and a separate critic encoder) learns, the policy and
@@ -182,7 +184,7 @@ class PPOConfig:
     update_epochs: int = 8
     num_minibatches: int = 8
     clip_coef: float = 0.1
-    clip_vloss: bool = False
+    clip_vloss: bool = True
     vf_coef: float = 0.5
     ent_coef: float = 0.005
     max_grad_norm: float = 0.5

@@ -24,7 +24,7 @@ Conventions (paper Sec. II.B, Table II; CleanRL):
 - The value is bootstrapped at time-limit truncation and at the end of the rollout, not at
   a pitch-limit termination. GAE never chains across episodes.
 - Advantages are normalised per minibatch; the value loss is clipped only with
-  ``ppo.clip_vloss`` (off by default, see `PPOConfig`); the global gradient norm is
+  ``ppo.clip_vloss`` (on by default, see `PPOConfig`); the global gradient norm is
   clipped; Adam with eps = 1e-5; orthogonal initialisation (`networks`).
 - Actions are sampled in the normalised space; the environment clips them to [-1, 1], and
   the log-probability is that of the unclipped sample.
