@@ -141,7 +141,7 @@ def plant_meta(plant: Any, window: int) -> dict[str, Any]:
 
 
 def step_info(m: Measurement, step: int, commanded: float,
-              critic: np.ndarray | None = None) -> dict[str, Any]:
+              critic: np.ndarray) -> dict[str, Any]:
     """The info dict of a step (or reset): the measurement (C_dp as an array), the step
     index, the commanded physical action and the `critic_state` ``critic`` (shared by the
     single and vector envs)."""
@@ -149,8 +149,7 @@ def step_info(m: Measurement, step: int, commanded: float,
     info["cdp"] = np.asarray(m.cdp, dtype=float).copy()
     info["step"] = int(step)
     info["commanded_action"] = float(commanded)
-    if critic is not None:
-        info["critic_state"] = critic
+    info["critic_state"] = critic
     return info
 
 

@@ -171,6 +171,5 @@ def test_critic_state_reaches_the_value_head_only():
     q.reset_value_head(critic_state=True)
     assert q.config.critic_state and q.get_value(x, s2).shape == (8,)
     torch.testing.assert_close(q.action_mean(x), mean)
-    names = {n for n, _ in q.named_parameters()}
     assert {id(t) for t in q.critic_parameters()} == {
-        id(t) for n, t in q.named_parameters() if n.startswith("critic.")} and names
+        id(t) for n, t in q.named_parameters() if n.startswith("critic.")}

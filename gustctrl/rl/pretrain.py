@@ -266,8 +266,9 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
     policy.normalizer.reset_statistics()
     policy.normalizer.update(obs[:, -1])
 
+    critic = {id(p) for p in policy.critic_parameters()}
     actor_params = [p for n, p in policy.named_parameters()
-                    if not n.startswith(("critic.", "critic_encoder.", "actor_logstd"))]
+                    if id(p) not in critic and n != "actor_logstd"]
     bar = tqdm(total=cfg.epochs * (2 if cfg.fit_value else 1), desc="pretrain epochs",
                disable=not progress, leave=False)
     _fit(actor_params, lambda i: ((policy.action_mean(obs[i]) - target_a[i]) ** 2).mean(),
