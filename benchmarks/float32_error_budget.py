@@ -1,0 +1,112 @@
+"""Where the float32 plant's lift error comes from: float64 runs rounded to float32 at one place.
+
+`float32_accuracy.py` measures the whole float32 plant against float64. This diagnostic
+splits that difference by emulation: the closed loop (P control, alpha_ddot = Kp C_L) runs
+on the float64 plant, with the result of one kind of operation rounded to float32 (and
+back) every time it is produced, everything else in float64:
+
+- ``state``: the vorticity kept at the end of each step;
+- ``state-rel``: the same, rounded as its difference from the developed flow (what a
+  state stored relative to a float64 reference would keep);
+- ``psi``: the streamfunction kept at the end of each step;
+- ``if``: every output of the integrating factor (the half-step diffusion);
+- ``poisson``: every output of the lattice Green's function transforms;
+- ``rates``: every output of the nonlinear term (advection and gust forcing);
+- ``outputs``: all of ``state``, ``if``, ``poisson`` and ``rates`` together.
+
+The float32 plant itself also rounds inside each operation (the FFTs' own arithmetic);
+``outputs`` against ``float32`` says how much of its error rounding the results alone
+explains. Each line is the relative L2 difference of the lift history from the plain
+float64 run over ``--steps`` control steps, and the episode-reward difference.
+
+This reaches into private methods of the solver on purpose (it is a diagnostic of how the
+solver's arithmetic is composed, not a use of its API); it is not imported by the library.
+
+    python benchmarks/float32_error_budget.py [--cases single-15:3 --pivot mid --kp 50]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from float32_accuracy import _rel_l2, episode
+
+from gustctrl.evaluation import parse_cases
+from gustctrl.plant.ibpm import IBPMPlant
+
+MODES = ("state", "state-rel", "psi", "if", "poisson", "rates", "outputs")
+
+
+def _r32(x):
+    """``x`` rounded to single precision and returned in double (complex as complex64)."""
+    if not isinstance(x, torch.Tensor):
+        return x
+    if x.is_complex():
+        return x.to(torch.complex64).to(torch.complex128)
+    return x.float().double()
+
+
+def _wrap(obj, name: str, fn) -> None:
+    inner = getattr(obj, name)
+    setattr(obj, name, lambda *a, **k: fn(inner(*a, **k)))
+
+
+def rounded_plant(pivot: str, mode: str) -> IBPMPlant:
+    """A float64 plant whose solver rounds the results of ``mode`` to float32."""
+    plant = IBPMPlant(pivot=pivot, dtype="float64")
+    batch = plant._batch
+    solver = batch.solver
+    parts = {"state", "if", "poisson", "rates"} if mode == "outputs" else {mode}
+    if parts & {"state", "state-rel", "psi"}:
+        ref = torch.as_tensor(batch._initial.omega, dtype=torch.float64)
+        commit = solver._commit
+
+        def rounded_commit(omega, psi, f, *rest):
+            if "state" in parts:
+                omega = _r32(omega)
+            if "state-rel" in parts:
+                omega = _r32(omega - ref) + ref
+            if "psi" in parts:
+                psi = _r32(psi)
+            return commit(omega, psi, f, *rest)
+
+        solver._commit = rounded_commit
+    if "if" in parts:
+        _wrap(solver.half_if, "apply", _r32)
+    if "poisson" in parts:
+        for name in ("forward", "inverse", "solve"):
+            _wrap(solver.poisson, name, _r32)
+    if "rates" in parts:
+        _wrap(solver, "_rates", lambda out: (_r32(out[0]), out[1]))
+    return plant
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cases", default="single-15:3")
+    parser.add_argument("--pivot", default="mid")
+    parser.add_argument("--kp", type=float, default=50.0)
+    parser.add_argument("--steps", type=int, default=100)
+    parser.add_argument("--modes", default=",".join(MODES))
+    args = parser.parse_args()
+    modes = args.modes.split(",")
+    if unknown := set(modes) - set(MODES):
+        parser.error(f"--modes: unknown {sorted(unknown)}; choose from {', '.join(MODES)}")
+    for case in parse_cases(args.cases):
+        ref, r_ref = episode(IBPMPlant(pivot=args.pivot, dtype="float64"), case.gusts,
+                             args.kp, args.steps)
+        runs = [("float32", IBPMPlant(pivot=args.pivot, dtype="float32"))]
+        runs += [(m, rounded_plant(args.pivot, m)) for m in modes]
+        for name, plant in runs:
+            cl, r = episode(plant, case.gusts, args.kp, args.steps)
+            print(f"{case.name:14s} {args.pivot} Kp={args.kp:g}  {name:10s} rel L2 of C_L "
+                  f"{_rel_l2(ref, cl):.2e}  reward diff {r - r_ref:+.5f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
