@@ -97,11 +97,12 @@ def main() -> None:
     modes = args.modes.split(",")
     if unknown := set(modes) - set(MODES):
         parser.error(f"--modes: unknown {sorted(unknown)}; choose from {', '.join(MODES)}")
+    # Built once: every episode starts with a reset to the developed flow.
+    reference = IBPMPlant(pivot=args.pivot, dtype="float64")
+    runs = [("float32", IBPMPlant(pivot=args.pivot, dtype="float32"))]
+    runs += [(m, rounded_plant(args.pivot, m)) for m in modes]
     for case in parse_cases(args.cases):
-        ref, r_ref = episode(IBPMPlant(pivot=args.pivot, dtype="float64"), case.gusts,
-                             args.kp, args.steps)
-        runs = [("float32", IBPMPlant(pivot=args.pivot, dtype="float32"))]
-        runs += [(m, rounded_plant(args.pivot, m)) for m in modes]
+        ref, r_ref = episode(reference, case.gusts, args.kp, args.steps)
         for name, plant in runs:
             cl, r = episode(plant, case.gusts, args.kp, args.steps)
             print(f"{case.name:14s} {args.pivot} Kp={args.kp:g}  {name:10s} rel L2 of C_L "
