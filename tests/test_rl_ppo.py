@@ -159,6 +159,15 @@ def test_resume_continues_exactly(tmp_path):
     assert (tmp_path / "part" / "learning_curve.png").is_file()
 
 
+def test_old_policies_are_pruned_but_milestones_kept(tmp_path, monkeypatch):
+    monkeypatch.setattr(Trainer, "keep_policies", 2)
+    monkeypatch.setattr(Trainer, "milestone_every", 3)
+    trainer = train(_small(**{"ppo.iterations": 7}), tmp_path / "run")
+    kept = sorted(p.name for p in (tmp_path / "run" / "policies").glob("iter_*.pt"))
+    assert trainer.iteration == 7
+    assert kept == ["iter_00003.pt", "iter_00006.pt", "iter_00007.pt"]
+
+
 @pytest.mark.slow
 def test_kill_and_resume_equals_uninterrupted(tmp_path):
     cfg = _small(**{"ppo.iterations": 1000})

@@ -188,10 +188,13 @@ class Trainer:
     from pretraining or transfer, see `Trainer.initial_policy`), or continue one with
     `Trainer.resume`. `train` runs iterations until ``config.ppo.iterations``; after every
     iteration it writes ``checkpoint.pt`` (atomically), ``learning_curve.csv`` and the
-    policy of that iteration under ``policies/`` (the last ``keep_policies`` are kept).
+    policy of that iteration under ``policies/``: the last ``keep_policies`` are kept, and
+    every ``milestone_every``-th for good, so that a long run can still be evaluated at
+    earlier iterations (a policy is ~110 KB; 200 iterations keep 20 milestones).
     """
 
     keep_policies = 5
+    milestone_every = 10
 
     def __init__(self, config: TrainConfig, out_dir: str | Path,
                  policy: ActorCritic | None = None,
@@ -416,7 +419,9 @@ class Trainer:
         save_checkpoint(policies / f"iter_{self.iteration:05d}.pt", policy_state(
             self.policy, self.plant_meta, self.config, iteration=self.iteration))
         for old in sorted(policies.glob("iter_*.pt"))[: -self.keep_policies]:
-            old.unlink()
+            number = old.stem.removeprefix("iter_")
+            if not (number.isdigit() and int(number) % self.milestone_every == 0):
+                old.unlink()
         curves.write_curve_csv(self.out_dir / CURVE_NAME, self.curve)
         (self.out_dir / "config.json").write_text(self.config.to_json())
 
