@@ -16,8 +16,18 @@ back) every time it is produced, everything else in float64:
 
 The float32 plant itself also rounds inside each operation (the FFTs' own arithmetic);
 ``outputs`` against ``float32`` says how much of its error rounding the results alone
-explains. Each line is the relative L2 difference of the lift history from the plain
-float64 run over ``--steps`` control steps, and the episode-reward difference.
+explains. The complementary modes run the float32 plant with one kind of operation
+computed in float64 inside (its inputs cast up, its result cast back to float32):
+
+- ``f64-if``: the integrating factor;
+- ``f64-poisson``: the lattice Green's function transforms (forward, inverse, solve);
+- ``f64-rates``: the nonlinear term, with float64 reference velocities;
+- ``f64-slip``: the body slip of each projection (the forward transform, its partial
+  inverse at the body and the interpolation; the multipliers are float64 anyway);
+- ``f64-all``: all four.
+
+Each line is the relative L2 difference of the lift history from the plain float64 run
+over ``--steps`` control steps, and the episode-reward difference.
 
 This reaches into private methods of the solver on purpose (it is a diagnostic of how the
 solver's arithmetic is composed, not a use of its API); it is not imported by the library.
@@ -31,15 +41,19 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from float32_accuracy import _rel_l2, episode
 
 from gustctrl.evaluation import parse_cases
+from gustctrl.flow.lgf import LGFPoisson
+from gustctrl.flow.solver import _window_indices
 from gustctrl.plant.ibpm import IBPMPlant
 
 MODES = ("state", "state-rel", "psi", "if", "poisson", "rates", "outputs")
+MODES64 = ("f64-if", "f64-poisson", "f64-rates", "f64-slip", "f64-all")
 
 
 def _r32(x):
@@ -86,21 +100,81 @@ def rounded_plant(pivot: str, mode: str) -> IBPMPlant:
     return plant
 
 
+def mixed_plant(pivot: str, mode: str) -> IBPMPlant:
+    """A float32 plant whose solver computes ``mode``'s operations in float64 inside."""
+    plant = IBPMPlant(pivot=pivot, dtype="float32")
+    solver = plant._batch.solver
+    parts = {"if", "poisson", "rates", "slip"} if mode == "f64-all" else {mode[4:]}
+    p64 = solver.poisson.astype(torch.float64)
+    if "if" in parts:
+        half_if = solver.half_if.apply
+        solver.half_if.apply = lambda x: half_if(x.double()).float()
+    if "poisson" in parts:
+        solver.poisson.forward = lambda w: p64.forward(w.double()).to(torch.complex64)
+        solver.poisson.inverse = lambda h: p64.inverse(h.to(torch.complex128)).float()
+        solver.poisson.solve = lambda w: p64.solve(w.double()).float()
+    if "rates" in parts:
+        omega = np.asarray(plant._batch._initial.omega, dtype=float)
+        u, v = solver.grid.velocity(LGFPoisson(solver.grid).solve(omega))
+        wide = {"_y_xf": solver._y_xf.double(), "_x_yf": solver._x_yf.double()}
+        uv64 = (torch.as_tensor(u), torch.as_tensor(v))
+        rates = type(solver)._rates
+
+        def rates64(omega, psi, t, kin, check=False):
+            # swap the solver's float32 constants for float64 ones for the call
+            narrow = {k: getattr(solver, k) for k in wide}
+            uv32 = solver._ref["u"], solver._ref["v"]
+            for k, x in wide.items():
+                setattr(solver, k, x)
+            solver._ref["u"], solver._ref["v"] = uv64
+            try:
+                out, speed = rates(solver, omega.double(), psi.double(), t, kin, check)
+            finally:
+                for k, x in narrow.items():
+                    setattr(solver, k, x)
+                solver._ref["u"], solver._ref["v"] = uv32
+            return out.float(), speed
+
+        solver._rates = rates64
+    if "slip" in parts:
+        if solver._psi_table is not None:
+            raise SystemExit("f64-slip: written for the windowed-transform path (one plate)")
+        window64 = p64.window_inverse(*solver._read_win)
+        ec64 = torch.as_tensor(solver._ec[:, _window_indices(solver.grid, solver._read_win)]
+                               .toarray().T)
+
+        def project64(y, kin, stage):
+            # `BatchedFlowSolver._project` with the slip computed in float64
+            s_inv_t, corr_op = solver._stage_ops[stage]
+            psi_hat = p64.forward((y - solver._ref["omega"]).double())
+            slip = window64(psi_hat).reshape(y.shape[0], -1) @ ec64 + solver._ref["slip"]
+            z = (solver._constraint_rhs(*kin) - slip) @ s_inv_t
+            corr = solver._correction(z, corr_op)
+            y[(slice(None), *solver._corr_win)] += corr
+            psi_hat = psi_hat.to(torch.complex64) + solver._corr_forward(corr)
+            return z, corr, solver.poisson.inverse(psi_hat)
+
+        solver._project = project64
+    return plant
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="single-15:3")
     parser.add_argument("--pivot", default="mid")
     parser.add_argument("--kp", type=float, default=50.0)
     parser.add_argument("--steps", type=int, default=100)
-    parser.add_argument("--modes", default=",".join(MODES))
+    parser.add_argument("--modes", default=",".join(MODES + MODES64))
     args = parser.parse_args()
     modes = args.modes.split(",")
-    if unknown := set(modes) - set(MODES):
-        parser.error(f"--modes: unknown {sorted(unknown)}; choose from {', '.join(MODES)}")
+    if unknown := set(modes) - set(MODES + MODES64):
+        parser.error(f"--modes: unknown {sorted(unknown)}; choose from "
+                     f"{', '.join(MODES + MODES64)}")
     # Built once: every episode starts with a reset to the developed flow.
     reference = IBPMPlant(pivot=args.pivot, dtype="float64")
     runs = [("float32", IBPMPlant(pivot=args.pivot, dtype="float32"))]
-    runs += [(m, rounded_plant(args.pivot, m)) for m in modes]
+    runs += [(m, mixed_plant(args.pivot, m) if m in MODES64 else rounded_plant(args.pivot, m))
+             for m in modes]
     for case in parse_cases(args.cases):
         ref, r_ref = episode(reference, case.gusts, args.kp, args.steps)
         for name, plant in runs:
