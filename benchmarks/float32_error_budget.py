@@ -24,7 +24,7 @@ computed in float64 inside (its inputs cast up, its result cast back to float32)
 - ``f64-rates``: the nonlinear term, with float64 reference velocities;
 - ``f64-slip``: the body slip of each projection (the forward transform, its partial
   inverse at the body and the interpolation; the multipliers are float64 anyway);
-- ``f64-all``: all four.
+- ``f64-all``: all four; ``f64-if+slip`` and the like: the ones named.
 
 Each line is the relative L2 difference of the lift history from the plain float64 run
 over ``--steps`` control steps, and the episode-reward difference.
@@ -104,7 +104,7 @@ def mixed_plant(pivot: str, mode: str) -> IBPMPlant:
     """A float32 plant whose solver computes ``mode``'s operations in float64 inside."""
     plant = IBPMPlant(pivot=pivot, dtype="float32")
     solver = plant._batch.solver
-    parts = {"if", "poisson", "rates", "slip"} if mode == "f64-all" else {mode[4:]}
+    parts = {"if", "poisson", "rates", "slip"} if mode == "f64-all" else set(mode[4:].split("+"))
     p64 = solver.poisson.astype(torch.float64)
     if "if" in parts:
         half_if = solver.half_if.apply
@@ -167,13 +167,15 @@ def main() -> None:
     parser.add_argument("--modes", default=",".join(MODES + MODES64))
     args = parser.parse_args()
     modes = args.modes.split(",")
-    if unknown := set(modes) - set(MODES + MODES64):
+    known = set(MODES + MODES64) | {m for m in modes if m.startswith("f64-") and set(
+        m[4:].split("+")) <= {"if", "poisson", "rates", "slip"}}
+    if unknown := set(modes) - known:
         parser.error(f"--modes: unknown {sorted(unknown)}; choose from "
                      f"{', '.join(MODES + MODES64)}")
     # Built once: every episode starts with a reset to the developed flow.
     reference = IBPMPlant(pivot=args.pivot, dtype="float64")
     runs = [("float32", IBPMPlant(pivot=args.pivot, dtype="float32"))]
-    runs += [(m, mixed_plant(args.pivot, m) if m in MODES64 else rounded_plant(args.pivot, m))
+    runs += [(m, (mixed_plant if m.startswith("f64-") else rounded_plant)(args.pivot, m))
              for m in modes]
     for case in parse_cases(args.cases):
         ref, r_ref = episode(reference, case.gusts, args.kp, args.steps)
