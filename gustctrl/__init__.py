@@ -62,6 +62,7 @@ _API = {
     "evaluate": "gustctrl.evaluation",
     "Evaluator": "gustctrl.evaluation",
     "PlantSpec": "gustctrl.evaluation",
+    "paired": "gustctrl.evaluation",
     # the gymnasium task
     "ENV_ID": "gustctrl.env",
     "GustLiftEnv": "gustctrl.env",

@@ -23,6 +23,11 @@ Evaluation
     Determinism promised: same machine, same thread settings, same inputs give
     bit-identical metrics; other thread counts agree to ~1e-12.
 
+Paired comparison
+    `paired` compares two results on the same cases case by case (mean and median
+    difference, wins, a bootstrap interval, the Wilcoxon test); `load_results` reads the
+    JSON that ``gustctrl evaluate --out`` and ``gustctrl sweep --out`` write.
+
 Studies
     `sweep_kp` (the paper's ``fig:eval_single_mid``, ``fig:eval_three_mid``,
     ``tab:p_control``), `tune_pid` (Nelder-Mead on log-gains, or a seeded random search,
@@ -51,6 +56,7 @@ from gustctrl.evaluation.evaluator import (
     make_plant,
     runtime_key,
 )
+from gustctrl.evaluation.paired import PairedComparison, load_results, paired, select_result
 from gustctrl.evaluation.paper import PAPER
 from gustctrl.evaluation.studies import SweepResult, TuneResult, sweep, sweep_kp, tune_pid
 
@@ -62,6 +68,7 @@ __all__ = [
     "Case",
     "EvaluationResult",
     "Evaluator",
+    "PairedComparison",
     "PlantLike",
     "PlantSpec",
     "SweepResult",
@@ -72,9 +79,12 @@ __all__ = [
     "case_set",
     "check_training_cases",
     "evaluate",
+    "load_results",
     "make_plant",
+    "paired",
     "parse_cases",
     "runtime_key",
+    "select_result",
     "sweep",
     "sweep_kp",
     "training_rng",
