@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -355,6 +356,23 @@ def test_transfer_to_a_critic_state_needs_a_new_value_head(tmp_path):
     x = torch.randn(3, 20, 12)
     torch.testing.assert_close(policy.action_mean(x), load_policy(load_checkpoint(ckpt))
                                .action_mean(x))
+
+
+def test_transfer_resets_the_log_std_to_the_runs_own_initial_std(tmp_path):
+    src = Trainer(_small(**{"network.init_action_std": 1.0}), tmp_path / "src")
+    src.save()
+    src.close()
+    ckpt = tmp_path / "src" / "checkpoint.pt"
+    cfg = _small(**{"network.init_action_std": 0.3, "init.checkpoint": str(ckpt)})
+    kept, _ = Trainer.initial_policy(cfg, ckpt)
+    reset, _ = Trainer.initial_policy(cfg.override(**{"init.keep_log_std": False}), ckpt)
+    half = float(reset.action_half)
+    assert math.exp(kept.actor_logstd.item()) * half == pytest.approx(1.0, rel=1e-6)
+    assert math.exp(reset.actor_logstd.item()) * half == pytest.approx(0.3, rel=1e-6)
+    assert reset.config.init_action_std == 0.3       # and the saved config says so
+    trainer = Trainer(cfg.override(**{"init.keep_log_std": False}), tmp_path / "run")
+    assert math.exp(trainer.policy.actor_logstd.item()) * half == pytest.approx(0.3, rel=1e-6)
+    trainer.close()
 
 
 def test_warmup_starts_by_calibrating_the_value_to_zero_mean_advantage(tmp_path):

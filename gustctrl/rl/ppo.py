@@ -285,6 +285,9 @@ class Trainer:
         if not init.keep_obs_norm:
             policy.normalizer.reset_statistics()
         if not init.keep_log_std:
+            # the run's exploration std, not the one the checkpoint's network started with
+            policy.config = replace(policy.config,
+                                    init_action_std=config.network.init_action_std)
             with torch.no_grad():
                 policy.actor_logstd.fill_(policy.initial_log_std())
         opt = state.get("optimizer_state") if init.keep_optimizer else None
