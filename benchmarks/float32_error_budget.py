@@ -53,7 +53,16 @@ from gustctrl.flow.solver import _window_indices
 from gustctrl.plant.ibpm import IBPMPlant
 
 MODES = ("state", "state-rel", "psi", "if", "poisson", "rates", "outputs")
-MODES64 = ("f64-if", "f64-poisson", "f64-rates", "f64-slip", "f64-all")
+F64_PARTS = ("if", "poisson", "rates", "slip")
+MODES64 = (*(f"f64-{p}" for p in F64_PARTS), "f64-all")
+
+
+def _f64_parts(mode: str) -> set[str] | None:
+    """The operations a ``f64-...`` mode computes in float64 (None: not such a mode)."""
+    if not mode.startswith("f64-"):
+        return None
+    parts = set(F64_PARTS) if mode == "f64-all" else set(mode[4:].split("+"))
+    return parts if parts <= set(F64_PARTS) else None
 
 
 def _r32(x):
@@ -104,7 +113,7 @@ def mixed_plant(pivot: str, mode: str) -> IBPMPlant:
     """A float32 plant whose solver computes ``mode``'s operations in float64 inside."""
     plant = IBPMPlant(pivot=pivot, dtype="float32")
     solver = plant._batch.solver
-    parts = {"if", "poisson", "rates", "slip"} if mode == "f64-all" else set(mode[4:].split("+"))
+    parts = _f64_parts(mode)
     p64 = solver.poisson.astype(torch.float64)
     if "if" in parts:
         half_if = solver.half_if.apply
@@ -167,9 +176,7 @@ def main() -> None:
     parser.add_argument("--modes", default=",".join(MODES + MODES64))
     args = parser.parse_args()
     modes = args.modes.split(",")
-    known = set(MODES + MODES64) | {m for m in modes if m.startswith("f64-") and set(
-        m[4:].split("+")) <= {"if", "poisson", "rates", "slip"}}
-    if unknown := set(modes) - known:
+    if unknown := {m for m in modes if m not in MODES and _f64_parts(m) is None}:
         parser.error(f"--modes: unknown {sorted(unknown)}; choose from "
                      f"{', '.join(MODES + MODES64)}")
     # Built once: every episode starts with a reset to the developed flow.
