@@ -38,6 +38,7 @@ _API = {
     # plants
     "Plant": "gustctrl.plant.base",
     "Measurement": "gustctrl.plant.base",
+    "OBSERVATION_EXTRAS": "gustctrl.plant.base",
     "DEFAULT_SENSORS": "gustctrl.geometry",
     "IBPMPlant": "gustctrl.plant.ibpm",
     "BatchedIBPMPlant": "gustctrl.plant.ibpm",

@@ -5,9 +5,12 @@ alpha = 0 in the undisturbed flow with ``n_gusts`` gusts drawn from Table I, and
 commands the pitch acceleration once per control step.
 
 Observation
-    A float32 array of shape ``(window, n_sensors + 2)``: the last ``window`` observation
-    vectors [C_dp(1..n), C_L, alpha], oldest first, newest last. At reset the window is
-    filled by repeating the first observation.
+    A float32 array of shape ``(window, n_sensors + 2 + len(observation_extras))``: the
+    last ``window`` observation vectors [C_dp(1..n), C_L, alpha] (the paper's), oldest
+    first, newest last, each followed by the `gustctrl.plant.base.OBSERVATION_EXTRAS`
+    asked for (beyond the paper: ``"alpha_dot"``, ``"action"``, the applied pitch
+    acceleration of the step that ended). At reset the window is filled by repeating the
+    first observation.
 Action
     A float32 array of shape ``(1,)`` in the *normalised* range [-1, 1], mapped linearly
     onto the plant's input limits (alpha_ddot in [-10, 10] for the paper's plants). Actions
@@ -45,7 +48,7 @@ import numpy as np
 from gustctrl.controllers.base import DT_CONTROL
 from gustctrl.controllers.window import ObservationWindow
 from gustctrl.gusts import PAPER_GUST_STRENGTH, TABLE_I, GustSequence, sample_gusts
-from gustctrl.plant.base import Measurement, Plant, pivot_offset
+from gustctrl.plant.base import Measurement, Plant, check_observation_extras, pivot_offset
 from gustctrl.plant.factory import make_plant
 from gustctrl.reward import RewardConfig, step_reward
 from gustctrl.sim import resolve_steps
@@ -126,15 +129,18 @@ def check_task(pivot: str | float, n_gusts: int, episode_steps: int | None, wind
     pivot_offset(pivot)
 
 
-def plant_meta(plant: Any, window: int) -> dict[str, Any]:
-    """What a policy trained on ``plant`` with observation ``window`` must know about it
-    to be deployed on another one (a plant or a batch of plants)."""
+def plant_meta(plant: Any, window: int, extras: tuple[str, ...] = ()) -> dict[str, Any]:
+    """What a policy trained on ``plant`` with observation ``window`` and observation
+    ``extras`` must know about it to be deployed on another one (a plant or a batch of
+    plants). ``observation_size`` is the length of one observation vector the policy
+    reads: the plant's [C_dp, C_L, alpha] and the extras."""
     return {
         "dt_control": float(plant.dt_control),
         "action_limits": [float(v) for v in plant.action_limits],
         "pivot": float(plant.pivot),
         "sensor_positions": [float(v) for v in plant.sensor_positions],
-        "observation_size": int(plant.observation_size),
+        "observation_size": int(plant.observation_size) + len(extras),
+        "observation_extras": list(extras),
         "window": int(window),
         "alpha_limit": float(plant.alpha_limit),
     }
@@ -202,6 +208,9 @@ class GustLiftEnv(gym.Env):
         Reward scales; default the paper's.
     cl_ref : float, optional
         Reference lift (overrides ``reward.cl_ref``).
+    observation_extras : sequence of str, optional
+        `gustctrl.plant.base.OBSERVATION_EXTRAS` appended to each observation vector
+        (beyond the paper; default none).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
@@ -211,8 +220,11 @@ class GustLiftEnv(gym.Env):
                  plant_kwargs: Mapping[str, Any] | None = None, window: int = 20,
                  sensor_positions: Sequence[float] | None = None,
                  reward: RewardConfig | Mapping[str, float] | None = None,
-                 cl_ref: float | None = None, render_mode: str | None = None) -> None:
+                 cl_ref: float | None = None, render_mode: str | None = None,
+                 observation_extras: Sequence[str] | None = None) -> None:
         check_task(pivot, n_gusts, episode_steps, window, render_mode)
+        self.observation_extras = check_observation_extras(
+            None if observation_extras is None else list(observation_extras))
         self.pivot = pivot
         self.n_gusts = int(n_gusts)
         self.reward_config = _reward_config(reward, cl_ref)
@@ -224,7 +236,8 @@ class GustLiftEnv(gym.Env):
 
         lo, hi = (float(v) for v in self.plant.action_limits)
         self._action_mid, self._action_half = 0.5 * (hi + lo), 0.5 * (hi - lo)
-        self._window = ObservationWindow(int(window), self.plant.observation_size)
+        self._window = ObservationWindow(
+            int(window), self.plant.observation_size + len(self.observation_extras))
         self.observation_space = gym.spaces.Box(
             -np.inf, np.inf, shape=self._window.shape, dtype=np.float32
         )
@@ -258,7 +271,7 @@ class GustLiftEnv(gym.Env):
     @property
     def plant_meta(self) -> dict[str, Any]:
         """What a trained policy must know about the plant to be deployed on another one."""
-        return plant_meta(self.plant, self._window.shape[0])
+        return plant_meta(self.plant, self._window.shape[0], self.observation_extras)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None,
@@ -280,7 +293,7 @@ class GustLiftEnv(gym.Env):
         self._steps = 0
         self._prev_applied = 0.0
         self._done = False
-        obs = self._window.reset(m.observation())
+        obs = self._window.reset(m.observation(self.observation_extras))
         info = self._info(m, commanded=0.0)
         info["gusts"] = gusts.to_list()
         return obs, info
@@ -310,7 +323,7 @@ class GustLiftEnv(gym.Env):
         terminated = bool(cut)
         truncated = not terminated and self._steps >= self.episode_steps
         self._done = terminated or truncated
-        obs = self._window.push(m.observation())
+        obs = self._window.push(m.observation(self.observation_extras))
         return obs, float(reward), terminated, truncated, self._info(m, commanded)
 
     def _info(self, m: Measurement, commanded: float) -> dict[str, Any]:

@@ -39,6 +39,7 @@ from gustctrl.env import (
     step_info,
 )
 from gustctrl.gusts import sample_gusts
+from gustctrl.plant.base import check_observation_extras
 from gustctrl.plant.factory import make_plant_batch
 from gustctrl.reward import RewardConfig, step_reward
 
@@ -53,7 +54,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     num_envs : int
         Number of sub-environments.
     pivot, n_gusts, episode_steps, plant, plant_kwargs, window, sensor_positions, reward,
-    cl_ref, render_mode
+    cl_ref, render_mode, observation_extras
         As for `gustctrl.env.GustLiftEnv`; the default plant here is ``"ibpm"``.
     """
 
@@ -65,11 +66,14 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
                  plant_kwargs: Mapping[str, Any] | None = None, window: int = 20,
                  sensor_positions: Sequence[float] | None = None,
                  reward: RewardConfig | Mapping[str, float] | None = None,
-                 cl_ref: float | None = None, render_mode: str | None = None) -> None:
+                 cl_ref: float | None = None, render_mode: str | None = None,
+                 observation_extras: Sequence[str] | None = None) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) \
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         check_task(pivot, n_gusts, episode_steps, window, render_mode)
+        self.observation_extras = check_observation_extras(
+            None if observation_extras is None else list(observation_extras))
         if not isinstance(plant, str):
             raise TypeError(f"plant must be a kind string, got {plant!r}")
         self.num_envs = int(num_envs)
@@ -84,7 +88,8 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
                                                                         p.dt_control))
         lo, hi = (float(v) for v in p.action_limits)
         self._action_mid, self._action_half = 0.5 * (hi + lo), 0.5 * (hi - lo)
-        self._windows = [ObservationWindow(int(window), p.observation_size)
+        self._windows = [ObservationWindow(int(window),
+                                           p.observation_size + len(self.observation_extras))
                          for _ in range(self.num_envs)]
         self.single_observation_space = gym.spaces.Box(
             -np.inf, np.inf, shape=self._windows[0].shape, dtype=np.float32)
@@ -106,7 +111,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     @property
     def plant_meta(self) -> dict[str, Any]:
         """What a trained policy must know about the plant (`GustLiftEnv.plant_meta`)."""
-        return plant_meta(self.plants, self._windows[0].shape[0])
+        return plant_meta(self.plants, self._windows[0].shape[0], self.observation_extras)
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
         """The attribute ``name`` of every sub-environment (they share it)."""
@@ -184,7 +189,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             self._steps[i] += 1
             terminated[i] = cut
             truncated[i] = not cut and self._steps[i] >= self.episode_steps
-            self._obs[i] = self._windows[i].push(m.observation())
+            self._obs[i] = self._windows[i].push(m.observation(self.observation_extras))
             self._measurements[i] = m
             infos = self._add_info(infos, step_info(m, self._steps[i], commanded[i],
                                                     self._critic_state(i)), i)
@@ -202,7 +207,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         for i, g, m in zip(idx, gusts, self.plants.reset(gusts, idx), strict=True):
             self._steps[i] = 0
             self._prev_applied[i] = 0.0
-            self._obs[i] = self._windows[i].reset(m.observation())
+            self._obs[i] = self._windows[i].reset(m.observation(self.observation_extras))
             self._measurements[i] = m
             self._gusts[i] = g
             info = step_info(m, 0, 0.0, self._critic_state(i))

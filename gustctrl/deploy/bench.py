@@ -166,7 +166,7 @@ class _SessionOnly:
 
     def __init__(self, onnx, episode: list) -> None:
         self.session, self.feed = onnx.session, [onnx.output_name]
-        rows = [m.observation() for m in episode[: onnx.window]]
+        rows = [m.observation(onnx.info.observation_extras) for m in episode[: onnx.window]]
         rows += [rows[-1]] * (onnx.window - len(rows))
         self.inputs = {onnx.input_name: np.asarray([rows], dtype=np.float32)}
 

@@ -20,6 +20,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
+
 __all__ = [
     "FORMAT",
     "INPUT_NAME",
@@ -103,8 +105,10 @@ def weights_sha256(model: Any) -> str:
     return digest.hexdigest()
 
 
-def feature_table(sensor_positions: Sequence[float]) -> list[dict[str, Any]]:
-    """The observation features in input order: C_dp at each sensor, then C_L, then alpha."""
+def feature_table(sensor_positions: Sequence[float],
+                  extras: Sequence[str] = ()) -> list[dict[str, Any]]:
+    """The observation features in input order: C_dp at each sensor, then C_L, then alpha,
+    then the `gustctrl.plant.base.OBSERVATION_EXTRAS` named in ``extras``."""
     rows: list[dict[str, Any]] = [
         {"name": f"cdp_{i + 1}", "x": float(x),
          "description": "pressure-jump coefficient (P_lower - P_upper) / (0.5 rho U^2) at "
@@ -113,7 +117,15 @@ def feature_table(sensor_positions: Sequence[float]) -> list[dict[str, Any]]:
     ]
     rows.append({"name": "cl", "description": "lift coefficient (inertial frame)"})
     rows.append({"name": "alpha", "description": "pitch angle (rad), positive = nose down"})
+    rows += [{"name": name, "description": OBSERVATION_EXTRAS[name]} for name in extras]
     return rows
+
+
+def _extras(plant_meta: Mapping[str, Any], source: str) -> tuple[str, ...]:
+    try:
+        return check_observation_extras(plant_meta.get("observation_extras") or None)
+    except ValueError as exc:
+        raise MetadataError(f"{source}: plant_meta {exc}") from None
 
 
 def build_metadata(plant_meta: Mapping[str, Any], window: int, n_features: int,
@@ -142,16 +154,18 @@ def build_metadata(plant_meta: Mapping[str, Any], window: int, n_features: int,
         raise MetadataError(f"plant_meta lacks {missing}; the exported controller must say "
                             "which pivot, control step and sensors it was trained for")
     sensors = [float(x) for x in plant_meta["sensor_positions"]]
-    if len(sensors) + 2 != int(n_features):
-        raise MetadataError(f"plant_meta has {len(sensors)} sensors, so {len(sensors) + 2} "
-                            f"features, but the policy reads {n_features}")
+    extras = _extras(plant_meta, "the policy")
+    if len(sensors) + 2 + len(extras) != int(n_features):
+        raise MetadataError(f"plant_meta has {len(sensors)} sensors and the extras "
+                            f"{list(extras)}, so {len(sensors) + 2 + len(extras)} features, "
+                            f"but the policy reads {n_features}")
     config = None if training_config is None else json.loads(json.dumps(training_config))
     meta = {
         "gustctrl.format": FORMAT,
         "gustctrl.version": str(version),
         "window": str(int(window)),
         "n_features": str(int(n_features)),
-        "features": json.dumps(feature_table(sensors)),
+        "features": json.dumps(feature_table(sensors, extras)),
         "sensor_positions": json.dumps(sensors),
         "pivot": repr(float(plant_meta["pivot"])),
         "dt_control": repr(float(plant_meta["dt_control"])),
@@ -213,14 +227,17 @@ class ModelInfo:
         limits = parse("action_limits", list)
         pivot, dt = parse("pivot", float), parse("dt_control", float)
         features = parse("features", list)
+        plant_meta = parse("plant_meta", dict)
+        extras = _extras(plant_meta, source)
         try:
             config = json.loads(meta["training_config"])
         except ValueError:
             raise MetadataError(f"{source}: metadata 'training_config' is not JSON") from None
         checks = [
             (window >= 1, f"window must be >= 1, got {window}"),
-            (n_features == len(sensors) + 2,
-             f"n_features ({n_features}) must be the sensor count + 2 ({len(sensors) + 2})"),
+            (n_features == len(sensors) + 2 + len(extras),
+             f"n_features ({n_features}) must be the sensor count + 2 + the extras "
+             f"{list(extras)} ({len(sensors) + 2 + len(extras)})"),
             (len(features) == n_features,
              f"features lists {len(features)} entries for n_features = {n_features}"),
             (len(limits) == 2 and all(math.isfinite(float(v)) for v in limits)
@@ -243,8 +260,14 @@ class ModelInfo:
             sensor_positions=tuple(float(x) for x in sensors), pivot=pivot, dt_control=dt,
             action_limits=(float(limits[0]), float(limits[1])), encoder=meta["encoder"],
             training_config=config, training_config_sha256=meta["training_config_sha256"],
-            plant_meta=parse("plant_meta", dict),
+            plant_meta=plant_meta,
         )
+
+    @property
+    def observation_extras(self) -> tuple[str, ...]:
+        """The `gustctrl.plant.base.OBSERVATION_EXTRAS` after [C_dp, C_L, alpha] (checked
+        when parsed; none for the paper's observation)."""
+        return tuple(self.plant_meta.get("observation_extras") or ())
 
     def trained_on(self) -> dict[str, Any]:
         """The task of the training run: plant kind, pivot, gust count (when recorded)."""

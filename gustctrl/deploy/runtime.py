@@ -180,10 +180,10 @@ class OnnxController:
         self._window.clear()
 
     def __call__(self, measurement: Measurement) -> float:
-        obs = measurement.observation()
+        obs = measurement.observation(self.info.observation_extras)
         if not np.all(np.isfinite(obs)):
             raise ValueError(f"the measurement at t = {measurement.t} holds NaN or inf "
-                             "(C_dp, C_L or alpha); the controller state is unchanged")
+                             "(C_dp, C_L, alpha or an extra); the controller state is unchanged")
         window = self._window.push(obs)
         return float(self._session.run(self._output, {self._input: window[None]})[0][0, 0])
 
@@ -202,10 +202,13 @@ class OnnxController:
         """Refuse a plant whose features, control step, pivot or limits differ from training;
         warn when it is another kind of plant (e.g. linear-trained, run on IBPM)."""
         name = self.path.name
-        if plant.observation_size != self.n_features:
+        extras = self.info.observation_extras
+        if plant.observation_size + len(extras) != self.n_features:
             raise ValueError(f"{name} reads {self.n_features} observation features "
-                             f"({self.n_features - 2} sensors + C_L + alpha), the plant gives "
-                             f"{plant.observation_size}")
+                             f"({self.n_features - 2 - len(extras)} sensors + C_L + alpha"
+                             + "".join(f" + {e}" for e in extras)
+                             + f"), the plant gives {plant.observation_size}"
+                             + (" + the extras" if extras else ""))
         for what, have, want, close in (
             ("dt_control", float(plant.dt_control), self.info.dt_control,
              lambda a, b: math.isclose(a, b, rel_tol=1e-9, abs_tol=0.0)),

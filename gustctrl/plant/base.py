@@ -19,9 +19,39 @@ import numpy as np
 from gustctrl.geometry import DEFAULT_SENSORS, PIVOTS, pivot_offset
 from gustctrl.gusts import GustSequence
 
-__all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached",
-           "Plant", "PlantBatch", "PlantList", "SensorLayout", "check_plant_kind", "pivot_offset",
-           "plant_kind"]
+__all__ = ["DEFAULT_SENSORS", "OBSERVATION_EXTRAS", "PIVOTS", "BatchStep", "Measurement",
+           "PitchLimitReached", "Plant", "PlantBatch", "PlantList", "SensorLayout",
+           "check_observation_extras", "check_plant_kind", "pivot_offset", "plant_kind"]
+
+#: Entries a policy may read beyond the paper's observation [C_dp(1..n), C_L, alpha], each a
+#: `Measurement` attribute, appended in the order asked for. Both are already in the window
+#: implicitly (differences of alpha), but only to the precision of a second difference of a
+#: small angle, which a small network does not resolve; a PID law is a function of them and
+#: the recent lift alone (its velocity form a_k = a_{k-1} + ...), so a policy that reads them
+#: can imitate one.
+OBSERVATION_EXTRAS: dict[str, str] = {
+    "alpha_dot": "pitch rate (rad per convective time unit)",
+    "action": "pitch acceleration applied over the step that ended here (rad per convective "
+              "time unit squared, after saturation; 0 at reset)",
+}
+
+
+def check_observation_extras(extras: Any) -> tuple[str, ...]:
+    """``extras`` as a tuple of names of `OBSERVATION_EXTRAS`, or ValueError naming the bad
+    one (a list or tuple of distinct names; None or empty for the paper's observation)."""
+    if extras is None:
+        return ()
+    if isinstance(extras, str) or not isinstance(extras, list | tuple):
+        raise ValueError(f"observation_extras must be a list of names from "
+                         f"{sorted(OBSERVATION_EXTRAS)}, got {extras!r}")
+    bad = [e for e in extras if not isinstance(e, str) or e not in OBSERVATION_EXTRAS]
+    if bad:
+        raise ValueError(f"observation_extras: unknown entry {bad[0]!r}; valid: "
+                         f"{sorted(OBSERVATION_EXTRAS)}")
+    if len(set(extras)) != len(extras):
+        raise ValueError(f"observation_extras lists an entry twice: {list(extras)}")
+    return tuple(extras)
+
 
 class PitchLimitReached(RuntimeError):
     """Raised when a plant whose run ended at the pitch limit is stepped again."""
@@ -55,9 +85,11 @@ class Measurement:
     action: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
-    def observation(self) -> np.ndarray:
-        """The paper's observation vector [C_dp(1..n), C_L, alpha] (float64)."""
-        return np.concatenate([np.asarray(self.cdp, dtype=float), [self.cl, self.alpha]])
+    def observation(self, extras: tuple[str, ...] = ()) -> np.ndarray:
+        """The paper's observation vector [C_dp(1..n), C_L, alpha] (float64), followed by
+        the `OBSERVATION_EXTRAS` named in ``extras`` (checked by the caller)."""
+        return np.concatenate([np.asarray(self.cdp, dtype=float), [self.cl, self.alpha],
+                               [float(getattr(self, name)) for name in extras]])
 
     def to_dict(self) -> dict[str, Any]:
         return {

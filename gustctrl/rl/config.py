@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from gustctrl.env import GustLiftEnv
-from gustctrl.plant.base import pivot_offset
+from gustctrl.plant.base import check_observation_extras, pivot_offset
 from gustctrl.reward import RewardConfig
 
 #: Vector environments `gustctrl.rl.rollout.make_vector_env` builds in one process tree; a
@@ -70,9 +70,14 @@ class EnvConfig:
     window: int = 20
     sensor_positions: list[float] | None = None
     reward: RewardConfig = field(default_factory=RewardConfig)
+    observation_extras: list[str] = field(default_factory=list)
 
     def validate(self) -> None:
         pivot_offset(self.pivot)
+        try:
+            check_observation_extras(self.observation_extras)
+        except ValueError as exc:
+            raise ValueError(f"env.{exc}") from None
         _require(isinstance(self.n_gusts, int) and self.n_gusts >= 0,
                  f"env.n_gusts must be an integer >= 0, got {self.n_gusts!r}")
         if self.episode_steps is not None:
@@ -85,6 +90,7 @@ class EnvConfig:
             "pivot": self.pivot, "n_gusts": self.n_gusts, "episode_steps": self.episode_steps,
             "plant": self.plant, "plant_kwargs": dict(self.plant_kwargs), "window": self.window,
             "sensor_positions": self.sensor_positions, "reward": self.reward,
+            "observation_extras": list(self.observation_extras),
         }
 
     def make(self) -> GustLiftEnv:

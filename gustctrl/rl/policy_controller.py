@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from gustctrl.controllers.window import ObservationWindow
-from gustctrl.plant.base import Measurement, Plant, check_plant_kind
+from gustctrl.plant.base import Measurement, Plant, check_observation_extras, check_plant_kind
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
 
@@ -54,6 +54,9 @@ class PolicyController:
         self.dt_control: float | None = self.plant_meta.get("dt_control")
         self.checkpoint = None if checkpoint is None else str(checkpoint)
         self.trained_plant = trained_plant
+        # policies trained before observation extras existed read the paper's vector
+        self.observation_extras = check_observation_extras(
+            self.plant_meta.get("observation_extras") or None)
         self._window = ObservationWindow(policy.window, policy.obs_size)
 
     @classmethod
@@ -70,14 +73,16 @@ class PolicyController:
 
     @torch.no_grad()
     def __call__(self, measurement: Measurement) -> float:
-        window = self._window.push(measurement.observation())
+        window = self._window.push(measurement.observation(self.observation_extras))
         return float(self.policy(torch.from_numpy(window)[None])[0, 0])
 
     def check_plant(self, plant: Plant) -> None:
         """Refuse a plant whose observation, control step, pivot or limits differ from training."""
-        if plant.observation_size != self.policy.obs_size:
+        extras = self.observation_extras
+        if plant.observation_size + len(extras) != self.policy.obs_size:
             raise ValueError(f"the policy reads {self.policy.obs_size} observation entries, the "
-                             f"plant gives {plant.observation_size}")
+                             f"plant gives {plant.observation_size}"
+                             + (f" and the extras {list(extras)}" if extras else ""))
         check_plant_kind(self.trained_plant, plant,
                          f"the policy {self.checkpoint}" if self.checkpoint else "the policy")
         meta = self.plant_meta
