@@ -10,7 +10,12 @@ from gustctrl.controllers import P
 from gustctrl.env import GustLiftEnv
 from gustctrl.rl import TrainConfig, load_checkpoint, load_policy, pretrain, train
 from gustctrl.rl.ppo import Trainer
-from gustctrl.rl.pretrain import collect_expert_data, evaluate_controller
+from gustctrl.rl.pretrain import (
+    collect_dagger_data,
+    collect_expert_data,
+    evaluate_controller,
+    evaluate_policy,
+)
 
 # every test here pretrains or trains a policy (a shared fixture): the whole module is slow
 pytestmark = pytest.mark.slow
@@ -147,3 +152,45 @@ def test_expert_data_carries_critic_states_for_an_asymmetric_critic():
     policy = ActorCritic(20, 12, NetworkConfig(critic_state=True))
     report = pretrain_policy(policy, data, PretrainConfig(expert="p:kp=20", epochs=3))
     assert report.value_mse is not None and np.isfinite(report.value_mse)
+
+
+class _LiftLabel:
+    """A stateless 'expert' whose action is a known function of the lift: alpha_ddot = 40 C_L."""
+
+    def reset(self) -> None:
+        pass
+
+    def __call__(self, m) -> float:
+        return 40.0 * m.cl
+
+
+def test_dagger_data_are_the_policy_driven_episodes_labelled_by_the_expert(pretrained):
+    policy = pretrained[2]
+    env = GustLiftEnv(pivot="mid", n_gusts=1)
+    seeds = [31, 32]
+    data = collect_dagger_data(env, _LiftLabel(), policy, seeds, progress=False)
+    # the policy drove: the episode rewards are the deterministic policy's
+    np.testing.assert_allclose(data.episode_rewards, evaluate_policy(policy, env, seeds))
+    # the expert labelled: each label is its (normalised, saturated) action on the lift of
+    # the newest observation (column n_sensors of the window's last row)
+    cl = data.obs[:, -1, env.plant.n_sensors].astype(float)
+    np.testing.assert_allclose(data.actions[:, 0], np.clip(40.0 * cl / 10.0, -1, 1), atol=1e-5)
+    with torch.no_grad():
+        driven = torch.clamp(policy.action_mean(torch.as_tensor(data.obs)), -1, 1).numpy()
+    assert np.abs(driven[:, 0] - data.actions[:, 0]).max() > 0.05  # labels are not the driver's
+
+
+def test_dagger_rounds_add_policy_driven_data_and_refit(tmp_path):
+    cfg = TrainConfig.from_dict({**PRETRAIN, "pretrain": {
+        **PRETRAIN["pretrain"], "expert": "pid:kp=20,ki=400,kd=0.5", "episodes": 2,
+        "epochs": 3, "dagger_rounds": 2}})
+    _, report = pretrain(cfg, tmp_path, eval_episodes=2)
+    _, plain = pretrain(cfg.override(**{"pretrain.dagger_rounds": 0}), None, eval_episodes=0)
+    assert (report.dagger_rounds, plain.dagger_rounds) == (2, 0)
+    # the expert's episodes, then two rounds of policy-driven ones (which a poor early
+    # policy may end at the pitch limit, so shorter than 100 steps)
+    assert plain.samples == 2 * 100
+    assert 2 * 100 + 2 * 2 < report.samples <= 3 * 2 * 100
+    with pytest.raises(ValueError, match=r"pretrain\.dagger_rounds"):
+        TrainConfig.from_dict({**PRETRAIN, "pretrain": {**PRETRAIN["pretrain"],
+                                                        "dagger_rounds": -1}})

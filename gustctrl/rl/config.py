@@ -234,7 +234,10 @@ class PretrainConfig:
     collected on the training environment, then ``epochs`` passes of Adam minimise the MSE
     between the policy mean and the expert's (normalised, saturated) action, and, when
     ``fit_value`` is set, the MSE between the value head and the expert's discounted
-    returns.
+    returns. ``dagger_rounds`` (default 0) then repeats, each time: ``episodes`` more
+    episodes driven by the fitted policy and labelled by the expert
+    (`gustctrl.rl.pretrain.collect_dagger_data`), added to the data, and ``epochs`` more
+    passes of the fit from the current weights.
     """
 
     expert: str = "p:kp=80"
@@ -244,12 +247,16 @@ class PretrainConfig:
     learning_rate: float = 1e-3
     fit_value: bool = True
     gamma: float = 0.99
+    dagger_rounds: int = 0
 
     def validate(self) -> None:
         _require(isinstance(self.expert, str) and self.expert != "",
                  f"pretrain.expert must be a controller spec string, got {self.expert!r}")
         for name in ("episodes", "epochs", "batch_size"):
             _positive_int("pretrain", name, getattr(self, name))
+        _require(isinstance(self.dagger_rounds, int) and not isinstance(self.dagger_rounds, bool)
+                 and self.dagger_rounds >= 0,
+                 f"pretrain.dagger_rounds must be an integer >= 0, got {self.dagger_rounds!r}")
         _in_range("pretrain", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         _in_range("pretrain", "gamma", self.gamma, 0.0, 1.0)
 

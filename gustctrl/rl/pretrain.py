@@ -12,6 +12,11 @@
 3. `evaluate_policy` and `evaluate_controller` run the deterministic policy and the
    expert on the same gusts, so the report says how much of the expert's reward the
    imitation keeps.
+4. `collect_dagger_data` (DAgger, Ross et al. 2011; ``pretrain.dagger_rounds``) lets the
+   fitted policy drive while the expert, fed every measurement of that trajectory, labels
+   each step with what it would have done. A closed loop drifts from the expert's states
+   as soon as the imitation is imperfect, and a stateful expert (a PID's integral) is most
+   sensitive to that; these labels teach the policy the way back from where it drifts.
 
 Each function takes a `GustLiftEnv` (one episode after another) or a
 `gustctrl.vector_env.GustLiftVectorEnv` (``num_envs`` episodes at a time on one batched
@@ -39,6 +44,7 @@ from gustctrl.vector_env import GustLiftVectorEnv
 __all__ = [
     "ExpertData",
     "PretrainReport",
+    "collect_dagger_data",
     "collect_expert_data",
     "evaluate_controller",
     "evaluate_policy",
@@ -48,7 +54,9 @@ __all__ = [
     "run_episodes",
 ]
 
-Act = Callable[[np.ndarray, Measurement], float]
+#: An actor: ``act(window, measurement)`` returns the normalised action to apply, or a pair
+#: (action to apply, action to record as the label) when another controller labels the step.
+Act = Callable[[np.ndarray, Measurement], "float | tuple[float, float]"]
 
 
 def make_expert(spec: str | dict[str, Any]) -> Any:
@@ -77,6 +85,12 @@ class ExpertData:
     def __len__(self) -> int:
         return len(self.actions)
 
+    def concat(self, other: ExpertData) -> ExpertData:
+        """These transitions followed by ``other``'s."""
+        return ExpertData(*(np.concatenate([getattr(self, f), getattr(other, f)])
+                            for f in ("obs", "actions", "returns", "episode_rewards",
+                                      "episode_cut", "critic_states")))
+
 
 @dataclass
 class PretrainReport:
@@ -90,21 +104,28 @@ class PretrainReport:
     expert_mean_reward: float
     policy_mean_reward: float | None = None
     reward_ratio: float | None = None
+    dagger_rounds: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
-def run_episode(env: GustLiftEnv, act: Callable[[np.ndarray, Measurement], float],
-                seed: int | None = None, gusts: Any = None) -> dict[str, Any]:
-    """One episode where ``act(window, measurement)`` returns the normalised action."""
+def _drive_and_label(out: float | tuple[float, float]) -> tuple[float, float]:
+    return (float(out[0]), float(out[1])) if isinstance(out, tuple) else (float(out),
+                                                                          float(out))
+
+
+def run_episode(env: GustLiftEnv, act: Act, seed: int | None = None,
+                gusts: Any = None) -> dict[str, Any]:
+    """One episode where ``act(window, measurement)`` returns the normalised action (or
+    the pair applied, recorded; see `Act`)."""
     obs, info = env.reset(seed=seed, options=None if gusts is None else {"gusts": gusts})
     windows, actions, rewards, states = [], [], [], []
     done, cut = False, False
     while not done:
-        a = float(act(obs, env.measurement))
+        a, label = _drive_and_label(act(obs, env.measurement))
         windows.append(obs)
-        actions.append(a)
+        actions.append(label)
         states.append(info["critic_state"])
         obs, r, cut, truncated, info = env.step(np.array([a], dtype=np.float32))
         rewards.append(r)
@@ -150,9 +171,9 @@ def _vector_episodes(env: GustLiftVectorEnv, make_act: Callable[[], Act],
         measurements = env.measurements
         a = np.zeros(n, dtype=np.float32)
         for i in np.flatnonzero(running):
-            a[i] = float(acts[i](obs[i], measurements[i]))
+            a[i], label = _drive_and_label(acts[i](obs[i], measurements[i]))
             rec[i]["obs"].append(obs[i])
-            rec[i]["actions"].append(float(a[i]))
+            rec[i]["actions"].append(label)
             rec[i]["critic_states"].append(info["critic_state"][i].copy())
         obs, r, terminated, truncated, info = env.step(a[:, None])
         for i in np.flatnonzero(running):
@@ -213,6 +234,32 @@ def collect_expert_data(env: GustLiftEnv | GustLiftVectorEnv, expert: Any, seeds
     """
     episodes = run_episodes(env, _expert_acts(env, expert), seeds, progress,
                             desc="expert episodes")
+    return _as_data(episodes, gamma)
+
+
+def collect_dagger_data(env: GustLiftEnv | GustLiftVectorEnv, expert: Any,
+                        policy: ActorCritic, seeds: list[int], gamma: float = 0.99,
+                        progress: bool = False) -> ExpertData:
+    """One episode per seed driven by the deterministic ``policy``, each step labelled
+    with the action of ``expert`` (a fresh copy per episode, fed every measurement of the
+    episode, so a stateful expert's state follows the trajectory the policy drives).
+
+    The returns and episode rewards are the policy's.
+    """
+    experts, drive = _expert_acts(env, expert), _policy_act(policy)
+
+    def make() -> Act:
+        label = experts()
+
+        def act(window: np.ndarray, m: Measurement) -> tuple[float, float]:
+            return drive(window, m), label(window, m)
+
+        return act
+
+    return _as_data(run_episodes(env, make, seeds, progress, desc="DAgger episodes"), gamma)
+
+
+def _as_data(episodes: list[dict[str, Any]], gamma: float) -> ExpertData:
     return ExpertData(
         obs=np.concatenate([e["obs"] for e in episodes]).astype(np.float32),
         actions=np.concatenate([e["actions"] for e in episodes])[:, None].astype(np.float32),

@@ -29,6 +29,7 @@ from gustctrl.rl.ppo import (
 )
 from gustctrl.rl.pretrain import (
     PretrainReport,
+    collect_dagger_data,
     collect_expert_data,
     evaluate_controller,
     evaluate_policy,
@@ -47,7 +48,8 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
              ) -> tuple[ActorCritic, PretrainReport]:
     """Imitate ``config.pretrain.expert`` on the training environment.
 
-    The expert data come from the "pretrain" seed stream, round 0; the report compares the
+    The expert data come from the "pretrain" seed stream, round 0; DAgger round r
+    (``pretrain.dagger_rounds``) drives episodes of round 3 + r. The report compares the
     deterministic policy with the expert on ``eval_episodes`` other episodes (round 1).
     On the IBPM plant the episodes run side by side on batched plants (at most
     ``ppo.num_envs`` at a time, in the plant's configured precision), elsewhere one after
@@ -70,6 +72,17 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
     policy = ActorCritic(meta["window"], meta["observation_size"], config.network, lo, hi)
     fit_seed = stream_seed(config.seed, "pretrain", 2)
     report = pretrain_policy(policy, data, cfg, seed=fit_seed, progress=progress)
+    expert_reward = report.expert_mean_reward
+    for r in range(cfg.dagger_rounds):
+        env = _episode_env(config, cfg.episodes)
+        seeds = env_seeds(config.seed, "pretrain", 3 + r, cfg.episodes)
+        data = data.concat(collect_dagger_data(env, expert, policy, seeds, cfg.gamma,
+                                               progress=progress))
+        env.close()
+        report = pretrain_policy(policy, data, cfg, progress=progress,
+                                 seed=stream_seed(config.seed, "pretrain", 2, r + 1))
+    report.expert_mean_reward = expert_reward
+    report.dagger_rounds = cfg.dagger_rounds
     if eval_episodes > 0:
         seeds = env_seeds(config.seed, "pretrain", 1, eval_episodes)
         env = _episode_env(config, eval_episodes)
