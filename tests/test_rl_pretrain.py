@@ -194,3 +194,16 @@ def test_dagger_rounds_add_policy_driven_data_and_refit(tmp_path):
     with pytest.raises(ValueError, match=r"pretrain\.dagger_rounds"):
         TrainConfig.from_dict({**PRETRAIN, "pretrain": {**PRETRAIN["pretrain"],
                                                         "dagger_rounds": -1}})
+
+
+def test_saturation_loss_only_counts_a_mean_short_of_the_experts_limit():
+    from gustctrl.rl.pretrain import _imitation_loss
+
+    mean = torch.tensor([[1.5], [0.8], [1.5], [-1.3], [-0.9]])
+    target = torch.tensor([[1.0], [1.0], [0.5], [-1.0], [-1.0]])
+    per_row = [0.0, 0.04, 1.0, 0.0, 0.01]
+    assert float(_imitation_loss(mean, target, "saturation")) == pytest.approx(np.mean(per_row))
+    plain = [0.25, 0.04, 1.0, 0.09, 0.01]
+    assert float(_imitation_loss(mean, target, "mse")) == pytest.approx(np.mean(plain))
+    with pytest.raises(ValueError, match=r"pretrain\.loss"):
+        TrainConfig.from_dict({**PRETRAIN, "pretrain": {**PRETRAIN["pretrain"], "loss": "l1"}})

@@ -226,6 +226,10 @@ class PPOConfig:
                  f"the IBPM plant, sync otherwise), got {self.vector!r}")
 
 
+#: Imitation losses of `PretrainConfig.loss`.
+PRETRAIN_LOSSES = ("mse", "saturation")
+
+
 @dataclass(frozen=True)
 class PretrainConfig:
     """Expert pretraining: regress the policy mean onto an expert's actions (MSE).
@@ -238,6 +242,12 @@ class PretrainConfig:
     episodes driven by the fitted policy and labelled by the expert
     (`gustctrl.rl.pretrain.collect_dagger_data`), added to the data, and ``epochs`` more
     passes of the fit from the current weights.
+
+    ``loss`` is ``"mse"`` (the paper's squared error) or ``"saturation"``: the squared
+    error of the *saturated* action where the expert's action is at a limit (so a mean
+    beyond the limit costs nothing there, as the plant clips it) and the plain squared
+    error elsewhere. With ``"mse"`` a policy fitted to an expert that holds a limit
+    hovers around it, half the time just inside, and lets go early.
     """
 
     expert: str = "p:kp=80"
@@ -248,12 +258,15 @@ class PretrainConfig:
     fit_value: bool = True
     gamma: float = 0.99
     dagger_rounds: int = 0
+    loss: str = "mse"
 
     def validate(self) -> None:
         _require(isinstance(self.expert, str) and self.expert != "",
                  f"pretrain.expert must be a controller spec string, got {self.expert!r}")
         for name in ("episodes", "epochs", "batch_size"):
             _positive_int("pretrain", name, getattr(self, name))
+        _require(self.loss in PRETRAIN_LOSSES, f"pretrain.loss must be one of "
+                 f"{list(PRETRAIN_LOSSES)}, got {self.loss!r}")
         _require(isinstance(self.dagger_rounds, int) and not isinstance(self.dagger_rounds, bool)
                  and self.dagger_rounds >= 0,
                  f"pretrain.dagger_rounds must be an integer >= 0, got {self.dagger_rounds!r}")

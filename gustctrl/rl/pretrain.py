@@ -289,6 +289,16 @@ def _fit(params: list[torch.nn.Parameter], loss_fn: Callable[[torch.Tensor], tor
             bar.update(1)
 
 
+def _imitation_loss(mean: torch.Tensor, target: torch.Tensor, kind: str) -> torch.Tensor:
+    """Mean squared imitation error (`gustctrl.rl.config.PretrainConfig.loss`); the
+    targets are normalised and saturated, so exactly +-1 where the expert is at a limit."""
+    if kind == "saturation":
+        # at a limit, only a mean short of it is an error; past it the plant clips anyway
+        mean = torch.where(target >= 1.0, torch.clamp(mean, max=1.0),
+                           torch.where(target <= -1.0, torch.clamp(mean, min=-1.0), mean))
+    return ((mean - target) ** 2).mean()
+
+
 def _rows(x: torch.Tensor | None, i: torch.Tensor) -> torch.Tensor | None:
     return None if x is None else x[i]
 
@@ -318,7 +328,8 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
                     if id(p) not in critic and n != "actor_logstd"]
     bar = tqdm(total=cfg.epochs * (2 if cfg.fit_value else 1), desc="pretrain epochs",
                disable=not progress, leave=False)
-    _fit(actor_params, lambda i: ((policy.action_mean(obs[i]) - target_a[i]) ** 2).mean(),
+    _fit(actor_params, lambda i: _imitation_loss(policy.action_mean(obs[i]), target_a[i],
+                                                  cfg.loss),
          len(data), cfg, rng, bar)
     value_mse = None
     if cfg.fit_value:
