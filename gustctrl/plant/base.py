@@ -25,10 +25,11 @@ __all__ = ["DEFAULT_SENSORS", "OBSERVATION_EXTRAS", "PIVOTS", "BatchStep", "Meas
 
 #: Entries a policy may read beyond the paper's observation [C_dp(1..n), C_L, alpha], each a
 #: `Measurement` attribute, appended in the order asked for. Both are already in the window
-#: implicitly (differences of alpha), but only to the precision of a second difference of a
-#: small angle, which a small network does not resolve; a PID law is a function of them and
-#: the recent lift alone (its velocity form a_k = a_{k-1} + ...), so a policy that reads them
-#: can imitate one.
+#: implicitly (differences of alpha), but only through second differences of a small
+#: angle, which a small network resolves poorly; a PID law with full back-calculation is a
+#: function of them and the recent lift alone (its velocity form a_k = a_{k-1} + ...), so a
+#: policy that reads them can imitate one (docs/training.md, "A PID expert the policy can
+#: read").
 OBSERVATION_EXTRAS: dict[str, str] = {
     "alpha_dot": "pitch rate (rad per convective time unit)",
     "action": "pitch acceleration applied over the step that ended here (rad per convective "
