@@ -223,8 +223,7 @@ class GustLiftEnv(gym.Env):
                  cl_ref: float | None = None, render_mode: str | None = None,
                  observation_extras: Sequence[str] | None = None) -> None:
         check_task(pivot, n_gusts, episode_steps, window, render_mode)
-        self.observation_extras = check_observation_extras(
-            None if observation_extras is None else list(observation_extras))
+        self.observation_extras = check_observation_extras(observation_extras)
         self.pivot = pivot
         self.n_gusts = int(n_gusts)
         self.reward_config = _reward_config(reward, cl_ref)

@@ -72,8 +72,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
                 or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         check_task(pivot, n_gusts, episode_steps, window, render_mode)
-        self.observation_extras = check_observation_extras(
-            None if observation_extras is None else list(observation_extras))
+        self.observation_extras = check_observation_extras(observation_extras)
         if not isinstance(plant, str):
             raise TypeError(f"plant must be a kind string, got {plant!r}")
         self.num_envs = int(num_envs)

@@ -123,7 +123,7 @@ def feature_table(sensor_positions: Sequence[float],
 
 def _extras(plant_meta: Mapping[str, Any], source: str) -> tuple[str, ...]:
     try:
-        return check_observation_extras(plant_meta.get("observation_extras") or None)
+        return check_observation_extras(plant_meta.get("observation_extras"))
     except ValueError as exc:
         raise MetadataError(f"{source}: plant_meta {exc}") from None
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import numbers
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,10 +40,10 @@ OBSERVATION_EXTRAS: dict[str, str] = {
 
 def check_observation_extras(extras: Any) -> tuple[str, ...]:
     """``extras`` as a tuple of names of `OBSERVATION_EXTRAS`, or ValueError naming the bad
-    one (a list or tuple of distinct names; None or empty for the paper's observation)."""
+    one (a sequence of distinct names; None or empty for the paper's observation)."""
     if extras is None:
         return ()
-    if isinstance(extras, str) or not isinstance(extras, list | tuple):
+    if isinstance(extras, str | bytes) or not isinstance(extras, Sequence):
         raise ValueError(f"observation_extras must be a list of names from "
                          f"{sorted(OBSERVATION_EXTRAS)}, got {extras!r}")
     bad = [e for e in extras if not isinstance(e, str) or e not in OBSERVATION_EXTRAS]

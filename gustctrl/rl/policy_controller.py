@@ -56,7 +56,7 @@ class PolicyController:
         self.trained_plant = trained_plant
         # policies trained before observation extras existed read the paper's vector
         self.observation_extras = check_observation_extras(
-            self.plant_meta.get("observation_extras") or None)
+            self.plant_meta.get("observation_extras"))
         self._window = ObservationWindow(policy.window, policy.obs_size)
 
     @classmethod

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -87,9 +87,8 @@ class ExpertData:
 
     def concat(self, other: ExpertData) -> ExpertData:
         """These transitions followed by ``other``'s."""
-        return ExpertData(*(np.concatenate([getattr(self, f), getattr(other, f)])
-                            for f in ("obs", "actions", "returns", "episode_rewards",
-                                      "episode_cut", "critic_states")))
+        return ExpertData(*(np.concatenate([getattr(self, f.name), getattr(other, f.name)])
+                            for f in fields(self)))
 
 
 @dataclass
