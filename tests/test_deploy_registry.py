@@ -74,6 +74,14 @@ def test_default_comparison_specs_filter_by_pivot_and_plant():
         default_comparison_specs("tail")
 
 
+def test_labels_tell_imitation_from_rl():
+    # Pretrained on an expert with no PPO iteration: a supervised copy, not RL.
+    assert get_shipped("ibpm_mid_three_pid").label.startswith("imitation ibpm_mid_three_pid (")
+    assert get_shipped("ibpm_mid_single_pretrained").label.startswith("imitation ")
+    assert get_shipped("ibpm_mid_three").label.startswith("RL ibpm_mid_three (")
+    assert get_shipped("linear_mid_single").label.startswith("RL ")  # pretrained + 50 PPO
+
+
 @pytest.fixture
 def root(tmp_path):
     """A scratch repository root holding a copy of the shipped checkpoint."""

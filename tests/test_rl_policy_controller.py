@@ -74,7 +74,7 @@ def test_check_plant_refuses_another_setup(checkpoint):
         ctrl.check_plant(LinearPlant(pivot="quarter"))
     with pytest.raises(ValueError, match="dt_control"):
         ctrl.check_plant(LinearPlant(dt_control=0.06))
-    with pytest.raises(ValueError, match="observation entries"):
+    with pytest.raises(ValueError, match="observation features"):
         ctrl.check_plant(LinearPlant(sensor_positions=[0.0, 0.1]))
     with pytest.raises(ValueError, match="sensor_positions"):
         ctrl.check_plant(LinearPlant(sensor_positions=np.linspace(-0.4, 0.4, 10)))

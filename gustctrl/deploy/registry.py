@@ -104,11 +104,15 @@ class ShippedController:
 
     @property
     def label(self) -> str:
-        """A legend label saying what it was trained on: ``"RL linear-mid-single (linear, mid,
-        1 gust)"``."""
+        """A legend label saying how and on what it was trained: ``"RL linear_mid_single
+        (trained on linear, mid, 1 gust)"``, or ``"imitation ibpm_mid_three_pid (trained on
+        ibpm, mid, 3 gusts)"`` for a policy that was only pretrained on an expert (no PPO
+        iteration), so a supervised copy of P or PID is not passed off as reinforcement
+        learning in a legend."""
         t = self.trained_on
         gusts = f"{t['n_gusts']} gust{'' if t['n_gusts'] == 1 else 's'}"
-        return f"RL {self.name} (trained on {t['plant']}, {t['pivot']}, {gusts})"
+        how = "imitation" if t.get("pretrain_expert") and not t.get("iterations") else "RL"
+        return f"{how} {self.name} (trained on {t['plant']}, {t['pivot']}, {gusts})"
 
     def spec(self) -> dict[str, Any]:
         """The controller spec ``{"type": "onnx", "path": ...}`` (absolute path)."""

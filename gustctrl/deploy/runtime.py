@@ -15,7 +15,6 @@ from the ``weights_sha256`` written at export (`check_weights`).
 
 from __future__ import annotations
 
-import math
 import warnings
 from pathlib import Path
 from typing import Any
@@ -25,7 +24,7 @@ import onnxruntime as ort
 
 from gustctrl.controllers.window import ObservationWindow
 from gustctrl.deploy.metadata import WEIGHTS_KEY, MetadataError, ModelInfo, weights_sha256
-from gustctrl.plant.base import Measurement, Plant, check_plant_kind
+from gustctrl.plant.base import Measurement, Plant, check_trained_setup
 
 __all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_weights", "open_session"]
 
@@ -201,31 +200,12 @@ class OnnxController:
     def check_plant(self, plant: Plant) -> None:
         """Refuse a plant whose features, control step, pivot or limits differ from training;
         warn when it is another kind of plant (e.g. linear-trained, run on IBPM)."""
-        name = self.path.name
-        extras = self.info.observation_extras
-        if plant.observation_size + len(extras) != self.n_features:
-            raise ValueError(f"{name} reads {self.n_features} observation features "
-                             f"({self.n_features - 2 - len(extras)} sensors + C_L + alpha"
-                             + "".join(f" + {e}" for e in extras)
-                             + f"), the plant gives {plant.observation_size}"
-                             + (" + the extras" if extras else ""))
-        for what, have, want, close in (
-            ("dt_control", float(plant.dt_control), self.info.dt_control,
-             lambda a, b: math.isclose(a, b, rel_tol=1e-9, abs_tol=0.0)),
-            ("pivot offset", float(plant.pivot), self.pivot,
-             lambda a, b: math.isclose(a, b, rel_tol=0.0, abs_tol=1e-12)),
-        ):
-            if not close(have, want):
-                raise ValueError(f"{name} was trained with {what} = {want}, the plant has "
-                                 f"{what} = {have}; use a controller exported for this plant")
-        for what, have, want in (("sensor_positions", plant.sensor_positions,
-                                  self.sensor_positions),
-                                 ("action_limits", plant.action_limits, self.action_limits)):
-            have = [float(v) for v in have]
-            if len(have) != len(want) or not np.allclose(have, want, rtol=0.0, atol=1e-9):
-                raise ValueError(f"{name} was trained with {what} = {list(want)}, the plant "
-                                 f"has {have}")
-        check_plant_kind(self.info.trained_on()["plant"], plant, name)
+        check_trained_setup(self.path.name, plant, n_features=self.n_features,
+                            extras=self.info.observation_extras,
+                            trained_on=self.info.trained_on()["plant"],
+                            dt_control=self.info.dt_control, pivot=self.pivot,
+                            sensor_positions=self.sensor_positions,
+                            action_limits=self.action_limits)
 
     def bind(self, plant: Plant) -> None:
         """`check_plant`; the model's clip already matches the plant's limits."""

@@ -22,7 +22,8 @@ from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "OBSERVATION_EXTRAS", "PIVOTS", "BatchStep", "Measurement",
            "PitchLimitReached", "Plant", "PlantBatch", "PlantList", "SensorLayout",
-           "check_observation_extras", "check_plant_kind", "pivot_offset", "plant_kind"]
+           "check_observation_extras", "check_plant_kind", "check_trained_setup", "pivot_offset",
+           "plant_kind"]
 
 #: Entries a policy may read beyond the paper's observation [C_dp(1..n), C_L, alpha], each a
 #: `Measurement` attribute, appended in the order asked for. Both are already in the window
@@ -282,3 +283,40 @@ def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
         warnings.warn(f"{what} was trained on the {trained_on} plant and now runs on the "
                       f"{have} plant (a transfer, not the plant it was trained for)",
                       stacklevel=3)
+
+
+def check_trained_setup(what: str, plant: Plant, *, n_features: int,
+                        extras: Sequence[str] = (), trained_on: str | None = None,
+                        dt_control: float | None = None, pivot: float | None = None,
+                        sensor_positions: Sequence[float] | None = None,
+                        action_limits: Sequence[float] | None = None) -> None:
+    """Refuse a plant that does not give what a trained policy ``what`` reads.
+
+    A policy reads ``n_features`` entries per observation (the plant's observation plus
+    ``extras``) at the control step, pivot, sensors and limits it was trained with; any
+    other set-up is a ValueError naming the quantity, because the policy would run but
+    read the wrong signals. Quantities given as None are not checked (old checkpoints do
+    not record every one). Another plant kind only warns (`check_plant_kind`).
+    """
+    have = plant.observation_size
+    if have + len(extras) != n_features:
+        n_sensors = n_features - 2 - len(extras)
+        raise ValueError(f"{what} reads {n_features} observation features ({n_sensors}"
+                         " sensors + C_L + alpha" + "".join(f" + {e}" for e in extras)
+                         + f"), the plant gives {have}" + (" + the extras" if extras else ""))
+    # The control step is compared relatively, the pivot (an offset that is often 0)
+    # absolutely; both are set from the same decimal literals, so only a real change trips.
+    for name, value, want, rel, abs_ in (
+            ("dt_control", float(plant.dt_control), dt_control, 1e-9, 0.0),
+            ("pivot", float(plant.pivot), pivot, 0.0, 1e-12)):
+        if want is not None and not math.isclose(value, float(want), rel_tol=rel, abs_tol=abs_):
+            raise ValueError(f"{what} was trained with {name} = {want}, the plant has "
+                             f"{name} = {value}; use a controller trained for this plant")
+    for name, values, want in (("sensor_positions", plant.sensor_positions, sensor_positions),
+                               ("action_limits", plant.action_limits, action_limits)):
+        values = [float(v) for v in values]
+        if want is not None and (len(values) != len(want)
+                                 or not np.allclose(values, want, rtol=0.0, atol=1e-9)):
+            raise ValueError(f"{what} was trained with {name} = {[float(v) for v in want]}, "
+                             f"the plant has {values}")
+    check_plant_kind(trained_on, plant, what)

@@ -10,15 +10,13 @@ builds one, and `simulate`/`evaluate` run it like any P or PID controller.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from gustctrl.controllers.window import ObservationWindow
-from gustctrl.plant.base import Measurement, Plant, check_observation_extras, check_plant_kind
+from gustctrl.plant.base import Measurement, Plant, check_observation_extras, check_trained_setup
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
 
@@ -78,30 +76,13 @@ class PolicyController:
 
     def check_plant(self, plant: Plant) -> None:
         """Refuse a plant whose observation, control step, pivot or limits differ from training."""
-        extras = self.observation_extras
-        if plant.observation_size + len(extras) != self.policy.obs_size:
-            raise ValueError(f"the policy reads {self.policy.obs_size} observation entries, the "
-                             f"plant gives {plant.observation_size}"
-                             + (f" and the extras {list(extras)}" if extras else ""))
-        check_plant_kind(self.trained_plant, plant,
-                         f"the policy {self.checkpoint}" if self.checkpoint else "the policy")
         meta = self.plant_meta
-        if not meta:
-            return
-        checks = [
-            ("dt_control", float(plant.dt_control), meta.get("dt_control")),
-            ("pivot", float(plant.pivot), meta.get("pivot")),
-        ]
-        for name, have, want in checks:
-            if want is not None and not math.isclose(have, want, rel_tol=1e-9, abs_tol=1e-12):
-                raise ValueError(f"the policy was trained with {name} = {want}, the plant has "
-                                 f"{name} = {have}")
-        for name, have in (("sensor_positions", plant.sensor_positions),
-                           ("action_limits", plant.action_limits)):
-            want = meta.get(name)
-            if want is not None and (len(want) != len(have) or not np.allclose(have, want)):
-                raise ValueError(f"the policy was trained with {name} = {list(want)}, the plant "
-                                 f"has {[float(v) for v in have]}")
+        check_trained_setup(f"the policy {self.checkpoint}" if self.checkpoint else "the policy",
+                            plant, n_features=self.policy.obs_size,
+                            extras=self.observation_extras, trained_on=self.trained_plant,
+                            dt_control=meta.get("dt_control"), pivot=meta.get("pivot"),
+                            sensor_positions=meta.get("sensor_positions"),
+                            action_limits=meta.get("action_limits"))
 
     def bind(self, plant: Plant) -> None:
         self.check_plant(plant)
