@@ -58,6 +58,15 @@ def _in_range(section: str, name: str, value: Any, lo: float, hi: float,
     _require(ok, f"{section}.{name} must lie in {bracket}{lo}, {hi}], got {value!r}")
 
 
+def _check_flags(section: str, part: Any) -> None:
+    """Refuse a non-boolean value for a boolean option: JSON "false" or 0 would otherwise
+    be read as a truth value ("false" as true) and silently change the run."""
+    for f in fields(part):
+        value = getattr(part, f.name)
+        if f.type == "bool" and not isinstance(value, bool):
+            raise ValueError(f"{section}.{f.name} must be true or false, got {value!r}")
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Arguments of `gustctrl.env.GustLiftEnv` (see there)."""
@@ -179,7 +188,10 @@ class PPOConfig:
     iterations only the value head (and a separate critic encoder) learns, the policy and
     the shared encoder are left as they are: a new critic, such as the asymmetric one of
     ``network.critic_state`` on a pretrained actor, first learns the values of the policy
-    it is to judge.
+    it is to judge. ``scale_rewards`` divides the rewards PPO learns from by the running
+    standard deviation of the discounted return (`gustctrl.rl.normalization.ReturnScaler`,
+    as gymnasium's ``NormalizeReward``), so values are O(1) from scratch as well; the
+    learning curve still reports the task's own rewards.
     """
 
     iterations: int = 200
@@ -201,6 +213,7 @@ class PPOConfig:
     vector: str | None = None
     update_obs_norm: bool = True
     critic_warmup_iterations: int = 0
+    scale_rewards: bool = False
 
     def validate(self) -> None:
         for name in ("iterations", "num_envs", "update_epochs", "num_minibatches"):
@@ -380,8 +393,11 @@ class TrainConfig:
         _require(isinstance(self.seed, int) and 0 <= self.seed < 2**32,
                  f"seed must be an integer in [0, 2**32), got {self.seed!r}")
         _positive_int("config", "torch_threads", self.torch_threads)
-        for part in (self.env, self.network, self.ppo, self.pretrain, self.init, self.ray):
+        _check_flags("config", self)
+        for section in ("env", "network", "ppo", "pretrain", "init", "ray"):
+            part = getattr(self, section)
             if part is not None:
+                _check_flags(section, part)
                 part.validate()
         if self.ppo.vector == "ray":
             self.ray.blocks(self.ppo.num_envs)

@@ -1,9 +1,11 @@
-"""Running observation statistics that belong to a policy.
+"""Running statistics for training: observations (part of the policy) and returns (the trainer's).
 
-The statistics live in the policy module as buffers, so they are saved in its state dict,
-travel with every checkpoint and exported model, and stay frozen when the policy is
-deployed: the deployed controller normalises exactly as the policy did when it learned.
-They change only when the training code calls `ObservationNormalizer.update`.
+The observation statistics live in the policy module as buffers, so they are saved in its
+state dict, travel with every checkpoint and exported model, and stay frozen when the
+policy is deployed: the deployed controller normalises exactly as the policy did when it
+learned. They change only when the training code calls `ObservationNormalizer.update`.
+The return statistics (`ReturnScaler`) only rescale the rewards PPO learns from; they are
+saved in the training checkpoint, never in a policy.
 """
 
 from __future__ import annotations
@@ -12,7 +14,21 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["ObservationNormalizer"]
+__all__ = ["ObservationNormalizer", "ReturnScaler", "merge_moments"]
+
+
+def merge_moments(count: torch.Tensor, mean: torch.Tensor, var: torch.Tensor,
+                  batch: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Running (count, mean, population variance) merged with the samples ``batch``
+    (``(n, ...)``, float64) by Chan et al.'s pairwise update, which stays accurate over
+    millions of samples where summing squares would not."""
+    n = float(batch.shape[0])
+    b_mean = batch.mean(0)
+    b_var = batch.var(0, unbiased=False)
+    total = count + n
+    delta = b_mean - mean
+    m2 = var * count + b_var * n + delta**2 * count * n / total
+    return total, mean + delta * n / total, m2 / total
 
 
 class ObservationNormalizer(nn.Module):
@@ -64,15 +80,10 @@ class ObservationNormalizer(nn.Module):
             return
         if not torch.isfinite(batch).all():
             raise ValueError("observation statistics: the batch holds NaN or inf; not updated")
-        n = float(batch.shape[0])
-        b_mean = batch.mean(0)
-        b_var = batch.var(0, unbiased=False)
-        total = self.count + n
-        delta = b_mean - self.mean
-        m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / total
-        self.mean.copy_(self.mean + delta * n / total)
-        self.var.copy_(m2 / total)
-        self.count.copy_(total)
+        count, mean, var = merge_moments(self.count, self.mean, self.var, batch)
+        self.mean.copy_(mean)
+        self.var.copy_(var)
+        self.count.copy_(count)
         self._refresh()
 
     @torch.no_grad()
@@ -88,3 +99,65 @@ class ObservationNormalizer(nn.Module):
 
     def extra_repr(self) -> str:
         return f"size={self.size}, clip={self.clip}, enabled={self.enabled}"
+
+
+class ReturnScaler:
+    """Divide rewards by the running standard deviation of the discounted return.
+
+    The scheme of gymnasium's ``NormalizeReward`` (and CleanRL's PPO): per environment the
+    discounted return ``G_t = r_t + gamma G_{t-1}`` (restarted with each episode) is fed
+    to running moments, and PPO learns from ``r_t / sqrt(var(G) + eps)``. The values, and
+    with them the value loss and its gradient, are then O(1) whatever the size of the
+    rewards, which matters from scratch: the first returns of the quarter-chord task are
+    O(-10^4) and the reward of a regulated episode O(100). Advantages are normalised per
+    minibatch anyway, so the scale changes the policy gradient only through the critic.
+
+    The moments are updated once per rollout (`update`) and the rewards of that rollout
+    are scaled with the updated ones (`scale`), so iteration k depends only on rollouts
+    0..k; `state_dict` / `load_state_dict` carry them through a checkpoint.
+    """
+
+    def __init__(self, gamma: float, eps: float = 1e-8) -> None:
+        self.gamma, self.eps = float(gamma), float(eps)
+        self.count = torch.zeros((), dtype=torch.float64)
+        self.mean = torch.zeros((), dtype=torch.float64)
+        self.var = torch.ones((), dtype=torch.float64)
+
+    @property
+    def scale(self) -> float:
+        """The factor rewards are multiplied by, ``1 / sqrt(var + eps)`` (1 before any data)."""
+        return float(torch.rsqrt(self.var + self.eps)) if self.count > 0 else 1.0
+
+    @torch.no_grad()
+    def update(self, rewards: torch.Tensor, valid: torch.Tensor,
+               done: torch.Tensor) -> None:
+        """Merge the discounted returns of one rollout (``(num_steps, num_envs)`` arrays):
+        ``valid`` False marks an autoreset step (no reward, the next episode starts) and
+        ``done`` a step that ended its episode. Every environment starts the rollout with
+        a fresh episode (`gustctrl.rl.ppo`)."""
+        rewards = torch.as_tensor(rewards, dtype=torch.float64)
+        valid = torch.as_tensor(valid, dtype=torch.bool)
+        done = torch.as_tensor(done, dtype=torch.bool)
+        if not torch.isfinite(rewards[valid]).all():
+            raise ValueError("return statistics: the rewards hold NaN or inf; not updated")
+        g = torch.zeros(rewards.shape[1], dtype=torch.float64)
+        samples = []
+        for t in range(rewards.shape[0]):
+            g = torch.where(valid[t], self.gamma * g + rewards[t], torch.zeros_like(g))
+            samples.append(g[valid[t]])
+            g = torch.where(done[t], torch.zeros_like(g), g)
+        batch = torch.cat(samples)
+        if batch.numel():
+            self.count, self.mean, self.var = merge_moments(self.count, self.mean, self.var,
+                                                            batch)
+
+    def state_dict(self) -> dict[str, float]:
+        return {"count": float(self.count), "mean": float(self.mean), "var": float(self.var)}
+
+    def load_state_dict(self, state: dict[str, float]) -> None:
+        values = [state.get(k) for k in ("count", "mean", "var")]
+        if not all(isinstance(v, (int, float)) and np.isfinite(v) for v in values) \
+                or values[0] < 0 or values[2] < 0:
+            raise ValueError(f"return statistics in the checkpoint are damaged: {state!r}")
+        self.count, self.mean, self.var = (torch.tensor(float(v), dtype=torch.float64)
+                                           for v in values)

@@ -48,6 +48,7 @@ from gustctrl.rl import curves
 from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_checkpoint
 from gustctrl.rl.config import PPOConfig, TrainConfig
 from gustctrl.rl.networks import ActorCritic
+from gustctrl.rl.normalization import ReturnScaler
 from gustctrl.rl.rollout import (
     LocalCollector,
     Rollout,
@@ -230,6 +231,7 @@ class Trainer:
         self.global_step = 0
         self.curve: list[dict[str, float]] = []
         self.extra = dict(extra or {})
+        self.return_scaler = ReturnScaler(config.ppo.gamma) if config.ppo.scale_rewards else None
         self._writer = None
 
     # -- construction -------------------------------------------------------------------
@@ -256,6 +258,11 @@ class Trainer:
         torch.set_rng_state(rng["torch"])
         trainer.rng.bit_generator.state = rng["update"]
         trainer.generator.set_state(rng["generator"])
+        if trainer.return_scaler is not None:
+            if "return_scaler" not in state:
+                raise ValueError(f"{out_dir}: ppo.scale_rewards is on but the checkpoint holds "
+                                 "no return statistics")
+            trainer.return_scaler.load_state_dict(state["return_scaler"])
         return trainer
 
     @staticmethod
@@ -310,14 +317,21 @@ class Trainer:
         seeds = env_seeds(self.config.seed, "rollout", self.iteration, cfg.num_envs)
         rollout = self.collector.collect(self.policy, self.num_steps, seeds, self.generator)
         t_rollout = time.perf_counter() - start
+        learn = rollout  # what PPO learns from; `rollout` keeps the task's rewards for the curve
+        if self.return_scaler is not None:
+            self.return_scaler.update(rollout.rewards, rollout.valid,
+                                      rollout.terminated | rollout.truncated)
+            learn = replace(rollout, rewards=rollout.rewards * self.return_scaler.scale)
         warmup = self.iteration < cfg.critic_warmup_iterations
         if warmup and self.iteration == 0:
-            self._calibrate_value(rollout)
-        advantages, returns = compute_gae(rollout.rewards, rollout.values, rollout.terminated,
-                                          rollout.truncated, rollout.valid, rollout.next_value,
+            self._calibrate_value(learn)
+        advantages, returns = compute_gae(learn.rewards, learn.values, learn.terminated,
+                                          learn.truncated, learn.valid, learn.next_value,
                                           cfg.gamma, cfg.gae_lambda)
-        stats = ppo_update(self.policy, self.optimizer, rollout, advantages, returns, cfg,
+        stats = ppo_update(self.policy, self.optimizer, learn, advantages, returns, cfg,
                            self.rng, critic_only=warmup)
+        if self.return_scaler is not None:
+            stats["reward_scale"] = self.return_scaler.scale
         if cfg.update_obs_norm and not warmup:
             # After the update, so the stored log-probs belong to the policy that acted.
             self.policy.normalizer.update(rollout.obs[rollout.valid][:, -1])
@@ -412,6 +426,8 @@ class Trainer:
             },
             "curve": self.curve,
             "extra": self.extra,
+            **({} if self.return_scaler is None
+               else {"return_scaler": self.return_scaler.state_dict()}),
         }
 
     def save(self) -> None:
