@@ -152,6 +152,51 @@ def test_anti_windup_inactive_without_saturation():
     assert np.array_equal(y1, y2)
 
 
+def test_tracking_pid_drives_the_plant_as_the_classical_one():
+    # Saturating start: the back-calculation acts, and the applied action equals u_k.
+    kw = dict(kp=2.0, ki=40.0, cl_ref=-0.8)
+    y_classic, i_classic = _run_first_order(PID(**kw))
+    y_track, _ = _run_first_order(PID(**kw, track_applied=True))
+    assert np.max(np.abs(y_track - y_classic)) < 1e-12
+    assert np.max(np.abs(i_classic)) > 0.5  # the run did wind up and saturate
+    assert PID(**kw, track_applied=True).spec()["track_applied"] is True
+    assert "track_applied" not in PID(**kw).spec()
+    with pytest.raises(ValueError, match="track_applied"):
+        PID(1.0, ki=1.0, track_applied="yes")
+
+
+def test_shadow_pid_with_tracking_reads_only_the_applied_action_and_lifts():
+    # Another controller drives (random actions, some beyond the limits); a shadow PID
+    # with kt = 1/dt labels each step. Tracking the applied action its label is
+    # sat(a_{k-1} + kp (e_k - e_{k-1}) + dt ki e_{k-1} + D_k - D_{k-1}); the classical
+    # shadow integrates its own outputs and drifts from it.
+    kp, ki, kd, tf, lim = 3.0, 20.0, 0.1, DT, (-1.0, 1.0)
+    rng = np.random.default_rng(4)
+    drive = rng.uniform(-1.5, 1.5, 200)
+    labels = {}
+    for track in (True, False):
+        pid = PID(kp, ki, kd, tf=tf, kt=1.0 / DT, limits=lim, track_applied=track)
+        plant = FirstOrderPlant(tau=0.3, gain=-1.0, action_limits=lim)
+        pid.bind(plant)
+        m, out = plant.reset(), []
+        for a in drive:
+            out.append((pid(m), m))
+            m, _ = plant.step(float(a))
+        labels[track] = out
+    deriv, errors = [0.0], []
+    pairs = labels[True]
+    for k, (label, m) in enumerate(pairs):
+        errors.append(m.cl)
+        if k == 0:
+            continue
+        deriv.append((tf * deriv[-1] + kd * (errors[k] - errors[k - 1])) / (tf + DT))
+        v = (m.action + kp * (errors[k] - errors[k - 1]) + DT * ki * errors[k - 1]
+             + deriv[k] - deriv[k - 1])
+        assert label == pytest.approx(min(max(v, lim[0]), lim[1]), abs=1e-12), k
+    off = [abs(a[0] - b[0]) for a, b in zip(labels[True], labels[False], strict=True)]
+    assert max(off) > 0.1
+
+
 def test_pid_output_stays_within_bound_limits():
     pid = PID(1000.0, ki=100.0, kd=10.0)
     pid.bind(ToyPlant(action_limits=(-3.0, 2.0)))

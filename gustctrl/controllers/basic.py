@@ -117,6 +117,16 @@ class PID(BaseController):
         initialising the integrator, so switching a PID in mid-run does not kick the
         actuator. Needs ki > 0; the derivative never kicks, since its filter starts from
         the first measurement.
+    track_applied : bool
+        If True, the back-calculation tracks the action the plant reports it applied
+        (``measurement.action`` of the next call) instead of the PID's own output:
+        ``I_{k+1} = I_k + dt (ki e_k + kt (a_k - v_k))``. Driving the plant itself the two
+        are the same (a_k = u_k, to round-off). Run beside another controller, as the
+        expert labelling a policy's episodes (DAgger), the integrator then follows the
+        actions that were applied, so with kt = 1/dt its output depends only on the last
+        applied action and the newest lifts: ``u_k = sat(a_{k-1} + kp (e_k - e_{k-1}) +
+        dt ki e_{k-1} + D_k - D_{k-1})``, which an observation window holding the applied
+        action can represent. Default False (the classical form).
     """
 
     type_name = "pid"
@@ -124,7 +134,7 @@ class PID(BaseController):
     def __init__(self, kp: float, ki: float = 0.0, kd: float = 0.0, tf: float | None = None,
                  kt: float | None = None, cl_ref: RefLike = 0.0,
                  dt_control: float = DT_CONTROL, limits: Sequence[float] | None = None,
-                 bumpless: bool = True) -> None:
+                 bumpless: bool = True, track_applied: bool = False) -> None:
         self.dt_control = check_dt(dt_control, allow_none=False)
         dt = self.dt_control
         self.kp = _finite_float(kp, "kp")
@@ -145,6 +155,9 @@ class PID(BaseController):
         self._limits_given = limits is not None
         self.limits = _check_limits(limits) if limits is not None else None
         self.bumpless = bool(bumpless)
+        if not isinstance(track_applied, bool):
+            raise ValueError(f"track_applied must be true or false, got {track_applied!r}")
+        self.track_applied = track_applied
         self.reset()
 
     def _default_kt(self) -> float:
@@ -179,6 +192,7 @@ class PID(BaseController):
         self._integral = 0.0
         self._deriv = 0.0
         self._y_prev: float | None = None
+        self._v_prev: float | None = None  # unsaturated output awaiting its applied action
 
     @property
     def state(self) -> dict[str, float | None]:
@@ -197,10 +211,17 @@ class PID(BaseController):
                 self._integral = self._saturate(float(measurement.action)) - p
         else:
             self._deriv = (self.tf * self._deriv + self.kd * (y - self._y_prev)) / (self.tf + dt)
+            if self._v_prev is not None:
+                self._integral += dt * self.kt * (float(measurement.action) - self._v_prev)
         v = p + self._integral + self._deriv
         u = self._saturate(v)
         if self.ki > 0.0:
-            self._integral += dt * (self.ki * e + self.kt * (u - v))
+            if self.track_applied:
+                # the back-calculation waits for the action the plant applied (next call)
+                self._integral += dt * self.ki * e
+                self._v_prev = v
+            else:
+                self._integral += dt * (self.ki * e + self.kt * (u - v))
         self._y_prev = y
         return u
 
@@ -215,6 +236,8 @@ class PID(BaseController):
             "kt": self.kt, "cl_ref": self.reference.to_spec(), "dt_control": self.dt_control,
             "limits": list(self.limits) if self._limits_given else None,
             "bumpless": self.bumpless,
+            # only when set, so the specs (and cache keys) of classical PIDs stay as they were
+            **({"track_applied": True} if self.track_applied else {}),
         }
 
 
