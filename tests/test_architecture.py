@@ -83,11 +83,6 @@ def test_old_module_paths_of_the_linear_models_are_the_aero_modules():
     assert PRESETS is gustctrl.aero.models.PRESETS
 
 
-#: Files checked elsewhere for now: docs/training.md is being rewritten on another branch,
-#: which drops its "NOTES §5"; remove it from here once that branch is in.
-_CHECKED_ELSEWHERE: set[str] = set()
-
-
 def test_nothing_refers_to_files_outside_the_repository():
     # a user of the package has neither the session's notes nor its shared folder
     banned = ("../shared", "shared/reference", "NOTES.md", "NOTES §")
@@ -97,8 +92,7 @@ def test_nothing_refers_to_files_outside_the_repository():
     for rel in files:
         path = REPO / rel
         if path.suffix not in {".py", ".md", ".toml", ".json", ".txt", ".cfg", ""} or \
-                rel == "tests/test_architecture.py" or rel in _CHECKED_ELSEWHERE or \
-                not path.is_file():
+                rel == "tests/test_architecture.py" or not path.is_file():
             continue
         text = path.read_text(errors="replace")
         hits += [f"{rel}: {b}" for b in banned if b in text]

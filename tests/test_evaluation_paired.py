@@ -66,6 +66,13 @@ def test_unpaired_inputs_are_refused():
         paired(_result([1.0, 2.0, 3.0], cases=["a", "b", "c"]), base)
     with pytest.raises(ValueError, match=r"different plants.*pivot"):
         paired(_result([1.0, 2.0, 3.0], plant={"kind": "toy", "pivot": -0.25}), base)
+    rev1, rev2 = ({**PLANT, "solver_revision": r} for r in (1, 2))
+    with pytest.raises(ValueError, match=r"different revisions of the flow solver \(2 and 1\)"):
+        paired(_result([1.0, 2.0, 3.0], plant=rev2), _result([1.0, 2.0, 3.0], plant=rev1))
+    # a result saved before plants recorded their revision is compared on the rest
+    assert paired(_result([1.0, 2.0, 4.0], plant=rev2), base).mean_diff == pytest.approx(1 / 3)
+    with pytest.raises(ValueError, match=r"different plants.*pivot"):
+        paired(_result([1.0, 2.0, 3.0], plant={**rev2, "pivot": -0.25}), base)
     with pytest.raises(ValueError, match="unknown metric"):
         paired(base, base, "lift")
     with pytest.raises(ValueError, match="confidence"):

@@ -139,9 +139,17 @@ def paired(result: EvaluationResult, baseline: EvaluationResult, metric: str = "
         raise ValueError(f"{result.label} and {baseline.label} were evaluated on different "
                          f"cases ({len(result.cases)} and {len(baseline.cases)}; first "
                          f"{result.cases[:1]} and {baseline.cases[:1]})")
-    if result.plant != baseline.plant:
-        keys = sorted(k for k in set(result.plant) | set(baseline.plant)
-                      if result.plant.get(k) != baseline.plant.get(k))
+    revisions = [r.plant.get("solver_revision") for r in (result, baseline)]
+    if None not in revisions and revisions[0] != revisions[1]:
+        raise ValueError(f"{result.label} and {baseline.label} were evaluated with different "
+                         f"revisions of the flow solver ({revisions[0]} and {revisions[1]}); "
+                         "evaluate both with the same one")
+    # Results saved before the plant recorded its solver revision lack the key; they are
+    # compared on the rest of the description.
+    a, b = ({k: v for k, v in r.plant.items() if k != "solver_revision" or None not in revisions}
+            for r in (result, baseline))
+    if a != b:
+        keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
         raise ValueError(f"{result.label} and {baseline.label} were evaluated on different "
                          f"plants (differing in {', '.join(keys)})")
     if metric not in METRICS:

@@ -320,6 +320,8 @@ class BatchedIBPMPlant(PlantBatch):
             "alpha_limit": self.alpha_limit,
             "dtype": self.dtype,
             "version": __version__,
+            # results of another revision are not comparable (`gustctrl.evaluation.paired`)
+            "solver_revision": SOLVER_REVISION,
         }
 
 
