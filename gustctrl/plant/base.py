@@ -282,7 +282,8 @@ def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
 
         warnings.warn(f"{what} was trained on the {trained_on} plant and now runs on the "
                       f"{have} plant (a transfer, not the plant it was trained for)",
-                      stacklevel=3)
+                      # past check_trained_setup and the controller's check_plant
+                      stacklevel=4)
 
 
 def check_trained_setup(what: str, plant: Plant, *, n_features: int,
