@@ -196,8 +196,11 @@ class PID(BaseController):
 
     @property
     def state(self) -> dict[str, float | None]:
-        """Integrator, filtered derivative and previous measurement (read-only copy)."""
-        return {"integral": self._integral, "derivative": self._deriv, "y_prev": self._y_prev}
+        """Integrator, filtered derivative, previous measurement and, with ``track_applied``,
+        the unsaturated output whose back-calculation waits for its applied action
+        (read-only copy)."""
+        return {"integral": self._integral, "derivative": self._deriv, "y_prev": self._y_prev,
+                "v_prev": self._v_prev}
 
     def __call__(self, measurement: Measurement) -> float:
         dt = self.dt_control

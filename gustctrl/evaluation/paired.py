@@ -146,8 +146,8 @@ def paired(result: EvaluationResult, baseline: EvaluationResult, metric: str = "
                          "evaluate both with the same one")
     # Results saved before the plant recorded its solver revision lack the key; they are
     # compared on the rest of the description.
-    a, b = ({k: v for k, v in r.plant.items() if k != "solver_revision" or None not in revisions}
-            for r in (result, baseline))
+    ignore = {"solver_revision"} if None in revisions else set()
+    a, b = ({k: v for k, v in r.plant.items() if k not in ignore} for r in (result, baseline))
     if a != b:
         keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
         raise ValueError(f"{result.label} and {baseline.label} were evaluated on different "

@@ -269,8 +269,10 @@ def plant_kind(plant: Plant) -> str | None:
     return None if kind is None else str(kind)
 
 
-def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
-    """Warn (once per message) when ``what`` was trained on another plant kind than ``plant``.
+def check_plant_kind(trained_on: str | None, plant: Plant, what: str, *,
+                     stacklevel: int = 3) -> None:
+    """Warn (once per message) when ``what`` was trained on another plant kind than ``plant``;
+    ``stacklevel`` as for `warnings.warn`, counted from here (3: the caller's caller).
 
     A policy trained on the linear plant does run on the IBPM plant (same observation,
     limits and control step), and the built-in comparison does that on purpose; it is
@@ -282,8 +284,7 @@ def check_plant_kind(trained_on: str | None, plant: Plant, what: str) -> None:
 
         warnings.warn(f"{what} was trained on the {trained_on} plant and now runs on the "
                       f"{have} plant (a transfer, not the plant it was trained for)",
-                      # past check_trained_setup and the controller's check_plant
-                      stacklevel=4)
+                      stacklevel=stacklevel)
 
 
 def check_trained_setup(what: str, plant: Plant, *, n_features: int,
@@ -320,4 +321,5 @@ def check_trained_setup(what: str, plant: Plant, *, n_features: int,
                                  or not np.allclose(values, want, rtol=0.0, atol=1e-9)):
             raise ValueError(f"{what} was trained with {name} = {[float(v) for v in want]}, "
                              f"the plant has {values}")
-    check_plant_kind(trained_on, plant, what)
+    # past this function and the controller's check_plant, to the code that bound it
+    check_plant_kind(trained_on, plant, what, stacklevel=4)
