@@ -99,3 +99,21 @@ def test_bad_flag_values_are_refused():
     with pytest.raises(ValueError, match=r"ppo\.scale_rewards must be true or false"):
         TrainConfig.from_dict({**SMALL, "ppo": {**SMALL["ppo"], "scale_rewards": "false"}}
                               ).validate()
+
+
+def test_optional_flags_are_checked_too():
+    # A flag typed ``bool | None`` is recognised from its resolved annotation: None
+    # passes, a string does not.
+    from dataclasses import dataclass
+
+    from gustctrl.rl.config import _check_flags
+
+    @dataclass
+    class Part:
+        flag: bool | None = None
+        count: int = 1
+
+    _check_flags("part", Part())
+    _check_flags("part", Part(flag=False))
+    with pytest.raises(ValueError, match=r"part\.flag must be true, false or null"):
+        _check_flags("part", Part(flag="false"))
