@@ -214,3 +214,42 @@ def test_the_first_tuned_quarter_chord_pid_is_an_unstable_loop():
               for g in ((5.85, 304.0, 0.035), (4.717, 251.19, 0.035))]
     assert np.abs(growth[0][-50:]).max() > 10 * np.abs(growth[0][100:150]).max()
     assert np.abs(growth[1][-50:]).max() < np.abs(growth[1][100:150]).max()
+
+
+def test_control_rate_pole_marks_the_high_gain_limit():
+    # High-gain P on the added-mass lift loses stability through a real pole crossing
+    # z = -1 (a mode that flips sign every step); the control-rate pole tracks it.
+    s = analysis.pitch_model("mid")
+    rng = analysis.stable_gain_range("mid")
+    hi = rng.intervals[-1][1]
+    below = analysis.control_rate_pole(analysis.closed_loop_poles(0.97 * hi, s))
+    above = analysis.control_rate_pole(analysis.closed_loop_poles(1.03 * hi, s))
+    assert below is not None and above is not None
+    assert abs(below.imag) < 1e-9 and abs(above.imag) < 1e-9
+    assert -1.0 < below.real < -0.8 and above.real < -1.0
+    assert analysis.control_rate_pole(np.array([0.9, 0.5 + 0.1j])) is None
+
+
+def test_cli_controller_loop_poles(capsys):
+    # A P spec through --controller gives the poles of --gains for the same gain (two
+    # state-space forms of one loop), and a PID spec adds its own.
+    assert main(["linear", "stability", "--pivot", "mid", "--json", "--gains", "40",
+                 "--controller", "p:kp=40", "--controller", "pid:kp=30,ki=100,kd=0.5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    p, pid = out["controllers"]
+    assert pid["controller"]["type"] == "pid"
+    np.testing.assert_allclose(p["control_rate_pole"], out["gains"][0]["control_rate_pole"],
+                               atol=1e-9)
+    assert p["spectral_radius"] == pytest.approx(out["gains"][0]["spectral_radius"], abs=1e-9)
+    assert pid["poles"] != p["poles"]
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("none", "only p and pid specs"),
+    ("pid:kp=1,dt_control=0.02", "differs from --dt"),
+    ("pid:kp=x", "--controller"),
+])
+def test_cli_controller_bad_spec(capsys, spec, message):
+    assert main(["linear", "stability", "--controller", spec]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]

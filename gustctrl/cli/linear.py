@@ -21,16 +21,57 @@ def _gains(text: str) -> list[float]:
             f"--gains must be comma-separated numbers, got {text!r}") from None
 
 
+def _pole_entry(z: np.ndarray) -> dict:
+    rate = analysis.control_rate_pole(z)
+    rho = float(np.abs(z).max())
+    return {"spectral_radius": rho, "stable": bool(rho < 1.0),
+            "control_rate_pole": None if rate is None else [rate.real, rate.imag],
+            "poles": [[float(v.real), float(v.imag)] for v in z]}
+
+
+def _loop_controller(spec: str, dt: float):
+    """The P or PID of ``spec`` as the discrete StateSpace the loop analysis takes."""
+    from gustctrl.controllers import PID, P, controller_from_spec
+
+    try:
+        ctrl = controller_from_spec(spec)
+    except (ValueError, KeyError, TypeError, OSError) as exc:
+        raise ValueError(f"--controller: {exc}") from None
+    if isinstance(ctrl, P):
+        return ctrl, analysis.pid_statespace(ctrl.kp, dt=dt)
+    if isinstance(ctrl, PID):
+        if abs(ctrl.dt_control - dt) > 1e-12:
+            raise ValueError(f"--controller: its dt_control {ctrl.dt_control:g} differs from "
+                             f"--dt {dt:g}")
+        return ctrl, analysis.pid_statespace(ctrl.kp, ctrl.ki, ctrl.kd, ctrl.tf, dt=dt)
+    raise ValueError(f"--controller: only p and pid specs have a linear loop here, got "
+                     f"{spec!r}")
+
+
+def _pole_line(label: str, g: dict) -> str:
+    z = np.array([complex(*p) for p in g["poles"]])
+    lead = ", ".join(f"{v.real:+.4f}{v.imag:+.4f}j" for v in z[:3])
+    rate = g["control_rate_pole"]
+    rate_text = ("none" if rate is None
+                 else f"{rate[0]:+.4f}{rate[1]:+.4f}j (|z| = {abs(complex(*rate)):.4f})")
+    return (f"  {label}: spectral radius {g['spectral_radius']:.6f} "
+            f"({'stable' if g['stable'] else 'UNSTABLE'}); leading poles {lead}; "
+            f"control-rate pole {rate_text}")
+
+
 def _stability(args: argparse.Namespace) -> int:
     rng = analysis.stable_gain_range(args.pivot, args.model, args.dt, kp_max=args.kp_max)
     sampled = analysis.pitch_model(args.pivot, args.model, args.dt)
-    gains = []
-    for kp in args.gains:
-        z = analysis.closed_loop_poles(kp, sampled)
-        gains.append({"kp": kp, "spectral_radius": float(np.abs(z).max()),
-                      "stable": bool(np.abs(z).max() < 1.0),
-                      "poles": [[float(v.real), float(v.imag)] for v in z]})
+    gains = [{"kp": kp, **_pole_entry(analysis.closed_loop_poles(kp, sampled))}
+             for kp in args.gains]
     out = {**rng.to_dict(), "gains": gains}
+    loops = []
+    for spec in args.controller or []:
+        ctrl, ss = _loop_controller(spec, args.dt)
+        loops.append({"controller": ctrl.spec(),
+                      **_pole_entry(analysis.loop_poles(ss, args.pivot, args.model))})
+    if loops:
+        out["controllers"] = loops
     if args.plot:
         out["plot"] = analysis.plot_spectral_radius_sweep(args.plot, (args.pivot,), args.model,
                                                           args.dt)
@@ -44,10 +85,9 @@ def _stability(args: argparse.Namespace) -> int:
     for lo, hi in rng.intervals:
         print(f"  stable for {lo:.6g} < Kp < {hi:.6g}")
     for g in gains:
-        z = np.array([complex(*p) for p in g["poles"]])
-        lead = ", ".join(f"{v.real:+.4f}{v.imag:+.4f}j" for v in z[:3])
-        print(f"  Kp = {g['kp']:g}: spectral radius {g['spectral_radius']:.6f} "
-              f"({'stable' if g['stable'] else 'UNSTABLE'}); leading poles {lead}")
+        print(_pole_line(f"Kp = {g['kp']:g}", g))
+    for spec, g in zip(args.controller or [], loops, strict=True):
+        print(_pole_line(spec, g))
     if args.plot:
         print(f"  sweep plot written to {args.plot}")
     return 0
@@ -120,6 +160,9 @@ def register(subparsers) -> None:
     s.add_argument("--gains", type=_gains, default=[1.0, 2.0, 3.0],
                    help="comma-separated gains at which to print closed-loop poles")
     s.add_argument("--kp-max", type=float, default=1000.0, help="search |Kp| up to this")
+    s.add_argument("--controller", action="append", metavar="SPEC",
+                   help="also print the linearised loop poles of this P or PID spec (off "
+                   "saturation; repeatable), e.g. pid:kp=30,ki=1900,kd=2")
     s.add_argument("--json", action="store_true", help="print JSON")
     s.add_argument("--plot", metavar="PNG", help="write a spectral-radius sweep plot")
     s.set_defaults(func=_stability)

@@ -31,9 +31,11 @@ __all__ = [
     "StabilityRange",
     "closed_loop_matrix",
     "closed_loop_poles",
+    "control_rate_pole",
     "controller_spec",
     "design_lqg",
     "design_mixsyn",
+    "loop_poles",
     "loop_spectral_radius",
     "p_loop_matrix",
     "pid_statespace",
@@ -244,6 +246,15 @@ def pid_statespace(kp: float, ki: float = 0.0, kd: float = 0.0, tf: float | None
                       states=[names[i] for i in keep])
 
 
+def loop_poles(controller: control.StateSpace, pivot: str | float = "mid",
+               model: str | AeroModel = "classical") -> np.ndarray:
+    """Discrete closed-loop poles of ``controller`` (input [cl, action]) in loop with the
+    sampled plate model at ``pivot``, sorted by decreasing modulus."""
+    sampled = pitch_model(pivot, model, float(controller.dt))
+    z = np.linalg.eigvals(closed_loop_matrix(sampled, controller, measured=(0,)))
+    return z[np.argsort(-np.abs(z))]
+
+
 def loop_spectral_radius(controller: control.StateSpace, pivot: str | float = "mid",
                          model: str | AeroModel = "classical") -> float:
     """Spectral radius of ``controller`` (input [cl, action]) in loop with the sampled
@@ -252,9 +263,21 @@ def loop_spectral_radius(controller: control.StateSpace, pivot: str | float = "m
     The plate model's slowest wake state sits just inside the unit circle, so a
     stable loop reads about 0.997 at dt = 0.03, not much less.
     """
-    sampled = pitch_model(pivot, model, float(controller.dt))
-    M = closed_loop_matrix(sampled, controller, measured=(0,))
-    return float(np.max(np.abs(np.linalg.eigvals(M))))
+    return float(np.abs(loop_poles(controller, pivot, model)).max())
+
+
+def control_rate_pole(poles: np.ndarray) -> complex | None:
+    """The pole with negative real part of largest modulus, or None if there is none.
+
+    A pole at z = -r is a mode that flips sign every control step (period 2 dt) and
+    shrinks by r per step. High-gain feedback on the added-mass lift loses stability
+    through it (at Kp = 52.9 for the fitted mid-chord model), and a loop with r close to 1
+    is the one that strong gusts can drive into a limit cycle between the action limits,
+    though the spectral radius (set by the slow wake pole near 0.997) does not show it.
+    """
+    z = np.asarray(poles)
+    neg = z[z.real < 0]
+    return complex(neg[np.argmax(np.abs(neg))]) if neg.size else None
 
 
 def design_lqg(pivot: str | float = "mid", model: str | AeroModel = "classical",
