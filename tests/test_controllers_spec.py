@@ -131,3 +131,20 @@ def test_registry_accepts_new_types_eagerly_and_lazily():
         controller_from_spec("broken_test")
     with pytest.raises(ValueError, match="plain word"):
         register_controller("bad:name", P)
+
+
+def test_positional_first_value_for_file_types():
+    # "onnx:FILE" and "policy:FILE" name the file without its key; the value stays a
+    # string (a file called "1e3" is not a number), and only the first item may be bare.
+    assert parse_spec("onnx:exported/m.onnx,threads=2") == {
+        "type": "onnx", "path": "exported/m.onnx", "threads": 2}
+    assert parse_spec("policy:1e3") == {"type": "policy", "checkpoint": "1e3"}
+    assert parse_spec("policy:checkpoint=run/c.pt") == {"type": "policy",
+                                                        "checkpoint": "run/c.pt"}
+    with pytest.raises(ValueError, match="only first, for path"):
+        parse_spec("onnx:threads=2,m.onnx")
+    with pytest.raises(ValueError, match="key=value"):
+        parse_spec("p:60")  # P has no positional parameter
+    register_controller("positional_test", lambda name: NoControl(), positional="name")
+    assert parse_spec("positional_test:x.bin") == {"type": "positional_test", "name": "x.bin"}
+    assert isinstance(controller_from_spec("positional_test:x.bin"), NoControl)

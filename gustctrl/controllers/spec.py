@@ -6,7 +6,10 @@ A spec is a dict ``{"type": NAME, **parameters}``. The CLI and config files also
   ``"none"``); values are parsed as numbers, ``true``/``false``/``none``, or lists with
   ``;`` between items (``"openloop:actions=0;1;2"``);
 - a JSON object as a string (``'{"type": "p", "kp": 60}'``);
-- ``@path`` or a path ending in ``.json`` to a file holding such an object.
+- ``@path`` or a path ending in ``.json`` to a file holding such an object;
+- for a type registered with a positional parameter, its value without the key first:
+  ``"onnx:exported/ibpm_mid_three.onnx"`` is ``"onnx:path=exported/ibpm_mid_three.onnx"``
+  and ``"policy:run/checkpoint.pt"`` is ``"policy:checkpoint=run/checkpoint.pt"``.
 
 Controller types live in a registry; other modules add theirs with
 `register_controller`, either eagerly (a factory) or lazily by import path
@@ -41,10 +44,13 @@ Factory = Callable[..., Controller]
 
 _REGISTRY: dict[str, Factory | str] = {}
 _ALIASES: dict[str, str] = {}
+#: The parameter a bare first value of a compact spec stands for, per type.
+_POSITIONAL: dict[str, str] = {}
 
 
 def register_controller(name: str, factory: Factory | str | None = None, *,
-                        aliases: tuple[str, ...] = (), replace: bool = False):
+                        aliases: tuple[str, ...] = (), replace: bool = False,
+                        positional: str | None = None):
     """Register a controller type; usable as a decorator on a class or factory.
 
     Parameters
@@ -58,6 +64,9 @@ def register_controller(name: str, factory: Factory | str | None = None, *,
         Other names accepted for the same type.
     replace : bool
         Allow re-registering an existing name (otherwise ValueError).
+    positional : str, optional
+        The parameter that a compact spec may give as a bare first value
+        (``"onnx:FILE"`` for ``"onnx:path=FILE"``).
     """
     key = _check_name(name)
     _ensure_builtin()  # so that a clash with a built-in name is caught, not silent
@@ -67,6 +76,10 @@ def register_controller(name: str, factory: Factory | str | None = None, *,
         if taken and not replace:
             raise ValueError(f"controller type(s) {taken} already registered; pass replace=True")
         _REGISTRY[key] = obj
+        if positional is not None:
+            _POSITIONAL[key] = positional
+        else:
+            _POSITIONAL.pop(key, None)
         for alias in aliases:
             _ALIASES[_check_name(alias)] = key
         return obj
@@ -105,10 +118,17 @@ def parse_spec(spec: str | Mapping[str, Any] | Path) -> dict[str, Any]:
         return _load_file(Path(text.lstrip("@")))
     name, _, rest = text.partition(":")
     out: dict[str, Any] = {"type": name.strip().lower()}
-    for item in filter(None, (s.strip() for s in rest.split(","))):
+    _ensure_builtin()
+    positional = _POSITIONAL.get(_ALIASES.get(out["type"], out["type"]))
+    for i, item in enumerate(filter(None, (s.strip() for s in rest.split(",")))):
         key, eq, value = item.partition("=")
+        if not eq and i == 0 and positional is not None:
+            out[positional] = item  # a path stays a string, never a number
+            continue
         if not eq or not key.strip():
-            raise ValueError(f"controller spec {spec!r}: expected key=value, got {item!r}")
+            hint = (f" (a bare value is allowed only first, for {positional})"
+                    if positional is not None else "")
+            raise ValueError(f"controller spec {spec!r}: expected key=value, got {item!r}{hint}")
         out[key.strip()] = parse_value(value.strip())
     return out
 
@@ -267,16 +287,18 @@ def _ensure_builtin() -> None:
     _BUILTIN_DONE = True
     from gustctrl.controllers.basic import PID, NoControl, OpenLoop, P
 
-    for name, factory, aliases in (
-        ("none", NoControl, ("nocontrol", "no", "zero")),
-        ("p", P, ()),
-        ("pid", PID, ()),
-        ("openloop", OpenLoop, ("open-loop", "open")),
-        ("linear", "gustctrl.controllers.linear:LinearController.from_params", ("ss", "lti")),
+    for name, factory, aliases, positional in (
+        ("none", NoControl, ("nocontrol", "no", "zero"), None),
+        ("p", P, (), None),
+        ("pid", PID, (), None),
+        ("openloop", OpenLoop, ("open-loop", "open"), None),
+        ("linear", "gustctrl.controllers.linear:LinearController.from_params", ("ss", "lti"),
+         None),
         # Trained policies: imported (torch included) only when a spec names one.
-        ("policy", "gustctrl.rl.policy_controller:PolicyController.from_checkpoint", ()),
+        ("policy", "gustctrl.rl.policy_controller:PolicyController.from_checkpoint", (),
+         "checkpoint"),
         # Exported policies: onnxruntime only, no torch.
-        ("onnx", "gustctrl.deploy.runtime:OnnxController", ()),
+        ("onnx", "gustctrl.deploy.runtime:OnnxController", (), "path"),
     ):
         if name not in _REGISTRY:
-            register_controller(name, factory, aliases=aliases)
+            register_controller(name, factory, aliases=aliases, positional=positional)
