@@ -6,10 +6,15 @@ import os
 import resource
 import statistics
 import time
+from collections.abc import Callable
+from typing import ParamSpec, TypeVar
 
 import numpy as np
 
 __all__ = ["bench_solver"]
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 
 def _pin_threads() -> None:
@@ -85,8 +90,8 @@ def profile_step(steps: int = 100) -> list[tuple[str, float]]:
     solver.step(10)
     parts = {}
 
-    def timed(name, fn):
-        def wrapper(*a, **k):
+    def timed(name: str, fn: Callable[_P, _R]) -> Callable[_P, _R]:
+        def wrapper(*a: _P.args, **k: _P.kwargs) -> _R:
             s = time.perf_counter()
             out = fn(*a, **k)
             parts[name] = parts.get(name, 0.0) + time.perf_counter() - s
@@ -174,7 +179,7 @@ def bench_batched_plant(batches: tuple[int, ...] = (24,), dtype: str = "float32"
     plants = {b: BatchedIBPMPlant(batch=b, dtype=dtype, device=device) for b in batches}
     rng = np.random.default_rng(0)
 
-    def block(plant, n: int) -> float:
+    def block(plant: IBPMPlant | BatchedIBPMPlant, n: int) -> float:
         gusts = [sample_gusts(1, rng) for _ in range(n)]
         if isinstance(plant, IBPMPlant):
             m = plant.reset(gusts[0])

@@ -156,7 +156,8 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         self._started = True
         return self._obs.copy(), infos
 
-    def step(self, actions: np.ndarray):
+    def step(self, actions: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
         a = np.asarray(actions, dtype=float)

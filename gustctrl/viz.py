@@ -7,7 +7,9 @@ colour scale so that positive (counter-clockwise) and negative vorticity read al
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol
 
 import matplotlib
 
@@ -15,18 +17,58 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+if TYPE_CHECKING:
+    from matplotlib.artist import Artist
+    from matplotlib.axes import Axes
+
 __all__ = ["plot_vorticity", "save_vorticity"]
 
 
+# What the pictures read of a `gustctrl.flow.FlowSolver` and its body; described here
+# rather than imported because gustctrl.flow lies above this module in the import
+# contract (docs/architecture.md). The plant that `FrameRecorder` wraps is above it too,
+# so its arguments and results are typed Any.
+class _Body(Protocol):
+    @property
+    def points(self) -> np.ndarray: ...
+
+    @property
+    def kind(self) -> str: ...
+
+
+class _Solver(Protocol):
+    @property
+    def body(self) -> _Body | None: ...
+
+    @property
+    def pivot(self) -> float: ...
+
+    @property
+    def omega(self) -> np.ndarray: ...
+
+    @property
+    def t(self) -> float: ...
+
+    @property
+    def motion(self) -> Callable[[float], tuple[float, float, float]]: ...
+
+    def node_coords_lab(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def to_lab(self, x: np.ndarray, y: np.ndarray,
+               alpha: float | None = None) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def pressure_jump(self, x: np.ndarray | None = None) -> np.ndarray: ...
+
+
 def plot_vorticity(
-    solver,
-    ax=None,
+    solver: _Solver,
+    ax: Axes | None = None,
     vmax: float | None = None,
     sensors: Sequence[float] | None = None,
     pressure_arrows: bool = False,
     arrow_scale: float = 0.05,
     title: str | None = None,
-):
+) -> Axes:
     """Draw the vorticity field of a `FlowSolver` in lab coordinates; returns the axes."""
     if ax is None:
         _, ax = plt.subplots(figsize=(9, 4.5))
@@ -74,7 +116,7 @@ def plot_vorticity(
     return ax
 
 
-def save_vorticity(solver, path, **kw) -> None:
+def save_vorticity(solver: _Solver, path: str | Path, **kw: Any) -> None:
     fig, ax = plt.subplots(figsize=(9, 4.5))
     plot_vorticity(solver, ax=ax, **kw)
     fig.tight_layout()
@@ -100,20 +142,21 @@ class FrameRecorder:
         self.frames.append((s.t, s.omega.copy(), s.motion(s.t)[0],
                             s.pressure_jump(self.plant.sensor_positions)))
 
-    def reset(self, gusts=None):
+    def reset(self, gusts: Any = None) -> Any:
         self.frames = []
         m = self.plant.reset(gusts)
         self._grab()
         return m
 
-    def step(self, alpha_ddot):
+    def step(self, alpha_ddot: float) -> tuple[Any, bool]:
         out = self.plant.step(alpha_ddot)
         if self.plant.steps % self.every == 0 or out[1]:
             self._grab()
         return out
 
 
-def animate(recorder: FrameRecorder, path, fps: int = 12, vmax: float | None = None) -> None:
+def animate(recorder: FrameRecorder, path: str | Path, fps: int = 12,
+            vmax: float | None = None) -> None:
     """Write the recorded frames as an animated GIF (vorticity, plate, sensors, arrows)."""
     from matplotlib.animation import FuncAnimation, PillowWriter
 
@@ -127,7 +170,7 @@ def animate(recorder: FrameRecorder, path, fps: int = 12, vmax: float | None = N
     px, py = solver.body.points[:, 0], solver.body.points[:, 1]
     taps = np.asarray(recorder.plant.sensor_positions)
 
-    def draw(k):
+    def draw(k: int) -> list[Artist]:
         t, w, alpha, cdp = recorder.frames[k]
         ax.clear()
         xl, yl = solver.to_lab(x, y, alpha)

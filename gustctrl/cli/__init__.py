@@ -21,6 +21,7 @@ import os
 import pkgutil
 import sys
 import warnings
+from typing import TextIO
 
 from gustctrl.errors import GustctrlError
 
@@ -120,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _one_line_warnings(prog: str) -> None:
-    def show(message, category, filename, lineno, file=None, line=None) -> None:
+    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+             file: TextIO | None = None, line: str | None = None) -> None:
         print(f"{prog}: warning: {' '.join(str(message).split())}",
               file=sys.stderr if file is None else file)
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gustctrl.cli import _args
 from gustctrl.cli.evaluate import (
@@ -28,6 +29,9 @@ from gustctrl.cli.evaluate import (
     runner_from_args,
 )
 from gustctrl.errors import UsageError
+
+if TYPE_CHECKING:
+    from gustctrl.sim import Trajectory
 
 __all__ = ["DEFAULT_CASES", "register", "split_pivot"]
 
@@ -113,7 +117,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def describe_run(traj, pivot: str | float | None) -> str:
+def describe_run(traj: Trajectory, pivot: str | float | None) -> str:
     """The default legend label of a run: its controller, and its pivot if not --pivot's."""
     from gustctrl.plots import describe
 

@@ -9,11 +9,15 @@ import argparse
 import json
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gustctrl.cli import _args
 from gustctrl.controllers.spec import parse_value
 from gustctrl.errors import UsageError
+
+if TYPE_CHECKING:
+    from gustctrl.cluster import RayRunner
+    from gustctrl.evaluation import PlantSpec
 
 __all__ = ["add_common_args", "add_ray_arg", "cache_dir_from_args", "cases_from_args",
            "check_batch_or_ray", "evaluator_options",
@@ -73,7 +77,7 @@ def add_ray_arg(p: argparse.ArgumentParser | argparse._ArgumentGroup, what: str)
                    "running cluster, or give its address (HOST:PORT, ray://HOST:PORT)")
 
 
-def runner_from_args(args: argparse.Namespace):
+def runner_from_args(args: argparse.Namespace) -> RayRunner | None:
     """A `gustctrl.cluster.RayRunner` for ``--ray``, or None (the process pool).
 
     Ray missing or a cluster that does not answer is a `gustctrl.cluster.ClusterError`
@@ -86,7 +90,8 @@ def runner_from_args(args: argparse.Namespace):
     return RayRunner(args.ray, option="--ray")
 
 
-def plant_from_args(args: argparse.Namespace, pivot: str | float | None = None):
+def plant_from_args(args: argparse.Namespace,
+                    pivot: str | float | None = None) -> PlantSpec:
     """The `PlantSpec` the options describe (``pivot`` overrides ``--pivot``)."""
     from gustctrl.evaluation import PlantSpec
 

@@ -145,7 +145,7 @@ def _models(text: str) -> list[str]:
     return names
 
 
-def register(subparsers) -> None:
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("linear", help="linear (Theodorsen/Wagner/Kussner) analysis and "
                               "controller design")
     sub = p.add_subparsers(dest="linear_command", metavar="ACTION", required=True)

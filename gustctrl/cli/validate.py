@@ -5,8 +5,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from gustctrl.cli import _args
+
+if TYPE_CHECKING:
+    from gustctrl.studies.validation import Check
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -40,7 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def format_table(rows) -> str:
+def format_table(rows: Iterable[Check]) -> str:
     head = ("case", "quantity", "computed", "reference", "tolerance", "pass")
     cells = [head] + [
         (

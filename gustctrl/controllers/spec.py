@@ -50,7 +50,8 @@ _POSITIONAL: dict[str, str] = {}
 
 def register_controller(name: str, factory: Factory | str | None = None, *,
                         aliases: tuple[str, ...] = (), replace: bool = False,
-                        positional: str | None = None):
+                        positional: str | None = None
+                        ) -> Factory | str | Callable[[Factory | str], Factory | str]:
     """Register a controller type; usable as a decorator on a class or factory.
 
     Parameters

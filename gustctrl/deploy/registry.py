@@ -24,9 +24,12 @@ import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gustctrl.plant.base import pivot_offset
+
+if TYPE_CHECKING:
+    from gustctrl.deploy.runtime import OnnxController
 
 __all__ = [
     "FORMAT",
@@ -118,7 +121,7 @@ class ShippedController:
         """The controller spec ``{"type": "onnx", "path": ...}`` (absolute path)."""
         return {"type": "onnx", "path": str(self.onnx)}
 
-    def load(self, threads: int = 1):
+    def load(self, threads: int = 1) -> OnnxController:
         """The `OnnxController` of this entry (after `verify`)."""
         problems = self.verify(deep=False)
         if problems:

@@ -17,11 +17,19 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from types import EllipsisType
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 import scipy.sparse as sp
 
+if TYPE_CHECKING:
+    import torch
+
 __all__ = ["CPU_BLOCK", "PAPER_GRID", "Grid", "cache_blocks", "zero_rim"]
+
+# A node field: a numpy array or a torch tensor (the operators take either).
+_Field = TypeVar("_Field", np.ndarray, "torch.Tensor")
 
 
 @dataclass(frozen=True)
@@ -151,7 +159,8 @@ class Grid:
         ) / self.dx
         return out
 
-    def lamb_curl(self, omega: np.ndarray, u: np.ndarray, v: np.ndarray, out=None):
+    def lamb_curl(self, omega: np.ndarray, u: np.ndarray, v: np.ndarray,
+                  out: np.ndarray | None = None) -> np.ndarray:
         """curl(u x omega) = -(u . grad) omega, from node vorticity and face velocities.
 
         The Lamb vector u x omega = (v omega, -u omega) is formed on the faces with
@@ -202,7 +211,7 @@ def _zero_rim(x, shape: tuple[int, ...], out=None):
     return zero_rim(x.new_empty(shape) if out is None else out)
 
 
-def zero_rim(field):
+def zero_rim(field: _Field) -> _Field:
     """Zero the outermost rows and columns of node fields (the held-at-zero boundary
     vorticity) in place; returns ``field``."""
     field[..., 0, :] = 0.0
@@ -218,7 +227,7 @@ def zero_rim(field):
 CPU_BLOCK = 4
 
 
-def cache_blocks(x) -> list:
+def cache_blocks(x: torch.Tensor) -> list[slice | EllipsisType]:
     """Index blocks over the leading (batch) axis of ``x`` for cache-sized work on the
     CPU; one block for unbatched arrays and on a GPU."""
     if x.ndim < 3 or x.device.type != "cpu" or x.shape[0] <= CPU_BLOCK:

@@ -13,6 +13,9 @@ size, with a checksum: a damaged table is recomputed with a warning, never used.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TypeVar
+
 import numpy as np
 import scipy.fft as sfft
 import torch
@@ -24,6 +27,8 @@ from gustctrl.flow.grid import Grid, cache_blocks
 __all__ = ["LGFPoisson", "cache_dir", "lgf_table"]
 
 _TABLE_VERSION = 1
+
+_Field = TypeVar("_Field", torch.Tensor, np.ndarray)
 
 
 def _lgf_quadrature(m_max: int, n_max: int) -> np.ndarray:
@@ -123,7 +128,7 @@ class LGFPoisson:
         other._bind(self.kernel_hat, dtype, torch.device(device))
         return other
 
-    def solve(self, omega):
+    def solve(self, omega: _Field) -> _Field:
         """psi of ``omega`` (a tensor, or a numpy array: then float64 in and out)."""
         if isinstance(omega, torch.Tensor):
             blocks = cache_blocks(omega)
@@ -159,7 +164,8 @@ class LGFPoisson:
         f = torch.fft.ifft(psi_hat, dim=-1)[..., :n1]
         return torch.fft.irfft(f, n=self.m0, dim=-2)[..., :n0, :]
 
-    def window_inverse(self, rows: slice, cols: slice):
+    def window_inverse(self, rows: slice,
+                       cols: slice) -> Callable[[torch.Tensor], torch.Tensor]:
         """A function psi_hat -> psi[rows, cols] (partial inverse transform)."""
         j = np.arange(cols.start, cols.stop)
         k = np.arange(self.m1)
@@ -172,7 +178,8 @@ class LGFPoisson:
 
         return apply
 
-    def window_forward(self, rows: slice, cols: slice):
+    def window_forward(self, rows: slice,
+                       cols: slice) -> Callable[[torch.Tensor], torch.Tensor]:
         """A function w -> forward(field that equals w on [rows, cols], zero elsewhere)."""
         phase = np.exp(-2j * np.pi * np.arange(self.m0 // 2 + 1) * rows.start / self.m0)
         phase = torch.as_tensor(phase[:, None], dtype=self.cdtype, device=self.device)

@@ -542,14 +542,16 @@ class BatchedFlowSolver:
             return None
         return (slice(i0, i1), slice(j0, j1))
 
-    def to_lab(self, x: np.ndarray, y: np.ndarray, alpha: float):
+    def to_lab(self, x: np.ndarray, y: np.ndarray,
+               alpha: float) -> tuple[np.ndarray, np.ndarray]:
         """Lab coordinates of body-frame points at angle ``alpha`` (the pivot is fixed
         in both frames)."""
         c, s = math.cos(alpha), math.sin(alpha)
         dxp = x - self.pivot
         return self.pivot + c * dxp - s * y, s * dxp + c * y
 
-    def to_body(self, x: np.ndarray, y: np.ndarray, alpha: float):
+    def to_body(self, x: np.ndarray, y: np.ndarray,
+                alpha: float) -> tuple[np.ndarray, np.ndarray]:
         c, s = math.cos(alpha), math.sin(alpha)
         dxp = x - self.pivot
         return self.pivot + c * dxp + s * y, -s * dxp + c * y
@@ -982,7 +984,7 @@ class FlowSolver(BatchedFlowSolver):
         return self.forcings[0]
 
     @forcing.setter
-    def forcing(self, value) -> None:
+    def forcing(self, value: Sequence | None) -> None:
         self.forcings[0] = _flatten_forcing(value)
 
     @property
@@ -1040,7 +1042,8 @@ class FlowSolver(BatchedFlowSolver):
         rhs = self._constraint_rhs(*self.angles())[0].cpu().numpy()
         return self._ec @ self.psi.ravel().astype(float) - rhs
 
-    def to_lab(self, x: np.ndarray, y: np.ndarray, alpha: float | None = None):
+    def to_lab(self, x: np.ndarray, y: np.ndarray,
+               alpha: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Lab coordinates of body-frame points (the pivot is fixed in both frames)."""
         return super().to_lab(x, y, self.motion(self.t)[0] if alpha is None else alpha)
 

@@ -11,6 +11,8 @@ fields in float32 or float64, on the CPU or a GPU.
 
 from __future__ import annotations
 
+from typing import TypeVar
+
 import numpy as np
 import torch
 from scipy.special import ive
@@ -18,6 +20,8 @@ from scipy.special import ive
 from gustctrl.flow.grid import Grid, cache_blocks, zero_rim
 
 __all__ = ["IntegratingFactor"]
+
+_Field = TypeVar("_Field", torch.Tensor, np.ndarray)
 
 
 class IntegratingFactor:
@@ -57,7 +61,7 @@ class IntegratingFactor:
         """Half-width of the kernel in cells."""
         return len(self.kernel) // 2
 
-    def apply(self, omega):
+    def apply(self, omega: _Field) -> _Field:
         """exp(nu tau L_h) omega for a tensor ``(..., nx+1, ny+1)`` (or a numpy array,
         float64 in and out)."""
         if not isinstance(omega, torch.Tensor):

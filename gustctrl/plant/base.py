@@ -235,13 +235,15 @@ class PlantList(PlantBatch):
         self.action_limits, self.alpha_limit = first.action_limits, first.alpha_limit
         self._ended = np.ones(self.batch, dtype=bool)
 
-    def reset(self, gusts, indices=None) -> list[Measurement]:
+    def reset(self, gusts: Sequence[GustSequence | None],
+              indices: Sequence[int] | None = None) -> list[Measurement]:
         idx = self._slots(gusts, indices)
         out = [self.plants[b].reset(g) for b, g in zip(idx, gusts, strict=True)]
         self._ended[idx] = False
         return out
 
-    def step(self, alpha_ddot, active=None) -> BatchStep:
+    def step(self, alpha_ddot: Sequence[float] | np.ndarray,
+             active: Sequence[bool] | np.ndarray | None = None) -> BatchStep:
         mask = ~self._ended if active is None else np.asarray(active, dtype=bool)
         a = np.asarray(alpha_ddot, dtype=float).reshape(-1)
         measured, diverged = {}, {}

@@ -16,6 +16,7 @@ import json
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -260,7 +261,8 @@ class BatchedIBPMPlant(PlantBatch):
         self._ended |= cut
         return BatchStep(measured, cut, diverged)
 
-    def saturate(self, alpha_ddot, mask: np.ndarray | None = None) -> np.ndarray:
+    def saturate(self, alpha_ddot: Sequence[float] | np.ndarray,
+                 mask: np.ndarray | None = None) -> np.ndarray:
         """The commands after saturation; refuses non-finite or non-numeric ones (in the
         slots of ``mask``) before anything changes."""
         try:
@@ -447,7 +449,7 @@ class IBPMPlant(Plant):
         side = 0.5 * (s.pressure_jump(taps - ds) + s.pressure_jump(taps + ds))
         return np.abs(side - s.pressure_jump(taps)) / np.abs(s.pressure_jump()).max()
 
-    def render(self, path, pressure_arrows: bool = True, **kw) -> None:
+    def render(self, path: str | Path, pressure_arrows: bool = True, **kw: Any) -> None:
         """Write a vorticity picture with the plate, pivot, sensors and pressure jumps."""
         from gustctrl.viz import save_vorticity
 

@@ -28,7 +28,7 @@ import json
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -39,6 +39,9 @@ from gustctrl.plant.base import Plant, pivot_offset
 from gustctrl.sim import episode_duration
 from gustctrl.studies.linear_fit import smooth_manoeuvre
 from gustctrl.studies.responses import Response, record, relative_error
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 __all__ = ["ComparisonInput", "ComparisonResult", "comparison_inputs", "p_loop_growth",
            "plot_comparison", "run_comparison", "write_comparison"]
@@ -145,7 +148,7 @@ _OTHER = ("#2ca02c", "#ff7f0e", "#9467bd", "#8c564b")
 
 
 def plot_comparison(results: Sequence[ComparisonResult], path: str | Path | None = None,
-                    title: str | None = None):
+                    title: str | None = None) -> Figure:
     """One panel per input: C_L(t) of the IBPM plant and the linear models, with each
     model's relative error in the legend. Returns the matplotlib Figure."""
     from matplotlib.figure import Figure

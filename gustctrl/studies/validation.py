@@ -98,7 +98,7 @@ def _blob_velocity_error(dx: float) -> float:
     omega[:, [0, -1]] = 0.0
     u, v = grid.velocity(LGFPoisson(grid).solve(omega))
 
-    def exact(xx, yy):
+    def exact(xx: np.ndarray, yy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         r2 = xx**2 + yy**2
         ut = gamma / (2 * math.pi * r2) * (1 - np.exp(-r2 / sigma**2))
         return -ut * yy, ut * xx
@@ -136,7 +136,7 @@ def case_lamb_oseen(level: str = "coarse") -> list[Check]:
     solver = FlowSolver(grid, body=None, Re=re, dt=dt, freestream=0.0)
     nu = 1.0 / re
 
-    def exact(t):
+    def exact(t: float) -> np.ndarray:
         s2 = sigma0**2 + 4 * nu * t
         x, y = grid.node_coords()
         return np.exp(-(x**2 + y**2) / s2) / (math.pi * s2)
@@ -260,7 +260,8 @@ def _upward_crossings(t: np.ndarray, cl: np.ndarray, sel: np.ndarray):
     return ups, ts[ups] - cls[ups] * (ts[ups + 1] - ts[ups]) / (cls[ups + 1] - cls[ups])
 
 
-def shedding_cycles(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float):
+def shedding_cycles(t: np.ndarray, cl: np.ndarray, cd: np.ndarray,
+                    t_from: float) -> tuple[np.ndarray, np.ndarray]:
     """Each shedding cycle after ``t_from``: its period (between the upward zero crossings
     of `shedding_stats`) and its mean drag; shows how a wake settles."""
     sel = t > t_from
@@ -286,8 +287,8 @@ def shedding_stats(t: np.ndarray, cl: np.ndarray, cd: np.ndarray, t_from: float)
     )
 
 
-def steady_drag(re: float, dx: float, xlim, ylim, t_end: float, sponge: float = 0.0
-                ) -> tuple[float, float]:
+def steady_drag(re: float, dx: float, xlim: tuple[float, float], ylim: tuple[float, float],
+                t_end: float, sponge: float = 0.0) -> tuple[float, float]:
     """Mean C_D of an impulsively started cylinder over its last 2 time units, and its
     drift (max - min) there; ``sponge``: width of an `OutflowSponge` (0: none)."""
     t, _, cd = _cylinder_run(re, dx, xlim, ylim, t_end, perturb=False,
@@ -372,7 +373,8 @@ class WakeRun:
         return replace(self, dx=self.seed_dx, t_end=self.seed_t, seed_dx=0.0, seed_t=0.0)
 
     def run(self, progress: bool = False, checkpoint: str | Path | None = None,
-            seed: FlowState | None = None, keep: dict[float, Path] | None = None):
+            seed: FlowState | None = None, keep: dict[float, Path] | None = None
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(t, C_L, C_D) of the run; ``checkpoint``: resume from / checkpoint to this file
         (a long run spans sessions); ``seed``: the flow state of `seed_run` at its end for
         a sequenced run (without it, `seed_run` is run first); ``keep``: times at which to
@@ -413,7 +415,7 @@ class WakeRun:
         return Path(directory) / f"{self.label}.t{t:g}.state.npz"
 
     def run_resumable(self, work: str | Path, progress: bool = False,
-                      keep: tuple[float, ...] = ()):
+                      keep: tuple[float, ...] = ()) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`run` with its flow state checkpointed to ``work``, so that an interrupted run
         resumes where it stopped: ``work/<label>.checkpoint.npz`` (every 1000 steps,
         deleted when the run completes). A sequenced run starts from the flow state
@@ -445,12 +447,12 @@ class WakeRun:
         return {"dx": self.dx, "edge": self.edge, "sponge": self.sponge,
                 **{name: getattr(self, name) for name, _, _ in self._VARIANTS}}
 
-    def save(self, path, t: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> None:
+    def save(self, path: str | Path, t: np.ndarray, cl: np.ndarray, cd: np.ndarray) -> None:
         """Store a history of this run with its settings (read back by `load`)."""
         np.savez_compressed(path, t=t, cl=cl, cd=cd, solver=SOLVER_REVISION,
                             **self._settings())
 
-    def load(self, path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def load(self, path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """A history saved by the domain study, refused unless it is this run's and its
         forces come from this revision of the solver."""
         d = np.load(path)
@@ -481,7 +483,7 @@ CYLINDER100 = {
 }
 
 
-def case_cylinder100(level: str = "coarse", history=None,
+def case_cylinder100(level: str = "coarse", history: str | Path | None = None,
                      checkpoint_dir: str | Path | None = None) -> list[Check]:
     """Strouhal number, mean drag and lift amplitude of the Re = 100 wake.
 
