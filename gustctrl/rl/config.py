@@ -132,6 +132,13 @@ class NetworkConfig:
     also reads `gustctrl.env.critic_state`, the episode's progress and the parameters and
     timing of its gusts, which the environment knows and the policy does not. The policy,
     and so every exported controller, sees only the observation window either way.
+
+    ``residual_kp`` (beyond the paper; default 0, none) puts a fixed P law under the
+    policy: its mean is ``residual_kp * C_L`` (the newest lift of the window, physical
+    alpha_ddot) plus what the network adds, so that a new policy starts as that P
+    controller (the network's last layer starts near zero) and learns a correction to it
+    (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and a window
+    unlike any seen in training still gets the P law's answer plus a bounded correction.
     """
 
     encoder: str = "transformer"
@@ -149,6 +156,7 @@ class NetworkConfig:
     normalize_obs: bool = True
     obs_clip: float = 10.0
     critic_state: bool = False
+    residual_kp: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mlp_hidden", tuple(self.mlp_hidden))
@@ -171,6 +179,7 @@ class NetworkConfig:
                      f"network.{name} must be a non-empty list of integers >= 1, got {sizes!r}")
         _in_range("network", "init_action_std", self.init_action_std, 0.0, 1e3, lo_open=True)
         _in_range("network", "obs_clip", self.obs_clip, 0.0, 1e6, lo_open=True)
+        _in_range("network", "residual_kp", self.residual_kp, 0.0, 1e4)
 
 
 @dataclass(frozen=True)

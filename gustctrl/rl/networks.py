@@ -179,20 +179,29 @@ class ActorCritic(nn.Module):
         Architecture.
     action_low, action_high : float
         Physical action limits; the policy acts in [-1, 1] mapped linearly onto them.
+    cl_index : int, optional
+        Column of C_L in the observation vector (default ``obs_size - 2``: the paper's
+        [C_dp(1..n), C_L, alpha] without extras); read by ``config.residual_kp``.
 
     Notes
     -----
     `forward` is the deployable path: raw window -> normalisation -> encoder -> policy mean
-    -> clip to [-1, 1] -> physical alpha_ddot, shape ``(batch, 1)``.
+    -> clip to [-1, 1] -> physical alpha_ddot, shape ``(batch, 1)``. With
+    ``config.residual_kp`` the policy mean is the fixed P law on the newest raw C_L plus the
+    network's output (both in the normalised action space).
     """
 
     def __init__(self, window: int, obs_size: int, config: NetworkConfig | None = None,
-                 action_low: float = -10.0, action_high: float = 10.0) -> None:
+                 action_low: float = -10.0, action_high: float = 10.0,
+                 cl_index: int | None = None) -> None:
         super().__init__()
         config = config or NetworkConfig()
         config.validate()
         if not action_high > action_low:
             raise ValueError(f"action_high ({action_high}) must exceed action_low ({action_low})")
+        self.cl_index = int(obs_size) - 2 if cl_index is None else int(cl_index)
+        if not 0 <= self.cl_index < int(obs_size):
+            raise ValueError(f"cl_index must lie in [0, {int(obs_size) - 1}], got {cl_index!r}")
         self.config, self.window, self.obs_size = config, int(window), int(obs_size)
         self.action_low, self.action_high = float(action_low), float(action_high)
         self.normalizer = ObservationNormalizer(obs_size, clip=config.obs_clip,
@@ -233,9 +242,17 @@ class ActorCritic(nn.Module):
             belief_v = torch.cat([belief_v, state.to(belief_v.dtype)], dim=-1)
         return self.critic(belief_v).squeeze(-1)
 
+    def _mean(self, obs: torch.Tensor, belief_pi: torch.Tensor) -> torch.Tensor:
+        mean = self.actor_mean(belief_pi)
+        if self.config.residual_kp:
+            # The P law on the raw (not normalised) newest lift, in normalised action units.
+            p_law = self.config.residual_kp * obs[..., -1, self.cl_index:self.cl_index + 1]
+            mean = mean + (p_law.to(mean.dtype) - self.action_mid) / self.action_half
+        return mean
+
     def action_mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in the normalised action space, ``(batch, 1)``."""
-        return self.actor_mean(self.encoder(self.normalizer(obs)))
+        return self._mean(obs, self.encoder(self.normalizer(obs)))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic physical action alpha_ddot for a raw window batch, ``(batch, 1)``."""
@@ -260,7 +277,7 @@ class ActorCritic(nn.Module):
         state, for a critic that reads it.
         """
         belief_pi, belief_v = self._beliefs(obs)
-        mean = self.actor_mean(belief_pi)
+        mean = self._mean(obs, belief_pi)
         std = torch.exp(self.actor_logstd).expand_as(mean)
         dist = Normal(mean, std)
         if action is None:
@@ -301,9 +318,10 @@ class ActorCritic(nn.Module):
 
         return {"window": self.window, "obs_size": self.obs_size,
                 "config": asdict(self.config), "action_low": self.action_low,
-                "action_high": self.action_high}
+                "action_high": self.action_high, "cl_index": self.cl_index}
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any]) -> ActorCritic:
+        # Specs saved before cl_index existed have no residual law and the default layout.
         return cls(spec["window"], spec["obs_size"], NetworkConfig(**spec["config"]),
-                   spec["action_low"], spec["action_high"])
+                   spec["action_low"], spec["action_high"], spec.get("cl_index"))

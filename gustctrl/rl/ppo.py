@@ -214,7 +214,8 @@ class Trainer:
         lo, hi = self.plant_meta["action_limits"]
         if policy is None:
             policy = ActorCritic(self.plant_meta["window"], self.plant_meta["observation_size"],
-                                 config.network, lo, hi)
+                                 config.network, lo, hi,
+                                 cl_index=len(self.plant_meta["sensor_positions"]))
         check_policy_fits(policy, self.plant_meta)
         self.policy = policy.train()
         for p in self.policy.parameters():
@@ -279,6 +280,13 @@ class Trainer:
         init = config.init
         if plant_meta is not None:
             check_policy_fits(policy, plant_meta)
+        if config.network.residual_kp != policy.config.residual_kp:
+            # The network's output is a correction to its base law: under another law it
+            # would mean something else, so the run must keep the checkpoint's.
+            raise ValueError(
+                f"network.residual_kp is {config.network.residual_kp:g} but the policy of "
+                f"{checkpoint} was trained with residual_kp = {policy.config.residual_kp:g}; "
+                "set network.residual_kp to the checkpoint's")
         wants = config.network.critic_state
         if wants != policy.config.critic_state:
             if init.keep_value_head:
@@ -506,4 +514,8 @@ def check_policy_fits(policy: ActorCritic, plant_meta: dict[str, Any]) -> None:
     if not np.allclose(limits, plant_meta["action_limits"]):
         raise ValueError(f"the policy's action limits {limits} differ from the plant's "
                          f"{plant_meta['action_limits']}")
+    n_sensors = len(plant_meta.get("sensor_positions", []))
+    if policy.config.residual_kp and policy.cl_index != n_sensors:
+        raise ValueError(f"the policy's residual P law reads C_L in column {policy.cl_index}, "
+                         f"the environment puts it in column {n_sensors}")
 

@@ -1,0 +1,89 @@
+"""Residual policies (``network.residual_kp``): a fixed P law under the network's output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from gustctrl.controllers import P
+from gustctrl.deploy.export import export_checkpoint
+from gustctrl.deploy.runtime import OnnxController
+from gustctrl.gusts import sample_gusts
+from gustctrl.plant.linear import LinearPlant
+from gustctrl.rl import PolicyController, TrainConfig, train
+from gustctrl.rl.checkpoint import save_checkpoint
+from gustctrl.rl.networks import ActorCritic
+from gustctrl.rl.ppo import Trainer, policy_state
+from gustctrl.sim import simulate
+
+torch.set_num_threads(1)
+
+KP = 20.0
+# Extras move nothing before C_L, but they make the observation longer than the paper's,
+# so a wrong column (the default obs_size - 2) would read alpha_dot instead of C_L.
+CFG = {"seed": 3, "env": {"pivot": "mid", "n_gusts": 1,
+                          "observation_extras": ["alpha_dot", "action"]},
+       "network": {"residual_kp": KP},
+       "ppo": {"num_envs": 2, "iterations": 1, "update_epochs": 1}}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("residual")
+    cfg = TrainConfig.from_dict(CFG)
+    trainer = train(cfg, out)
+    return out, cfg, trainer
+
+
+def _save_zeroed(trainer, cfg, path):
+    with torch.no_grad():
+        trainer.policy.actor_mean[-1].weight.zero_()
+        trainer.policy.actor_mean[-1].bias.zero_()
+    save_checkpoint(path, policy_state(trainer.policy, trainer.plant_meta, cfg))
+    return path
+
+
+def test_zero_correction_is_the_p_law_in_torch_and_onnx(run, tmp_path):
+    _, cfg, trainer = run
+    assert trainer.policy.cl_index == 10        # after the 10 pressure taps
+    path = _save_zeroed(trainer, cfg, tmp_path / "zeroed.pt")
+    gusts = sample_gusts(1, np.random.default_rng(11))
+    want = simulate(LinearPlant(pivot="mid"), P(KP), gusts)
+    got = simulate(LinearPlant(pivot="mid"), PolicyController.from_checkpoint(path), gusts)
+    np.testing.assert_allclose(got.applied, want.applied, atol=2e-4)
+    assert np.abs(want.applied).max() > 1.0      # the law does act on this gust
+    onnx = export_checkpoint(path, tmp_path / "zeroed.onnx")
+    deployed = simulate(LinearPlant(pivot="mid"), OnnxController(onnx), gusts)
+    np.testing.assert_allclose(deployed.applied, want.applied, atol=2e-4)
+
+
+def test_fresh_residual_policy_starts_near_its_p_law():
+    policy = ActorCritic(4, 14, TrainConfig.from_dict(CFG).network, cl_index=10)
+    obs = torch.randn(64, 4, 14) * 0.1
+    p_law = torch.clamp(KP * obs[:, -1, 10:11], -10, 10)
+    with torch.no_grad():
+        gap = (policy(obs) - p_law).abs().max().item()
+    assert gap < 0.5                             # of a +-10 range
+
+
+def test_spec_round_trip_and_old_specs():
+    policy = ActorCritic(4, 14, TrainConfig.from_dict(CFG).network, cl_index=10)
+    again = ActorCritic.from_spec(policy.spec())
+    assert again.cl_index == 10 and again.config.residual_kp == KP
+    old = {k: v for k, v in ActorCritic(4, 12).spec().items() if k != "cl_index"}
+    assert ActorCritic.from_spec(old).cl_index == 10
+    with pytest.raises(ValueError, match="cl_index"):
+        ActorCritic(4, 12, cl_index=12)
+
+
+def test_transfer_keeps_the_base_law(run):
+    out = run[0]
+    plain = TrainConfig.from_dict({**CFG, "network": {}})
+    with pytest.raises(ValueError, match="residual_kp"):
+        Trainer.initial_policy(plain, out / "checkpoint.pt")
+
+
+def test_bad_residual_gain_is_refused():
+    with pytest.raises(ValueError, match=r"network\.residual_kp"):
+        TrainConfig.from_dict({**CFG, "network": {"residual_kp": -1}}).validate()
