@@ -90,7 +90,8 @@ def plot_learning_curves(runs: Mapping[str, Sequence[str | Path]], path: str | P
         if len(files) > 1:
             ax.fill_between(ep, mean - std, mean + std, color=color, alpha=0.25, lw=0)
         ax.plot(ep, moving_average(mean, window), color=color, lw=1.2, ls="--")
-    ax.set_xlabel("Episodes")
+    # The paper counts PPO iterations (each a batch of parallel episodes) as "episodes".
+    ax.set_xlabel("Episodes (PPO iterations)")
     ax.set_ylabel("Episode rewards")
     if ylim is not None:
         ax.set_ylim(*ylim)
