@@ -123,7 +123,7 @@ def _models(onnx_path, checkpoint, tmp: Path) -> tuple[Path, Path, str]:
 
     torch.manual_seed(0)
     meta = GustLiftEnv().plant_meta
-    policy = ActorCritic(meta["window"], meta["observation_size"])
+    policy = ActorCritic.for_plant(meta)
     save_checkpoint(tmp / "policy.pt", policy_state(policy, meta, None))
     export_policy(policy, tmp / "policy.onnx", meta)
     return tmp / "policy.onnx", tmp / "policy.pt", "untrained paper transformer"

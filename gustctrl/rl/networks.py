@@ -321,6 +321,16 @@ class ActorCritic(nn.Module):
                 "action_high": self.action_high, "cl_index": self.cl_index}
 
     @classmethod
+    def for_plant(cls, plant_meta: dict[str, Any],
+                  config: NetworkConfig | None = None) -> ActorCritic:
+        """A new policy for the environment that ``plant_meta`` describes
+        (`gustctrl.env.plant_meta`): its window, observation size and action limits, with
+        C_L read after the pressure taps."""
+        lo, hi = plant_meta["action_limits"]
+        return cls(plant_meta["window"], plant_meta["observation_size"], config, lo, hi,
+                   cl_index=len(plant_meta["sensor_positions"]))
+
+    @classmethod
     def from_spec(cls, spec: dict[str, Any]) -> ActorCritic:
         # Specs saved before cl_index existed have no residual law and the default layout.
         return cls(spec["window"], spec["obs_size"], NetworkConfig(**spec["config"]),

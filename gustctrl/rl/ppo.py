@@ -211,11 +211,8 @@ class Trainer:
         self.collector = make_collector(config)
         self.plant_meta = dict(self.collector.env_attr("plant_meta")[0])
         self.num_steps = config.ppo.num_steps or int(self.collector.env_attr("episode_steps")[0])
-        lo, hi = self.plant_meta["action_limits"]
         if policy is None:
-            policy = ActorCritic(self.plant_meta["window"], self.plant_meta["observation_size"],
-                                 config.network, lo, hi,
-                                 cl_index=len(self.plant_meta["sensor_positions"]))
+            policy = ActorCritic.for_plant(self.plant_meta, config.network)
         check_policy_fits(policy, self.plant_meta)
         self.policy = policy.train()
         for p in self.policy.parameters():

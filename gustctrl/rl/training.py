@@ -68,9 +68,7 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
     meta = env.plant_meta
     env.close()
     torch.manual_seed(config.seed)
-    lo, hi = meta["action_limits"]
-    policy = ActorCritic(meta["window"], meta["observation_size"], config.network, lo, hi,
-                         cl_index=len(meta["sensor_positions"]))
+    policy = ActorCritic.for_plant(meta, config.network)
     fit_seed = stream_seed(config.seed, "pretrain", 2)
     report = pretrain_policy(policy, data, cfg, seed=fit_seed, progress=progress)
     expert_reward = report.expert_mean_reward
