@@ -52,11 +52,12 @@ def _positive_int(section: str, name: str, value: Any) -> None:
 
 
 def _in_range(section: str, name: str, value: Any, lo: float, hi: float,
-              lo_open: bool = False) -> None:
+              lo_open: bool = False, hi_open: bool = False) -> None:
     ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (lo < value if lo_open else lo <= value) and value <= hi
-    bracket = "(" if lo_open else "["
-    _require(ok, f"{section}.{name} must lie in {bracket}{lo}, {hi}], got {value!r}")
+    ok = ok and (lo < value if lo_open else lo <= value)
+    ok = ok and (value < hi if hi_open else value <= hi)
+    left, right = "(" if lo_open else "[", ")" if hi_open else "]"
+    _require(ok, f"{section}.{name} must lie in {left}{lo}, {hi}{right}, got {value!r}")
 
 
 def _check_flags(section: str, part: Any) -> None:
@@ -139,6 +140,18 @@ class NetworkConfig:
     controller (the network's last layer starts near zero) and learns a correction to it
     (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and a window
     unlike any seen in training still gets the P law's answer plus a bounded correction.
+
+    ``noise_correlation`` (beyond the paper; default 0, white) is the correlation rho of
+    the exploration noise from one control step to the next. The noise is then the AR(1)
+    process eps_t = rho * eps_{t-1} + sqrt(1 - rho^2) * std * xi_t (an Ornstein-Uhlenbeck
+    process sampled at the control step, as in DDPG's exploration), stationary with
+    standard deviation ``std`` from the first step of every episode; the policy scored by
+    PPO is the Gaussian N(mean + rho * eps_{t-1}, (1 - rho^2) std^2) given the previous
+    step's noise, which the rollout records. White noise at the control rate is what the
+    |Delta alpha_ddot| term of the reward charges most and what excites a P loop's
+    control-rate mode (`gustctrl.linear.analysis.control_rate_pole`); correlated noise of
+    the same amplitude explores at the gusts' time scales instead. The deterministic
+    policy, and so every exported controller, is the same either way.
     """
 
     encoder: str = "transformer"
@@ -157,6 +170,7 @@ class NetworkConfig:
     obs_clip: float = 10.0
     critic_state: bool = False
     residual_kp: float = 0.0
+    noise_correlation: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mlp_hidden", tuple(self.mlp_hidden))
@@ -180,6 +194,8 @@ class NetworkConfig:
         _in_range("network", "init_action_std", self.init_action_std, 0.0, 1e3, lo_open=True)
         _in_range("network", "obs_clip", self.obs_clip, 0.0, 1e6, lo_open=True)
         _in_range("network", "residual_kp", self.residual_kp, 0.0, 1e4)
+        _in_range("network", "noise_correlation", self.noise_correlation, 0.0, 1.0,
+                  hi_open=True)
 
 
 @dataclass(frozen=True)

@@ -267,18 +267,26 @@ class ActorCritic(nn.Module):
     def get_action_and_value(
         self, obs: torch.Tensor, action: torch.Tensor | None = None,
         generator: torch.Generator | None = None, noise: torch.Tensor | None = None,
-        state: torch.Tensor | None = None,
+        state: torch.Tensor | None = None, noise_offset: torch.Tensor | None = None,
+        noise_scale: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Sample (or score) normalised actions: (action, log-prob, entropy, value).
 
         A sampled action is ``mean + std * noise``, with standard normal ``noise`` of shape
         ``(batch, 1)`` drawn from ``generator`` unless given (drawn elsewhere, as by a
         rollout actor that must reproduce the learner's draws). ``state`` is the critic
-        state, for a critic that reads it.
+        state, for a critic that reads it. ``noise_offset`` and ``noise_scale`` (``(batch,
+        1)``, given by the rollout) make the distribution N(mean + noise_offset, (noise_scale
+        * std)^2), the conditional of correlated exploration given the previous step's noise
+        (`NetworkConfig.noise_correlation`).
         """
         belief_pi, belief_v = self._beliefs(obs)
         mean = self._mean(obs, belief_pi)
-        std = torch.exp(self.actor_logstd).expand_as(mean)
+        std = self.action_std().expand_as(mean)
+        if noise_offset is not None:
+            mean = mean + noise_offset
+        if noise_scale is not None:
+            std = std * noise_scale
         dist = Normal(mean, std)
         if action is None:
             if noise is None:
@@ -286,6 +294,11 @@ class ActorCritic(nn.Module):
             action = mean + std * noise
         return (action, dist.log_prob(action).sum(-1), dist.entropy().sum(-1),
                 self._value(belief_v, state))
+
+    def action_std(self) -> torch.Tensor:
+        """The exploration noise's (stationary) standard deviation in the normalised action
+        space, ``(1, 1)``."""
+        return torch.exp(self.actor_logstd)
 
     def critic_parameters(self) -> list[nn.Parameter]:
         """The parameters only the value estimate depends on: the value head and a

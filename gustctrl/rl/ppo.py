@@ -125,6 +125,8 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
     b_values = rollout.values.reshape(-1)[keep]
     b_adv = advantages.reshape(-1)[keep]
     b_returns = returns.reshape(-1)[keep]
+    b_offsets = rollout.noise_offsets.reshape(-1, 1)[keep]
+    b_scales = rollout.noise_scales.reshape(-1, 1)[keep]
     batch = b_obs.shape[0]
     n_mb = min(cfg.num_minibatches, batch)
 
@@ -135,7 +137,8 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
         for mb in np.array_split(rng.permutation(batch), n_mb):
             mb = torch.as_tensor(mb)
             _, newlogprob, entropy, newvalue = policy.get_action_and_value(
-                b_obs[mb], b_actions[mb], state=None if b_states is None else b_states[mb])
+                b_obs[mb], b_actions[mb], state=None if b_states is None else b_states[mb],
+                noise_offset=b_offsets[mb], noise_scale=b_scales[mb])
             logratio = newlogprob - b_logprobs[mb]
             ratio = logratio.exp()
             with torch.no_grad():
@@ -302,6 +305,9 @@ class Trainer:
                                     init_action_std=config.network.init_action_std)
             with torch.no_grad():
                 policy.actor_logstd.fill_(policy.initial_log_std())
+        # How the run explores is the run's choice; the policy's function does not depend on it.
+        policy.config = replace(policy.config,
+                                noise_correlation=config.network.noise_correlation)
         opt = state.get("optimizer_state") if init.keep_optimizer else None
         if init.keep_optimizer and opt is None:
             raise ValueError(f"init.keep_optimizer is set, but {checkpoint} holds no optimiser "

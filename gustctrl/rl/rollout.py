@@ -13,6 +13,7 @@ rollout (NEXT_STEP autoreset, invalid steps, bootstrap values) are in `gustctrl.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -25,7 +26,8 @@ from gustctrl.rl.config import EnvConfig
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.vector_env import GustLiftVectorEnv
 
-__all__ = ["LocalCollector", "Rollout", "collect_rollout", "draw_noise", "make_vector_env"]
+__all__ = ["LocalCollector", "Rollout", "collect_rollout", "draw_noise",
+           "exploration_conditional", "make_vector_env"]
 
 
 def make_vector_env(env_config: EnvConfig, num_envs: int,
@@ -64,6 +66,10 @@ class Rollout:
     ``episode_cut`` describe the first episode of every environment (NaN / False if it
     did not finish within the rollout). ``critic_states`` are the environments' critic
     states (`gustctrl.env.critic_state`) beside ``obs``, ``(num_steps, num_envs, K)``.
+    ``noise_offsets`` and ``noise_scales`` give the distribution each action was drawn
+    from, N(mean + offset, (scale * std)^2): 0 and 1 for white exploration noise, and
+    for correlated noise the part carried over from the previous step and the share of
+    fresh noise (`exploration_conditional`).
     """
 
     obs: torch.Tensor
@@ -79,6 +85,8 @@ class Rollout:
     episode_lengths: np.ndarray
     episode_cut: np.ndarray
     critic_states: torch.Tensor
+    noise_offsets: torch.Tensor
+    noise_scales: torch.Tensor
 
     @property
     def n_valid(self) -> int:
@@ -95,6 +103,22 @@ def draw_noise(generator: torch.Generator | None, num_steps: int, num_envs: int)
                         for _ in range(num_steps)])
 
 
+def exploration_conditional(rho: float, previous: torch.Tensor, fresh: torch.Tensor
+                            ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Offset and scale of this step's exploration given the previous step's noise.
+
+    The noise of `gustctrl.rl.config.NetworkConfig.noise_correlation` is the AR(1) process
+    eps_t = rho * eps_{t-1} + sqrt(1 - rho^2) * std * xi_t; given eps_{t-1} (``previous``,
+    normalised action units) the action is N(mean + rho * eps_{t-1}, (1 - rho^2) std^2),
+    i.e. offset ``rho * previous`` and scale ``sqrt(1 - rho^2)``. At the first step of an
+    episode (``fresh``) it is N(mean, std^2), so the process is stationary from the start.
+    """
+    offset = torch.where(fresh, torch.zeros_like(previous), rho * previous)
+    scale = torch.where(fresh, torch.ones_like(previous),
+                        torch.full_like(previous, math.sqrt(1.0 - rho * rho)))
+    return offset, scale
+
+
 @torch.no_grad()
 def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: int,
                     seeds: list[int], generator: torch.Generator | None = None,
@@ -102,7 +126,8 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     """Reset ``envs`` with ``seeds`` and run ``policy`` (sampling) for ``num_steps`` steps.
 
     The action noise comes from ``generator``, or from ``noise`` (``(num_steps, num_envs,
-    1)``, see `draw_noise`) when given.
+    1)``, see `draw_noise`) when given; with the policy's ``noise_correlation`` these
+    standard normal draws are the innovations of the correlated noise.
     """
     n = envs.num_envs
     next_obs, info = envs.reset(seed=seeds)
@@ -120,14 +145,28 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     first_return = np.full(n, np.nan)
     first_length = np.zeros(n, dtype=int)
     first_cut = np.zeros(n, dtype=bool)
+    rho = float(policy.config.noise_correlation)
+    offsets, scales = torch.zeros((num_steps, n)), torch.ones((num_steps, n))
+    previous = torch.zeros((n, 1))   # last step's exploration noise, normalised units
+    fresh = torch.ones((n, 1), dtype=torch.bool)
 
     for t in range(num_steps):
         obs[t], states[t] = next_obs, next_state
         valid[t] = torch.as_tensor(~autoreset)
+        # One (n, 1) draw per step, as get_action_and_value would make it itself.
+        xi = torch.randn((n, 1), generator=generator) if noise is None else noise[t]
+        offset = scale = None
+        if rho:
+            offset, scale = exploration_conditional(rho, previous, fresh)
+            offsets[t], scales[t] = offset[:, 0], scale[:, 0]
         action, logprob, _, value = policy.get_action_and_value(
-            next_obs, generator=generator, noise=None if noise is None else noise[t],
-            state=next_state if use else None)
+            next_obs, noise=xi, state=next_state if use else None,
+            noise_offset=offset, noise_scale=scale)
         actions[t], logprobs[t], values[t] = action, logprob, value
+        if rho:
+            previous = offset + scale * policy.action_std() * xi
+            # An autoreset step's action is ignored; the step after it starts an episode.
+            fresh = ~valid[t].reshape(n, 1)
         o, r, term, trunc, info = envs.step(action.numpy())
         rewards[t] = torch.as_tensor(r, dtype=torch.float32)
         terminated[t], truncated[t] = torch.as_tensor(term), torch.as_tensor(trunc)
@@ -143,7 +182,8 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
 
     next_value = policy.get_value(next_obs, next_state if use else None)
     return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
-                   next_value, first_return, first_length, first_cut, states)
+                   next_value, first_return, first_length, first_cut, states, offsets,
+                   scales)
 
 
 def _critic_states(info: dict[str, Any], n: int) -> torch.Tensor:
