@@ -134,3 +134,24 @@ def test_training_with_correlated_noise_is_deterministic_and_resumes(tmp_path):
     resumed = Trainer.resume(tmp_path / "a")
     assert resumed.policy.config.noise_correlation == 0.8
     resumed.close()
+
+
+def test_rollout_blocks_joined_equal_the_whole_rollout():
+    """Correlated noise is per environment, so actors that each step a block of the envs
+    with its columns of the noise (`RolloutWorker`, Ray) give the whole rollout."""
+    from gustctrl.rl.distributed import RolloutWorker, join_segments
+
+    cfg = _cfg(0.9)
+    policy, whole, noise = _rollout(0.9, steps=25, n=3)
+    seeds = [1, 2, 3]
+    segments = []
+    for block in (slice(0, 2), slice(2, 3)):
+        worker = RolloutWorker(cfg.env, block.stop - block.start)
+        segments.append(worker.collect(policy.spec(), policy.state_dict(), 25, seeds[block],
+                                       noise[:, block].numpy()))
+        worker.close()
+    joined = join_segments(segments)
+    for name in ("actions", "logprobs", "noise_offsets", "noise_scales"):
+        torch.testing.assert_close(getattr(joined, name), getattr(whole, name),
+                                   rtol=1e-5, atol=1e-6, msg=name)
+    assert joined.noise_offsets[1:].abs().sum() > 0
