@@ -11,7 +11,7 @@ from gustctrl.deploy.export import export_checkpoint
 from gustctrl.deploy.runtime import OnnxController
 from gustctrl.gusts import sample_gusts
 from gustctrl.plant.linear import LinearPlant
-from gustctrl.rl import PolicyController, TrainConfig, train
+from gustctrl.rl import PolicyController, TrainConfig, load_checkpoint, load_policy, train
 from gustctrl.rl.checkpoint import save_checkpoint
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.ppo import Trainer, policy_state
@@ -58,13 +58,24 @@ def test_zero_correction_is_the_p_law_in_torch_and_onnx(run, tmp_path):
     np.testing.assert_allclose(deployed.applied, want.applied, atol=2e-4)
 
 
-def test_fresh_residual_policy_starts_near_its_p_law():
+def test_fresh_residual_policy_is_its_p_law():
     policy = ActorCritic(4, 14, TrainConfig.from_dict(CFG).network, cl_index=10)
     obs = torch.randn(64, 4, 14) * 0.1
     p_law = torch.clamp(KP * obs[:, -1, 10:11], -10, 10)
     with torch.no_grad():
-        gap = (policy(obs) - p_law).abs().max().item()
-    assert gap < 0.5                             # of a +-10 range
+        torch.testing.assert_close(policy(obs), p_law, rtol=1e-6, atol=1e-5)
+    assert (p_law.abs() > 1.0).any()             # the law does act on these windows
+    # a policy without a base law keeps CleanRL's small random output layer
+    plain = ActorCritic(4, 14, cl_index=10)
+    assert plain.actor_mean[-1].weight.abs().max() > 0
+
+
+def test_the_zero_output_layer_learns(run):
+    """One PPO iteration from the zero layer moves it (its gradient is not zero)."""
+    out, _, _ = run
+    # the run's checkpoint, written before any test zeroes the trainer's policy in place
+    trained = load_policy(load_checkpoint(out / "checkpoint.pt"))
+    assert trained.actor_mean[-1].weight.abs().max() > 0
 
 
 def test_spec_round_trip_and_old_specs():

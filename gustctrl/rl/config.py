@@ -137,7 +137,7 @@ class NetworkConfig:
     ``residual_kp`` (beyond the paper; default 0, none) puts a fixed P law under the
     policy: its mean is ``residual_kp * C_L`` (the newest lift of the window, physical
     alpha_ddot) plus what the network adds, so that a new policy starts as that P
-    controller (the network's last layer starts near zero) and learns a correction to it
+    controller (the network's last layer starts at zero) and learns a correction to it
     (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and a window
     unlike any seen in training still gets the P law's answer plus a bounded correction.
 

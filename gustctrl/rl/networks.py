@@ -212,6 +212,11 @@ class ActorCritic(nn.Module):
         )
         hidden = [self.encoder.out_size, *config.head_hidden]
         self.actor_mean = _mlp(hidden, 1, out_std=0.01)
+        if config.residual_kp:
+            # A new residual policy is its P law exactly: CleanRL's 0.01 output scale would
+            # add an offset of ~0.1 alpha_ddot, which costs ~0.1 of reward on three gusts.
+            # The last layer still learns (its gradient is the features, not zero).
+            nn.init.zeros_(self.actor_mean[-1].weight)
         self.critic = self._value_head()
         self.register_buffer("action_mid", torch.tensor(0.5 * (action_high + action_low)))
         self.register_buffer("action_half", torch.tensor(0.5 * (action_high - action_low)))
