@@ -35,7 +35,7 @@ def windows(policy: torch.nn.Module, env_config: EnvConfig, n: int) -> torch.Ten
         o = torch.as_tensor(obs, dtype=torch.float32)
         seen.append(o[alive])
         with torch.no_grad():
-            a = policy.action_mean(o).clamp(-1.0, 1.0).numpy()
+            a = policy.action_mean(o).numpy()      # the environment clips to [-1, 1]
         obs, _, term, trunc, _ = envs.step(a)
         alive &= ~(term | trunc)
         if not alive.any():
@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
             first = act if first is None else first
             cells = [f"{act.pow(2).mean().sqrt():.3f}", f"{(act - first).pow(2).mean().sqrt():.4f}"]
             if pol.config.residual_kp:
-                corr = pol.actor_mean(pol.encoder(pol.normalizer(w)))[:, 0] * pol.action_half
+                corr = (pol.action_mean(w) - pol.base_law(w))[:, 0] * pol.action_half
                 cells += [f"{corr.mean():+.4f}", f"{corr.pow(2).mean().sqrt():.4f}",
                           f"{corr.abs().max():.4f}"]
             else:

@@ -107,8 +107,10 @@ def test_correlated_noise_has_the_stationary_std_and_lag_one_correlation():
     assert np.std(eps) == pytest.approx(1.0, abs=0.12)
     lag1 = np.mean(eps[1:] * eps[:-1]) / np.mean(eps**2)
     assert lag1 == pytest.approx(rho, abs=0.1)
-    white = _rollout(0.0, steps=20, n=16, seed=5)
-    e0 = (white[1].actions - mean)[:20, :, 0].numpy()
+    white_policy, white, _ = _rollout(0.0, steps=20, n=16, seed=5)
+    with torch.no_grad():
+        white_mean = torch.stack([white_policy.action_mean(white.obs[t]) for t in range(20)])
+    e0 = (white.actions - white_mean)[:20, :, 0].numpy()
     assert abs(np.mean(e0[1:] * e0[:-1]) / np.mean(e0**2)) < 0.2
 
 

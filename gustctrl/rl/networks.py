@@ -250,10 +250,15 @@ class ActorCritic(nn.Module):
     def _mean(self, obs: torch.Tensor, belief_pi: torch.Tensor) -> torch.Tensor:
         mean = self.actor_mean(belief_pi)
         if self.config.residual_kp:
-            # The P law on the raw (not normalised) newest lift, in normalised action units.
-            p_law = self.config.residual_kp * obs[..., -1, self.cl_index:self.cl_index + 1]
-            mean = mean + (p_law.to(mean.dtype) - self.action_mid) / self.action_half
+            mean = mean + self.base_law(obs)
         return mean
+
+    def base_law(self, obs: torch.Tensor) -> torch.Tensor:
+        """The residual policy's fixed P law (``config.residual_kp``) in the normalised
+        action space, ``(batch, 1)``: the policy mean less the network's correction."""
+        # On the raw (not normalised) newest lift.
+        p_law = self.config.residual_kp * obs[..., -1, self.cl_index:self.cl_index + 1]
+        return (p_law.to(self.action_half.dtype) - self.action_mid) / self.action_half
 
     def action_mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in the normalised action space, ``(batch, 1)``."""
