@@ -391,3 +391,30 @@ def test_warmup_starts_by_calibrating_the_value_to_zero_mean_advantage(tmp_path)
     assert abs(adv[rollout.valid].mean().item()) < 1e-3 * abs(shift)
     torch.testing.assert_close(rollout.values, values + shift)
     trainer.close()
+
+
+def test_advantage_lambda_sets_the_policys_advantages_and_leaves_the_value_targets(
+        tmp_path, monkeypatch):
+    import gustctrl.rl.ppo as ppo
+
+    seen = []
+    real = ppo.ppo_update
+
+    def spy(policy, optimizer, rollout, advantages, returns, cfg, rng, critic_only=False):
+        seen.append((rollout, advantages.clone(), returns.clone()))
+        return real(policy, optimizer, rollout, advantages, returns, cfg, rng, critic_only)
+
+    monkeypatch.setattr(ppo, "ppo_update", spy)
+    cfg = _small(**{"ppo.iterations": 1, "ppo.advantage_lambda": 0.0})
+    trainer = Trainer(cfg, tmp_path / "run")
+    trainer.run_iteration()
+    trainer.close()
+    rollout, adv, ret = seen[0]
+    gae = [compute_gae(rollout.rewards, rollout.values, rollout.terminated, rollout.truncated,
+                       rollout.valid, rollout.next_value, cfg.ppo.gamma, lam)
+           for lam in (0.0, cfg.ppo.gae_lambda)]
+    torch.testing.assert_close(adv, gae[0][0])          # TD errors for the policy
+    torch.testing.assert_close(ret, gae[1][1])          # lambda-returns for the critic
+    assert not torch.allclose(adv, gae[1][0])           # which differ from the GAE ones
+    with pytest.raises(ValueError, match=r"ppo.advantage_lambda must lie in \[0.0, 1.0\]"):
+        _small(**{"ppo.advantage_lambda": 1.5}).validate()

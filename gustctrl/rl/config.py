@@ -226,6 +226,12 @@ class PPOConfig:
     standard deviation of the discounted return (`gustctrl.rl.normalization.ReturnScaler`,
     as gymnasium's ``NormalizeReward``), so values are O(1) from scratch as well; the
     learning curve still reports the task's own rewards.
+    ``advantage_lambda`` (absent: ``gae_lambda``) is the GAE lambda of the advantages the
+    policy learns from, while the value targets keep ``gae_lambda`` (beyond the paper): a
+    small lambda credits an action with its TD error instead of its noisy return, which on
+    the mid-chord plant gives the same expected direction with several times the
+    signal-to-noise ratio per parameter (`benchmarks/gradient_snr.py`; docs/training.md,
+    "Gradient signal and noise").
     """
 
     iterations: int = 200
@@ -242,6 +248,7 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     gamma: float = 0.99
     gae_lambda: float = 0.95
+    advantage_lambda: float | None = None
     norm_adv: bool = True
     target_kl: float | None = None
     vector: str | None = None
@@ -266,6 +273,8 @@ class PPOConfig:
         _in_range("ppo", "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
         for name in ("gamma", "gae_lambda"):
             _in_range("ppo", name, getattr(self, name), 0.0, 1.0)
+        if self.advantage_lambda is not None:
+            _in_range("ppo", "advantage_lambda", self.advantage_lambda, 0.0, 1.0)
         if self.target_kl is not None:
             _in_range("ppo", "target_kl", self.target_kl, 0.0, 1e3, lo_open=True)
         _require(self.vector is None or self.vector in VECTOR_MODES,

@@ -339,6 +339,11 @@ class Trainer:
         advantages, returns = compute_gae(learn.rewards, learn.values, learn.terminated,
                                           learn.truncated, learn.valid, learn.next_value,
                                           cfg.gamma, cfg.gae_lambda)
+        if cfg.advantage_lambda is not None and cfg.advantage_lambda != cfg.gae_lambda:
+            # the policy's advantages with their own lambda; the critic keeps its targets
+            advantages, _ = compute_gae(learn.rewards, learn.values, learn.terminated,
+                                        learn.truncated, learn.valid, learn.next_value,
+                                        cfg.gamma, cfg.advantage_lambda)
         stats = ppo_update(self.policy, self.optimizer, learn, advantages, returns, cfg,
                            self.rng, critic_only=warmup)
         if self.return_scaler is not None:

@@ -1,0 +1,42 @@
+"""Tests of benchmarks/gradient_snr.py: its signal and noise estimates, and bad input."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("gradient_snr",
+                                               REPO / "benchmarks" / "gradient_snr.py")
+gradient_snr = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(gradient_snr)
+
+
+def test_signal_and_noise_of_known_gradient_estimates():
+    gen = torch.Generator().manual_seed(0)
+    g = torch.zeros(4000)
+    g[:40] = 1.0                                   # |g|^2 = 40
+    draws = [g + 0.2 * torch.randn(4000, generator=gen) for _ in range(12)]   # tr = 160
+    r = gradient_snr.snr(draws)
+    assert r["signal"] == pytest.approx(40.0, rel=0.15)
+    assert r["noise"] == pytest.approx(160.0, rel=0.05)
+    assert r["snr_one_batch"] == pytest.approx(0.25, rel=0.2)
+    # two independent estimates agree with cos = S / (S + N) = 0.2
+    assert r["mean_cos"] == pytest.approx(0.2, abs=0.03)
+    pure = gradient_snr.snr([0.2 * torch.randn(4000, generator=gen) for _ in range(12)])
+    assert abs(pure["signal"]) < 0.1 * pure["noise"]       # noise alone has no signal
+
+
+def test_bad_arguments_and_files_exit_2_with_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a checkpoint")
+    assert gradient_snr.main([str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("gradient_snr:") and "bad.pt" in err[0]
+    assert gradient_snr.main([str(bad), "--lambdas", "0,2"]) == 2
+    assert "--lambdas" in capsys.readouterr().err
+    assert gradient_snr.main([str(bad), "--batches", "1"]) == 2
+    assert "--batches" in capsys.readouterr().err
