@@ -18,7 +18,7 @@ docs/training.md, "Gradient signal and noise"). The environment, gamma and lambd
 from the checkpoint's config unless given.
 
     R=controllers/runs/mid_three_residual_p50_exact_ar09_lr3
-    python benchmarks/gradient_snr.py $R/policies/iter_00008.pt --batches 8 --envs 24 \
+    python benchmarks/gradient_snr.py $R/policies/iter_00010.pt --batches 8 --envs 24 \
         --lambdas 0,0.5,0.8,0.9,0.95,1
 """
 
@@ -115,8 +115,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gradient_snr: {exc}", file=sys.stderr)
         return 2
     gamma = config.ppo.gamma if args.gamma is None else args.gamma
-    params = [p for n, p in policy.named_parameters()
-              if not n.startswith(("critic.", "critic_encoder.")) and n != "actor_logstd"]
+    # the policy mean's parameters: all but the critic's and the exploration std
+    critic = {id(p) for p in policy.critic_parameters()} | {id(policy.actor_logstd)}
+    named = [(n, p) for n, p in policy.named_parameters() if id(p) not in critic]
+    params = [p for _, p in named]
     for p in policy.parameters():
         p.requires_grad_(True)
     envs = make_vector_env(config.env, args.envs)
@@ -128,16 +130,14 @@ def main(argv: list[str] | None = None) -> int:
         seeds = env_seeds(args.seed, "rollout", b, args.envs)
         gen = torch.Generator().manual_seed(stream_seed(args.seed, "torch", b))
         rollout = collect_rollout(envs, policy, steps, seeds, gen)
+        gae = {lam: compute_gae(rollout.rewards, rollout.values, rollout.terminated,
+                                rollout.truncated, rollout.valid, rollout.next_value,
+                                gamma, lam)
+               for lam in {*lambdas, config.ppo.gae_lambda}}
         for lam in lambdas:
-            adv, _ = compute_gae(rollout.rewards, rollout.values, rollout.terminated,
-                                   rollout.truncated, rollout.valid, rollout.next_value,
-                                   gamma, lam)
-            grads[lam].append(batch_gradient(policy, rollout, adv, params))
+            grads[lam].append(batch_gradient(policy, rollout, gae[lam][0], params))
         # how well the critic predicts the run's own value targets
-        _, ret = compute_gae(rollout.rewards, rollout.values, rollout.terminated,
-                             rollout.truncated, rollout.valid, rollout.next_value,
-                             gamma, config.ppo.gae_lambda)
-        v, r = rollout.values[rollout.valid], ret[rollout.valid]
+        v, r = rollout.values[rollout.valid], gae[config.ppo.gae_lambda][1][rollout.valid]
         explained.append(float(1 - torch.var(r - v) / torch.var(r)))
         print(f"batch {b + 1}/{args.batches}: reward {np.nanmean(rollout.episode_returns):.2f}, "
               f"{time.perf_counter() - start:.0f} s", file=sys.stderr)
@@ -154,18 +154,15 @@ def main(argv: list[str] | None = None) -> int:
     # estimate (the largest lambda; 1 is Monte Carlo)? Project every batch's reference
     # gradient on the direction estimated from the *other* batches, so the two are
     # independent: a mean projection several standard errors above zero says yes.
-    ref = max(lambdas)
-    b = torch.stack(grads[ref]).double()
+    ref = torch.stack(grads[max(lambdas)]).double()
     for lam in lambdas:
         a = torch.stack(grads[lam]).double()
         proj = []
         for j in range(len(a)):
             d = torch.cat([a[:j], a[j + 1:]]).mean(0)
-            proj.append(float(b[j] @ d / d.norm()))
+            proj.append(float(ref[j] @ d / d.norm()))
         rows[lam]["ref_slope"] = float(np.mean(proj))
         rows[lam]["ref_slope_sem"] = float(np.std(proj, ddof=1) / np.sqrt(len(proj)))
-    sizes = [(n, p.numel()) for n, p in policy.named_parameters()
-             if not n.startswith(("critic.", "critic_encoder.")) and n != "actor_logstd"]
     print(f"{args.checkpoint}: {args.batches} batches of {args.envs} x {steps} steps, "
           f"gamma {gamma}, {sum(p.numel() for p in params)} actor parameters, "
           f"explained variance {np.mean(explained):.2f}, noise_correlation "
@@ -185,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     print("| tensor | size | share of signal | SNR of one batch |")
     print("|---|---|---|---|")
     g, at = torch.stack(grads[lam]), 0
-    for name, size in sizes:
+    for name, size in ((n, p.numel()) for n, p in named):
         r = snr(list(g[:, at:at + size]))
         print(f"| {name} | {size} | {r['signal'] / rows[lam]['signal']:.3f} | "
               f"{r['snr_one_batch']:.3f} |")

@@ -25,7 +25,7 @@ import numpy as np
 from gustctrl.controllers import controller_from_spec
 from gustctrl.evaluation import parse_cases
 from gustctrl.plant.factory import make_plant
-from gustctrl.sim import simulate
+from gustctrl.sim import replay, simulate
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,9 +46,9 @@ def main(argv: list[str] | None = None) -> int:
         a = simulate(plant, torch_ctrl, case.gusts)
         b = simulate(plant, onnx_ctrl, case.gusts)
         n = min(a.n_steps, b.n_steps)
-        replay = _replay(onnx_ctrl, plant, a)
+        same = replay(plant, onnx_ctrl, a)
         rows.append({"case": case.name, "n_steps": [a.n_steps, b.n_steps],
-                     "max_action_diff_same_inputs": float(np.max(np.abs(replay - a.commanded))),
+                     "max_action_diff_same_inputs": float(np.max(np.abs(same - a.commanded))),
                      "max_action_diff": float(np.max(np.abs(a.commanded[:n] - b.commanded[:n]))),
                      "max_cl_diff": float(np.max(np.abs(a.cl[: n + 1] - b.cl[: n + 1]))),
                      "reward": [a.metrics()["reward"], b.metrics()["reward"]]})
@@ -68,14 +68,6 @@ def main(argv: list[str] | None = None) -> int:
                                          "pivot": args.pivot, "tol": args.tol, "pass": ok,
                                          "cases": rows}, indent=1))
     return 0 if ok else 1
-
-
-def _replay(controller, plant, traj) -> np.ndarray:
-    """``controller``'s actions on the measurements that drove ``traj``, one per step."""
-    (getattr(controller, "bind", None) or controller.check_plant)(plant)
-    controller.reset()
-    ms = list(traj.measurements())[: traj.n_steps]
-    return np.array([float(controller(m)) for m in ms])
 
 
 if __name__ == "__main__":

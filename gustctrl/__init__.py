@@ -55,6 +55,7 @@ _API = {
     "controller_from_spec": "gustctrl.controllers",
     "register_controller": "gustctrl.controllers",
     # closed loop and evaluation
+    "replay": "gustctrl.sim",
     "simulate": "gustctrl.sim",
     "simulate_batch": "gustctrl.sim",
     "Trajectory": "gustctrl.sim",

@@ -41,8 +41,8 @@ from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.plant.base import Measurement, Plant, PlantBatch
 from gustctrl.reward import RewardConfig, episode_rewards
 
-__all__ = ["Trajectory", "episode_duration", "iter_batch", "metrics", "resolve_steps",
-           "simulate", "simulate_batch"]
+__all__ = ["Trajectory", "episode_duration", "iter_batch", "metrics", "replay",
+           "resolve_steps", "simulate", "simulate_batch"]
 
 _FORMAT = "gustctrl-trajectory-1"
 _SERIES = ("t", "cl", "cd", "alpha", "alpha_dot", "cl_ref")
@@ -376,6 +376,19 @@ def simulate(plant: Plant, controller: Controller,
             if cut:
                 break
     return _trajectory(plant, controller, gusts, reward, ref, history, commanded, cut)
+
+
+def replay(plant: Plant, controller: Controller, traj: Trajectory) -> np.ndarray:
+    """``controller``'s actions on the measurements that drove ``traj``, ``(n_steps,)``.
+
+    The controller is bound to ``plant`` and reset as `simulate` does, then fed the
+    recorded measurements 0..n-1 in order (open loop: its actions are not applied), so
+    its output can be compared with ``traj.commanded`` on the same inputs, e.g. an
+    exported controller against the policy it came from.
+    """
+    _start(controller, plant)
+    ms = list(traj.measurements())[: traj.n_steps]
+    return np.array([_command(controller, m, k) for k, m in enumerate(ms)])
 
 
 @dataclass

@@ -12,7 +12,7 @@ from test_sim_plants import ToyPlant
 from gustctrl.controllers import PID, NoControl, OpenLoop, P
 from gustctrl.gusts import Gust, GustSequence, sample_gusts
 from gustctrl.reward import RewardConfig
-from gustctrl.sim import Trajectory, episode_duration, metrics, simulate
+from gustctrl.sim import Trajectory, episode_duration, metrics, replay, simulate
 
 DT = 0.03
 
@@ -165,3 +165,18 @@ def test_callback_sees_every_measurement_with_the_plant_in_that_state():
     assert [k for k, _, _ in seen] == list(range(13))
     np.testing.assert_array_equal([t for _, t, _ in seen], traj.t)
     assert all(same for _, _, same in seen)
+
+
+def test_replay_gives_the_actions_that_drove_the_run():
+    from gustctrl.plant.linear import LinearPlant
+
+    plant = LinearPlant(pivot="mid")
+    gusts = sample_gusts(2, np.random.default_rng(3))
+    # a PID has state (integrator, filter) and saturates: replay must rebuild both
+    pid = PID(40.0, ki=5.0, kd=1.0, tf=0.03)
+    traj = simulate(plant, pid, gusts)
+    assert (np.abs(traj.commanded) >= 10.0).any()          # it does reach its limits
+    np.testing.assert_array_equal(replay(plant, pid, traj), traj.commanded)
+    # another controller on the same inputs gives its own actions
+    np.testing.assert_allclose(replay(plant, P(20.0), traj),
+                               20.0 * traj.cl[: traj.n_steps])
