@@ -101,19 +101,9 @@ def test_bad_flag_values_are_refused():
                               ).validate()
 
 
-def test_optional_flags_are_checked_too():
-    # A flag typed ``bool | None`` is recognised from its resolved annotation: None
-    # passes, a string does not.
-    from dataclasses import dataclass
-
-    from gustctrl.rl.config import _check_flags
-
-    @dataclass
-    class Part:
-        flag: bool | None = None
-        count: int = 1
-
-    _check_flags("part", Part())
-    _check_flags("part", Part(flag=False))
-    with pytest.raises(ValueError, match=r"part\.flag must be true, false or null"):
-        _check_flags("part", Part(flag="false"))
+def test_flags_are_checked_in_every_section():
+    # 0 is falsy, so without the check it would silently read as false.
+    with pytest.raises(ValueError, match=r"init\.keep_log_std must be true or false, got 0"):
+        TrainConfig.from_dict({**SMALL, "init": {"keep_log_std": 0}}).validate()
+    with pytest.raises(ValueError, match=r"config\.tensorboard must be true or false"):
+        TrainConfig.from_dict({**SMALL, "tensorboard": "yes"}).validate()

@@ -15,8 +15,7 @@ import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from types import UnionType
-from typing import Any, get_args, get_type_hints
+from typing import Any, get_type_hints
 
 from gustctrl.env import GustLiftEnv
 from gustctrl.plant.base import check_observation_extras, pivot_offset
@@ -63,18 +62,12 @@ def _in_range(section: str, name: str, value: Any, lo: float, hi: float,
 def _check_flags(section: str, part: Any) -> None:
     """Refuse a non-boolean value for a boolean option: JSON "false" or 0 would otherwise
     be read as a truth value ("false" as true) and silently change the run."""
-    # Resolve the (string) annotations so that an optional flag, ``bool | None``, is
-    # checked too; None is accepted only where the annotation allows it.
+    # The annotations are strings (postponed evaluation), so resolve them first.
     hints = get_type_hints(type(part))
     for f in fields(part):
-        hint = hints[f.name]
-        options = get_args(hint) if isinstance(hint, UnionType) else (hint,)
-        if bool not in options:
-            continue
         value = getattr(part, f.name)
-        if not (isinstance(value, bool) or (value is None and type(None) in options)):
-            allowed = "true, false or null" if type(None) in options else "true or false"
-            raise ValueError(f"{section}.{f.name} must be {allowed}, got {value!r}")
+        if hints[f.name] is bool and not isinstance(value, bool):
+            raise ValueError(f"{section}.{f.name} must be true or false, got {value!r}")
 
 
 @dataclass(frozen=True)
