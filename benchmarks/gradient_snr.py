@@ -15,7 +15,11 @@ actor parameters only). With batch gradients g_i = g + n_i it prints
 
 A small SNR says that an update's direction is mostly the noise of its batch (see
 docs/training.md, "Gradient signal and noise"). The environment, gamma and lambda come
-from the checkpoint's config unless given.
+from the checkpoint's config unless given. ``--scores recorded,exogenous`` computes each
+row under both ways of scoring correlated exploration (``ppo.exogenous_noise``) on the
+same rollouts; the reference is then the exogenous Monte Carlo gradient, the unbiased
+one, and ``expected cos`` compares each row's expected direction with it (from cross
+products of different batches; docs/training.md, "Scoring correlated exploration").
 
     R=controllers/runs/mid_three_residual_p50_exact_ar09_lr3
     python benchmarks/gradient_snr.py $R/policies/iter_00010.pt --batches 8 --envs 24 \
@@ -36,24 +40,20 @@ import torch
 
 from gustctrl.rl import CheckpointError, load_checkpoint, load_policy
 from gustctrl.rl.config import TrainConfig
-from gustctrl.rl.ppo import compute_gae, make_vector_env
+from gustctrl.rl.ppo import compute_gae, flat_samples, make_vector_env, score_samples
 from gustctrl.rl.rollout import collect_rollout
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
 
 def batch_gradient(policy: torch.nn.Module, rollout, advantages: torch.Tensor,
-                   params: list[torch.nn.Parameter]) -> torch.Tensor:
-    """Flattened gradient of PPO's surrogate loss at ratio 1 over the valid samples."""
-    keep = rollout.valid.reshape(-1)
-    obs = rollout.obs.reshape(-1, *rollout.obs.shape[2:])[keep]
-    states = (rollout.critic_states.reshape(-1, rollout.critic_states.shape[-1])[keep]
-              if policy.critic_state_size else None)
-    adv = advantages.reshape(-1)[keep]
+                   params: list[torch.nn.Parameter], exogenous_noise: bool = False
+                   ) -> torch.Tensor:
+    """Flattened gradient of PPO's surrogate loss at ratio 1 over the valid samples, the
+    action scored as the trainer scores it (`gustctrl.rl.ppo.score_samples`)."""
+    samples = flat_samples(rollout)
+    adv = advantages.reshape(-1)[rollout.valid.reshape(-1)]
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    _, logprob, _, _ = policy.get_action_and_value(
-        obs, rollout.actions.reshape(-1, 1)[keep], state=states,
-        noise_offset=rollout.noise_offsets.reshape(-1, 1)[keep],
-        noise_scale=rollout.noise_scales.reshape(-1, 1)[keep])
+    logprob, _, _ = score_samples(policy, samples, torch.arange(len(adv)), exogenous_noise)
     # d/dtheta of -mean(A * ratio) at ratio 1 is -mean(A * dlogpi/dtheta)
     loss = -(adv * logprob).mean()
     grads = torch.autograd.grad(loss, params, allow_unused=True)
@@ -78,6 +78,23 @@ def snr(grads: list[torch.Tensor]) -> dict[str, float]:
             "mean_cos": float(np.mean(cos)), "cos_sem": float(np.std(cos) / np.sqrt(len(cos)))}
 
 
+def expected_cos(a: list[torch.Tensor], b: list[torch.Tensor]) -> float:
+    """Cosine between the expected gradients of two estimators computed on the same
+    batches: E[a_i . b_j] over i != j (independent batches, so no shared noise) over the
+    square root of both signals. NaN where a signal is not positive."""
+    x, y = torch.stack(a).double(), torch.stack(b).double()
+    off = ~torch.eye(len(a), dtype=torch.bool)
+    cross = float((x @ y.T)[off].mean())
+    sx, sy = float((x @ x.T)[off].mean()), float((y @ y.T)[off].mean())
+    return cross / np.sqrt(sx * sy) if sx > 0 and sy > 0 else float("nan")
+
+
+def _label(key: tuple[str, float], scores: list[str]) -> str:
+    """A row's name in the JSON: the lambda, as in earlier outputs, prefixed by the score
+    when there are two."""
+    return f"{key[1]}" if len(scores) == 1 else f"{key[0]} {key[1]}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("checkpoint", type=Path, help="a run's checkpoint.pt or a policy file")
@@ -86,6 +103,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lambdas", default="0,0.5,0.8,0.95,1",
                     help="GAE lambdas, comma-separated (default 0,0.5,0.8,0.95,1)")
     ap.add_argument("--gamma", type=float, default=None, help="default: the run's")
+    ap.add_argument("--scores", default=None,
+                    help="how correlated exploration is scored, comma-separated: recorded "
+                         "(the rollout's offsets), exogenous (ppo.exogenous_noise); default: "
+                         "the run's. The reference gradient is exogenous lambda 1 if given")
     ap.add_argument("--seed", type=int, default=1000,
                     help="seed of the gusts and noise (default 1000, not a training seed)")
     ap.add_argument("--json", type=Path, default=None, help="write the table here")
@@ -115,6 +136,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gradient_snr: {exc}", file=sys.stderr)
         return 2
     gamma = config.ppo.gamma if args.gamma is None else args.gamma
+    scores = (args.scores or ("exogenous" if config.ppo.exogenous_noise else "recorded")
+              ).split(",")
+    if not scores or any(x not in ("recorded", "exogenous") for x in scores):
+        print(f"gradient_snr: --scores must list recorded and/or exogenous, got {args.scores!r}",
+              file=sys.stderr)
+        return 2
+    keys = [(sc, lam) for sc in scores for lam in lambdas]
     # the policy mean's parameters: all but the critic's and the exploration std
     critic = {id(p) for p in policy.critic_parameters()} | {id(policy.actor_logstd)}
     named = [(n, p) for n, p in policy.named_parameters() if id(p) not in critic]
@@ -123,7 +151,7 @@ def main(argv: list[str] | None = None) -> int:
         p.requires_grad_(True)
     envs = make_vector_env(config.env, args.envs)
     steps = int(envs.get_attr("episode_steps")[0])
-    grads: dict[float, list[torch.Tensor]] = {lam: [] for lam in lambdas}
+    grads: dict[tuple[str, float], list[torch.Tensor]] = {k: [] for k in keys}
     explained = []
     start = time.perf_counter()
     for b in range(args.batches):
@@ -134,8 +162,9 @@ def main(argv: list[str] | None = None) -> int:
                                 rollout.truncated, rollout.valid, rollout.next_value,
                                 gamma, lam)
                for lam in {*lambdas, config.ppo.gae_lambda}}
-        for lam in lambdas:
-            grads[lam].append(batch_gradient(policy, rollout, gae[lam][0], params))
+        for sc, lam in keys:
+            grads[sc, lam].append(batch_gradient(policy, rollout, gae[lam][0], params,
+                                                 exogenous_noise=sc == "exogenous"))
         # how well the critic predicts the run's own value targets
         v, r = rollout.values[rollout.valid], gae[config.ppo.gae_lambda][1][rollout.valid]
         explained.append(float(1 - torch.var(r - v) / torch.var(r)))
@@ -143,56 +172,62 @@ def main(argv: list[str] | None = None) -> int:
               f"{time.perf_counter() - start:.0f} s", file=sys.stderr)
     envs.close()
     if args.save is not None:
-        np.savez_compressed(args.save, **{f"lambda_{lam:g}": torch.stack(g).numpy()
-                                          for lam, g in grads.items()})
-    rows = {lam: snr(g) for lam, g in grads.items()}
+        np.savez_compressed(args.save, **{f"{sc}_lambda_{lam:g}": torch.stack(g).numpy()
+                                          for (sc, lam), g in grads.items()})
+    rows = {k: snr(g) for k, g in grads.items()}
     # Adam divides each coordinate by its rms gradient, so an update follows the per-
     # coordinate direction, not the raw one (whose norm a few coordinates can dominate).
-    pre = {lam: snr(list(torch.stack(g) / torch.stack(g).pow(2).mean(0).sqrt().clamp_min(1e-12)))
-           for lam, g in grads.items()}
+    pre = {k: snr(list(torch.stack(g) / torch.stack(g).pow(2).mean(0).sqrt().clamp_min(1e-12)))
+           for k, g in grads.items()}
     # Is each lambda's expected direction an ascent direction of the least biased
-    # estimate (the largest lambda; 1 is Monte Carlo)? Project every batch's reference
-    # gradient on the direction estimated from the *other* batches, so the two are
-    # independent: a mean projection several standard errors above zero says yes.
-    ref = torch.stack(grads[max(lambdas)]).double()
-    for lam in lambdas:
-        a = torch.stack(grads[lam]).double()
+    # estimate (the largest lambda; 1 is Monte Carlo; the exogenous score if given, the
+    # unbiased one with correlated noise)? Project every batch's reference gradient on the
+    # direction estimated from the *other* batches, so the two are independent: a mean
+    # projection several standard errors above zero says yes.
+    ref_key = ("exogenous" if "exogenous" in scores else "recorded", max(lambdas))
+    ref = torch.stack(grads[ref_key]).double()
+    for key in keys:
+        a = torch.stack(grads[key]).double()
         proj = []
         for j in range(len(a)):
             d = torch.cat([a[:j], a[j + 1:]]).mean(0)
             proj.append(float(ref[j] @ d / d.norm()))
-        rows[lam]["ref_slope"] = float(np.mean(proj))
-        rows[lam]["ref_slope_sem"] = float(np.std(proj, ddof=1) / np.sqrt(len(proj)))
+        rows[key]["ref_slope"] = float(np.mean(proj))
+        rows[key]["ref_slope_sem"] = float(np.std(proj, ddof=1) / np.sqrt(len(proj)))
+        rows[key]["cos_with_ref"] = expected_cos(grads[key], grads[ref_key])
     print(f"{args.checkpoint}: {args.batches} batches of {args.envs} x {steps} steps, "
           f"gamma {gamma}, {sum(p.numel() for p in params)} actor parameters, "
           f"explained variance {np.mean(explained):.2f}, noise_correlation "
           f"{policy.config.noise_correlation}, std {float(policy.action_std().detach()):.3f}")
-    print("| lambda | signal | noise | SNR of one batch | batches for cos 0.5 | mean cos (sem) "
-          "| per coordinate (Adam): SNR | mean cos | lambda "
-          f"{max(lambdas):g} gradient along it (sem) |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for lam, r in rows.items():
-        q = pre[lam]
-        print(f"| {lam:g} | {r['signal']:.3g} | {r['noise']:.3g} | {r['snr_one_batch']:.3f} | "
+    print("| score | lambda | signal | noise | SNR of one batch | batches for cos 0.5 | mean cos "
+          "(sem) | per coordinate (Adam): SNR | mean cos | "
+          f"{ref_key[0]} lambda {ref_key[1]:g} gradient along it (sem) | expected cos with "
+          "that |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for (sc, lam), r in rows.items():
+        q = pre[sc, lam]
+        print(f"| {sc} | {lam:g} | {r['signal']:.3g} | {r['noise']:.3g} | "
+              f"{r['snr_one_batch']:.3f} | "
               f"{r['batches_for_cos_0.5']:.1f} | {r['mean_cos']:.3f} ({r['cos_sem']:.3f}) | "
               f"{q['snr_one_batch']:.3f} | {q['mean_cos']:.3f} | "
-              f"{r['ref_slope']:+.2f} ({r['ref_slope_sem']:.2f}) |")
-    lam = config.ppo.gae_lambda if config.ppo.gae_lambda in grads else lambdas[-1]
-    print(f"\nby parameter tensor, lambda {lam:g}:")
+              f"{r['ref_slope']:+.2f} ({r['ref_slope_sem']:.2f}) | {r['cos_with_ref']:+.2f} |")
+    lam = config.ppo.gae_lambda if config.ppo.gae_lambda in lambdas else lambdas[-1]
+    print(f"\nby parameter tensor, {scores[0]} score, lambda {lam:g}:")
     print("| tensor | size | share of signal | SNR of one batch |")
     print("|---|---|---|---|")
-    g, at = torch.stack(grads[lam]), 0
+    g, at = torch.stack(grads[scores[0], lam]), 0
     for name, size in ((n, p.numel()) for n, p in named):
         r = snr(list(g[:, at:at + size]))
-        print(f"| {name} | {size} | {r['signal'] / rows[lam]['signal']:.3f} | "
+        print(f"| {name} | {size} | {r['signal'] / rows[scores[0], lam]['signal']:.3f} | "
               f"{r['snr_one_batch']:.3f} |")
         at += size
     if args.json is not None:
         args.json.write_text(json.dumps({
             "checkpoint": str(args.checkpoint), "batches": args.batches, "envs": args.envs,
             "gamma": gamma, "explained_variance": explained,
-            "rows": {str(k): v for k, v in rows.items()},
-            "per_coordinate": {str(k): v for k, v in pre.items()}}, indent=1))
+            "reference": f"{ref_key[0]} {ref_key[1]:g}",
+            "rows": {_label(k, scores): v for k, v in rows.items()},
+            "per_coordinate": {_label(k, scores): v for k, v in pre.items()}}, indent=1))
     return 0
 
 

@@ -40,3 +40,20 @@ def test_bad_arguments_and_files_exit_2_with_one_line(tmp_path, capsys):
     assert "--lambdas" in capsys.readouterr().err
     assert gradient_snr.main([str(bad), "--batches", "1"]) == 2
     assert "--batches" in capsys.readouterr().err
+
+
+def test_expected_cosine_of_two_estimators_on_the_same_batches():
+    """Two estimators of different expected gradients (cos 0.6) whose batch noises are
+    correlated: the cross products of *different* batches see only the expected ones."""
+    gen = torch.Generator().manual_seed(1)
+    g = torch.zeros(3000)
+    g[:25] = 1.0
+    h = torch.zeros(3000)
+    h[:15], h[25:45] = 1.0, 1.0                # g . h = 15, |g| = 5, |h| = sqrt(35)
+    a, b = [], []
+    for _ in range(16):
+        n = 0.1 * torch.randn(3000, generator=gen)
+        a.append(g + n)
+        b.append(h + n + 0.05 * torch.randn(3000, generator=gen))
+    assert gradient_snr.expected_cos(a, b) == pytest.approx(15 / (5 * 35**0.5), abs=0.05)
+    assert gradient_snr.expected_cos(a, a) == pytest.approx(1.0, abs=0.02)

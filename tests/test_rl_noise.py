@@ -125,17 +125,22 @@ def test_a_transferred_policy_explores_as_the_run_says(tmp_path):
 def test_training_with_correlated_noise_is_deterministic_and_resumes(tmp_path):
     """Two iterations with rho = 0.8 twice give the same parameters; the checkpoint's spec
     keeps the correlation."""
+    resumed = _train_twice_and_resume(_cfg(0.8), tmp_path)
+    assert resumed.policy.config.noise_correlation == 0.8
+    resumed.close()
+
+
+def _train_twice_and_resume(cfg: TrainConfig, tmp_path) -> Trainer:
+    """Train ``cfg`` twice into tmp_path/a and /b, assert the same parameters, and resume a."""
     runs = []
     for name in ("a", "b"):
-        trainer = Trainer(_cfg(0.8), tmp_path / name)
+        trainer = Trainer(cfg, tmp_path / name)
         trainer.train()
         runs.append({k: v.clone() for k, v in trainer.policy.state_dict().items()})
         trainer.close()
     for k in runs[0]:
         assert torch.equal(runs[0][k], runs[1][k]), k
-    resumed = Trainer.resume(tmp_path / "a")
-    assert resumed.policy.config.noise_correlation == 0.8
-    resumed.close()
+    return Trainer.resume(tmp_path / "a")
 
 
 def test_rollout_blocks_joined_equal_the_whole_rollout():
@@ -157,3 +162,115 @@ def test_rollout_blocks_joined_equal_the_whole_rollout():
         torch.testing.assert_close(getattr(joined, name), getattr(whole, name),
                                    rtol=1e-5, atol=1e-6, msg=name)
     assert joined.noise_offsets[1:].abs().sum() > 0
+
+
+def _linear_reward_rollout(policy: ActorCritic, rho: float, n: int, weights: torch.Tensor):
+    """n one-step-per-time episodes of len(weights) steps on a toy task: the window is the
+    one-hot time index, the reward w_t * a_t, so dJ/dmean_t = w_t exactly. Returns the
+    rollout (AR(1) exploration drawn as `collect_rollout` draws it) and the returns-to-go
+    of the noise alone (a baseline that does not depend on the noise)."""
+    from gustctrl.env import CRITIC_STATE_SIZE
+    from gustctrl.rl.rollout import Rollout
+
+    steps = len(weights)
+    gen = torch.Generator().manual_seed(11)
+    obs = torch.eye(steps).reshape(steps, 1, 1, steps).expand(steps, n, 1, steps).clone()
+    with torch.no_grad():
+        mean = torch.stack([policy.action_mean(obs[t]) for t in range(steps)])
+    std = policy.action_std().detach()
+    eps, offsets, scales = torch.zeros(steps, n, 1), torch.zeros(steps, n), torch.ones(steps, n)
+    for t in range(steps):
+        fresh = torch.full((n, 1), t == 0)
+        off, sc = exploration_conditional(rho, eps[t - 1] if t else torch.zeros(n, 1), fresh)
+        eps[t] = off + sc * std * torch.randn((n, 1), generator=gen)
+        offsets[t], scales[t] = off[:, 0], sc[:, 0]
+    zeros, false = torch.zeros(steps, n), torch.zeros(steps, n, dtype=torch.bool)
+    ro = Rollout(obs, mean + eps, zeros, zeros, weights[:, None] * (mean + eps)[..., 0],
+                 false, false, ~false, torch.zeros(n), np.zeros(n), np.zeros(n, dtype=int),
+                 np.zeros(n, dtype=bool), torch.zeros(steps, n, CRITIC_STATE_SIZE),
+                 offsets, scales)
+    to_go = torch.flip(torch.cumsum(torch.flip(weights[:, None] * eps[..., 0], [0]), 0), [0])
+    return ro, to_go
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.9])
+def test_exogenous_score_is_unbiased_and_the_recorded_one_is_filtered(rho):
+    """The likelihood-ratio gradient over 20,000 toy episodes, scored as PPO scores it:
+    with ``exogenous_noise`` it estimates the true dJ/dtheta = sum_t dmean_t/dtheta w_t;
+    with the recorded offsets, sum_t dmean_t/dtheta sum_k rho^k w_{t+k}, which here points
+    elsewhere. With white noise the two scores are the same."""
+    from gustctrl.rl.config import NetworkConfig
+    from gustctrl.rl.ppo import flat_samples, score_samples
+
+    steps, n = 6, 20000
+    torch.manual_seed(0)
+    policy = ActorCritic(1, steps, NetworkConfig(encoder="mlp", init_action_std=2.0,
+                                                 noise_correlation=rho, normalize_obs=False))
+    weights = torch.tensor([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+    ro, to_go = _linear_reward_rollout(policy, rho, n, weights)
+    samples = flat_samples(ro)
+    params = [p for name, p in policy.named_parameters() if name.startswith(("encoder.",
+                                                                            "actor_mean."))]
+
+    def gradient(exogenous: bool) -> torch.Tensor:
+        logp, _, _ = score_samples(policy, samples, torch.arange(steps * n), exogenous)
+        return torch.cat([g.reshape(-1) for g in torch.autograd.grad(
+            (to_go.reshape(-1) * logp).sum() / n, params)])
+
+    def along(w: torch.Tensor) -> torch.Tensor:
+        means = policy.action_mean(ro.obs[:, 0])[:, 0]
+        return torch.cat([g.reshape(-1) for g in torch.autograd.grad((w * means).sum(), params)])
+
+    filtered = torch.tensor([sum(rho**k * weights[t + k] for k in range(steps - t))
+                             for t in range(steps)])
+    true, smeared = along(weights), along(filtered)
+    exo, recorded = gradient(True), gradient(False)
+    assert (exo - true).norm() < 0.2 * true.norm()
+    assert (recorded - smeared).norm() < 0.2 * smeared.norm()
+    if rho:
+        assert (recorded - true).norm() > 0.5 * true.norm()
+        # at the rollout policy the exogenous offsets are the recorded ones
+        from gustctrl.rl.rollout import exogenous_offsets
+
+        with torch.no_grad():
+            torch.testing.assert_close(
+                exogenous_offsets(policy, samples["prev_obs"], samples["prev_actions"],
+                                  samples["fresh"]), samples["offsets"], rtol=1e-5, atol=1e-6)
+    else:
+        torch.testing.assert_close(exo, recorded)
+
+
+def test_a_critic_that_reads_the_carried_over_noise(tmp_path):
+    """``network.critic_noise``: the value head reads rho * eps_{t-1} in units of the
+    initial std (0 at an episode's first step), needs correlated noise, and a run from a
+    checkpoint whose critic does not read it needs a new value head."""
+    with pytest.raises(ValueError, match=r"network\.critic_noise needs correlated"):
+        _cfg(0.0).override(**{"network.critic_noise": True})
+    cfg = _cfg(0.8).override(**{"network.critic_noise": True, "ppo.exogenous_noise": True})
+    policy = ActorCritic(20, 12, cfg.network)
+    assert policy.critic_state_size == 1
+    env_state, offset = torch.zeros((2, 5)), torch.tensor([[0.1], [-0.2]])
+    unit = 2.0 / 10.0                                  # init_action_std / action half-range
+    torch.testing.assert_close(policy.critic_input(env_state, offset), offset / unit)
+    assert torch.all(policy.critic_input(env_state, None) == 0)
+    # the value depends on it, so the rollout must give it
+    obs = torch.zeros((2, 20, 12))
+    with torch.no_grad():
+        v0, v1 = (policy.get_value(obs, policy.critic_input(env_state, o))
+                  for o in (torch.zeros(2, 1), torch.full((2, 1), 0.5)))
+    assert not torch.allclose(v0, v1)
+    with pytest.raises(ValueError, match="critic_noise"):
+        policy.get_value(obs, None)
+    # two iterations train and resume; the same seed gives the same parameters
+    resumed = _train_twice_and_resume(cfg, tmp_path)
+    assert resumed.policy.config.critic_noise and resumed.config.ppo.exogenous_noise
+    resumed.close()
+    # transfer: from a critic that does not read the noise to one that does
+    plain = Trainer(_cfg(0.8), tmp_path / "plain")
+    plain.train()
+    plain.close()
+    with pytest.raises(ValueError, match=r"network\.critic_noise is true .*init\.keep_value_head"):
+        Trainer.initial_policy(cfg, tmp_path / "plain" / "checkpoint.pt")
+    fresh, _ = Trainer.initial_policy(cfg.override(**{"init.keep_value_head": False}),
+                                      tmp_path / "plain" / "checkpoint.pt")
+    assert fresh.critic_state_size == 1 and fresh.config.critic_noise

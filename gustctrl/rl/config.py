@@ -145,6 +145,12 @@ class NetworkConfig:
     control-rate mode (`gustctrl.linear.analysis.control_rate_pole`); correlated noise of
     the same amplitude explores at the gusts' time scales instead. The deterministic
     policy, and so every exported controller, is the same either way.
+
+    ``critic_noise`` (beyond the paper; default off; needs ``noise_correlation``) lets the
+    critic also read the part of this step's exploration carried over from the last step,
+    rho * eps_{t-1} (in units of ``init_action_std``). With correlated noise that part is
+    state: it moves the next ~1 / (1 - rho) actions, so a critic that cannot see it
+    leaves its effect on the return in every advantage as noise.
     """
 
     encoder: str = "transformer"
@@ -164,6 +170,7 @@ class NetworkConfig:
     critic_state: bool = False
     residual_kp: float = 0.0
     noise_correlation: float = 0.0
+    critic_noise: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mlp_hidden", tuple(self.mlp_hidden))
@@ -189,6 +196,9 @@ class NetworkConfig:
         _in_range("network", "residual_kp", self.residual_kp, 0.0, 1e4)
         _in_range("network", "noise_correlation", self.noise_correlation, 0.0, 1.0,
                   hi_open=True)
+        _require(not self.critic_noise or self.noise_correlation > 0,
+                 "network.critic_noise needs correlated exploration (network.noise_correlation "
+                 "> 0): with white noise nothing is carried over for the critic to read")
 
 
 @dataclass(frozen=True)
@@ -225,6 +235,15 @@ class PPOConfig:
     the mid-chord plant gives the same expected direction with several times the
     signal-to-noise ratio per parameter (`benchmarks/gradient_snr.py`; docs/training.md,
     "Gradient signal and noise").
+    ``exogenous_noise`` (default off, as every run before it) scores correlated
+    exploration (``network.noise_correlation``) as what it is, noise outside the policy
+    added to its mean: the log-probability of a_t is that of the AR(1) process given the
+    previous action, N(mean(s_t) + rho * (a_{t-1} - mean(s_{t-1})), (1 - rho^2) std^2),
+    with both means those of the policy being updated. Off, the carried-over part is held
+    at the rollout's value, and the update then follows sum_k rho^k dJ/da_{t+k} at each
+    step instead of dJ/da_t: a bump of the mean is credited with the effect of a
+    perturbation that lasts ~1 / (1 - rho) steps (docs/training.md, "Scoring correlated
+    exploration").
     """
 
     iterations: int = 200
@@ -248,6 +267,7 @@ class PPOConfig:
     update_obs_norm: bool = True
     critic_warmup_iterations: int = 0
     scale_rewards: bool = False
+    exogenous_noise: bool = False
 
     def validate(self) -> None:
         for name in ("iterations", "num_envs", "update_epochs", "num_minibatches"):

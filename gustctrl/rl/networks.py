@@ -14,8 +14,10 @@ it to the mean of a Gaussian over the normalised action and a value head to V(s)
 `ActorCritic` holds the observation normaliser, so the path raw window -> action has
 no preprocessing outside the module, and no data-dependent Python control flow. With
 ``config.critic_state`` the value head also reads the environment's critic state
-(`gustctrl.env.critic_state`), given to `ActorCritic.get_value` and
-`ActorCritic.get_action_and_value` as ``state``; the policy path never reads it.
+(`gustctrl.env.critic_state`), and with ``config.critic_noise`` the exploration noise
+carried over from the last step, both given to `ActorCritic.get_value` and
+`ActorCritic.get_action_and_value` as ``state`` (`ActorCritic.critic_input`); the policy
+path never reads them.
 """
 
 from __future__ import annotations
@@ -225,8 +227,29 @@ class ActorCritic(nn.Module):
     # -- building blocks ------------------------------------------------------------------
     @property
     def critic_state_size(self) -> int:
-        """Length of the critic state the value head reads (0: none)."""
-        return CRITIC_STATE_SIZE if self.config.critic_state else 0
+        """Length of the state the value head reads beside the window (0: none): the
+        environment's critic state (``config.critic_state``), then the carried-over
+        exploration noise (``config.critic_noise``)."""
+        return ((CRITIC_STATE_SIZE if self.config.critic_state else 0)
+                + (1 if self.config.critic_noise else 0))
+
+    def critic_input(self, env_state: torch.Tensor, noise_offset: torch.Tensor | None
+                     ) -> torch.Tensor | None:
+        """The state this value head reads, ``(batch, critic_state_size)``, or None.
+
+        ``env_state`` is `gustctrl.env.critic_state`, ``(batch, CRITIC_STATE_SIZE)``;
+        ``noise_offset`` the exploration carried over from the previous step (``(batch,
+        1)``, normalised action units, as `gustctrl.rl.rollout.exploration_conditional`
+        gives it; None: none, as for an expert's or a deterministic policy's actions).
+        """
+        parts = []
+        if self.config.critic_state:
+            parts.append(env_state)
+        if self.config.critic_noise:
+            unit = self.config.init_action_std / float(self.action_half)
+            parts.append(torch.zeros((env_state.shape[0], 1)) if noise_offset is None
+                         else noise_offset.reshape(-1, 1) / unit)
+        return torch.cat([p.to(torch.float32) for p in parts], dim=-1) if parts else None
 
     def _value_head(self) -> nn.Sequential:
         return _mlp([self.encoder.out_size + self.critic_state_size, *self.config.head_hidden],
@@ -241,7 +264,8 @@ class ActorCritic(nn.Module):
         if self.critic_state_size:
             if state is None or state.shape != (*belief_v.shape[:-1], self.critic_state_size):
                 raise ValueError(
-                    f"this critic reads the critic state (network.critic_state): give state of "
+                    f"this critic reads a critic state (network.critic_state, critic_noise): "
+                    f"give one of "
                     f"shape {(*belief_v.shape[:-1], self.critic_state_size)}, got "
                     f"{None if state is None else tuple(state.shape)}")
             belief_v = torch.cat([belief_v, state.to(belief_v.dtype)], dim=-1)
@@ -321,13 +345,19 @@ class ActorCritic(nn.Module):
         """Log-std in the normalised action space for ``config.init_action_std`` (physical)."""
         return math.log(self.config.init_action_std / float(self.action_half))
 
-    def reset_value_head(self, critic_state: bool | None = None) -> None:
+    def reset_value_head(self, critic_state: bool | None = None,
+                         critic_noise: bool | None = None) -> None:
         """Re-initialise the value head (and a separate critic encoder) for a new task;
-        ``critic_state`` (if given) also sets whether the new head reads the critic state."""
-        if critic_state is not None and bool(critic_state) != self.config.critic_state:
+        ``critic_state`` and ``critic_noise`` (if given) also set what the new head reads
+        (`critic_input`)."""
+        reads = {k: bool(v) for k, v in (("critic_state", critic_state),
+                                         ("critic_noise", critic_noise))
+                 if v is not None and bool(v) != getattr(self.config, k)}
+        if reads:
             from dataclasses import replace
 
-            self.config = replace(self.config, critic_state=bool(critic_state))
+            self.config = replace(self.config, **reads)
+            self.config.validate()
             self.critic = self._value_head()
         else:
             self.critic.load_state_dict(self._value_head().state_dict())

@@ -54,7 +54,9 @@ from gustctrl.rl.rollout import (
     Rollout,
     collect_rollout,
     draw_noise,
+    exogenous_offsets,
     make_vector_env,
+    previous_steps,
 )
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
@@ -65,9 +67,11 @@ __all__ = [
     "collect_rollout",
     "compute_gae",
     "draw_noise",
+    "flat_samples",
     "make_collector",
     "make_vector_env",
     "ppo_update",
+    "score_samples",
 ]
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -108,6 +112,45 @@ def compute_gae(rewards: torch.Tensor, values: torch.Tensor, terminated: torch.T
     return advantages, advantages + values
 
 
+def flat_samples(rollout: Rollout) -> dict[str, torch.Tensor]:
+    """The valid steps of ``rollout`` as flat ``(batch, ...)`` tensors, each beside its
+    predecessor (`previous_steps`), which `score_samples` reads."""
+    keep = rollout.valid.reshape(-1)
+    prev_obs, prev_actions, fresh = previous_steps(rollout)
+
+    def flat(x: torch.Tensor, *shape: int) -> torch.Tensor:
+        return x.reshape(-1, *shape)[keep]
+
+    obs_shape = rollout.obs.shape[2:]
+    return {"obs": flat(rollout.obs, *obs_shape), "actions": flat(rollout.actions, 1),
+            "logprobs": flat(rollout.logprobs), "values": flat(rollout.values),
+            "states": flat(rollout.critic_states, rollout.critic_states.shape[-1]),
+            "offsets": flat(rollout.noise_offsets, 1), "scales": flat(rollout.noise_scales, 1),
+            "prev_obs": flat(prev_obs, *obs_shape), "prev_actions": flat(prev_actions, 1),
+            "fresh": flat(fresh)}
+
+
+def score_samples(policy: ActorCritic, samples: dict[str, torch.Tensor], idx: torch.Tensor,
+                  exogenous_noise: bool = False
+                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Log-probability, entropy and value of the samples ``idx`` under ``policy``.
+
+    The value head reads the rollout's state (`ActorCritic.critic_input`). The action's
+    distribution carries the rollout's exploration offset, or with ``exogenous_noise``
+    the offset recomputed under ``policy`` (`exogenous_offsets`; ``ppo.exogenous_noise``).
+    """
+    offsets = samples["offsets"][idx]
+    state = (policy.critic_input(samples["states"][idx], offsets)
+             if policy.critic_state_size else None)
+    if exogenous_noise and policy.config.noise_correlation:
+        offsets = exogenous_offsets(policy, samples["prev_obs"][idx],
+                                    samples["prev_actions"][idx], samples["fresh"][idx])
+    _, logprob, entropy, value = policy.get_action_and_value(
+        samples["obs"][idx], samples["actions"][idx], state=state, noise_offset=offsets,
+        noise_scale=samples["scales"][idx])
+    return logprob, entropy, value
+
+
 def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: Rollout,
                advantages: torch.Tensor, returns: torch.Tensor, cfg: PPOConfig,
                rng: np.random.Generator, critic_only: bool = False) -> dict[str, float]:
@@ -116,18 +159,12 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
     With ``critic_only`` the loss is the value loss alone and only
     `ActorCritic.critic_parameters` move (the critic warm-up).
     """
+    samples = flat_samples(rollout)
+    b_logprobs, b_values = samples["logprobs"], samples["values"]
     keep = rollout.valid.reshape(-1)
-    b_obs = rollout.obs.reshape(-1, *rollout.obs.shape[2:])[keep]
-    b_states = (rollout.critic_states.reshape(-1, rollout.critic_states.shape[-1])[keep]
-                if policy.critic_state_size else None)
-    b_actions = rollout.actions.reshape(-1, 1)[keep]
-    b_logprobs = rollout.logprobs.reshape(-1)[keep]
-    b_values = rollout.values.reshape(-1)[keep]
     b_adv = advantages.reshape(-1)[keep]
     b_returns = returns.reshape(-1)[keep]
-    b_offsets = rollout.noise_offsets.reshape(-1, 1)[keep]
-    b_scales = rollout.noise_scales.reshape(-1, 1)[keep]
-    batch = b_obs.shape[0]
+    batch = b_logprobs.shape[0]
     n_mb = min(cfg.num_minibatches, batch)
 
     params = policy.critic_parameters() if critic_only else list(policy.parameters())
@@ -136,9 +173,8 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
     for _ in range(cfg.update_epochs):
         for mb in np.array_split(rng.permutation(batch), n_mb):
             mb = torch.as_tensor(mb)
-            _, newlogprob, entropy, newvalue = policy.get_action_and_value(
-                b_obs[mb], b_actions[mb], state=None if b_states is None else b_states[mb],
-                noise_offset=b_offsets[mb], noise_scale=b_scales[mb])
+            newlogprob, entropy, newvalue = score_samples(policy, samples, mb,
+                                                          cfg.exogenous_noise)
             logratio = newlogprob - b_logprobs[mb]
             ratio = logratio.exp()
             with torch.no_grad():
@@ -287,16 +323,21 @@ class Trainer:
                 f"network.residual_kp is {config.network.residual_kp:g} but the policy of "
                 f"{checkpoint} was trained with residual_kp = {policy.config.residual_kp:g}; "
                 "set network.residual_kp to the checkpoint's")
-        wants = config.network.critic_state
-        if wants != policy.config.critic_state:
-            if init.keep_value_head:
-                raise ValueError(
-                    f"network.critic_state is {str(wants).lower()} but the critic of "
-                    f"{checkpoint} {'does not read' if wants else 'reads'} the critic state; "
-                    "set init.keep_value_head = false for a new value head")
-            policy.reset_value_head(critic_state=wants)
-        elif not init.keep_value_head:
-            policy.reset_value_head()
+        # What the value head reads is the run's; a head that reads otherwise is replaced.
+        reads = {"critic_state": "the critic state", "critic_noise": "the carried-over noise"}
+        changed = {k: getattr(config.network, k) for k in reads
+                   if getattr(config.network, k) != getattr(policy.config, k)}
+        if changed and init.keep_value_head:
+            k, wants = next(iter(changed.items()))
+            raise ValueError(
+                f"network.{k} is {str(wants).lower()} but the critic of {checkpoint} "
+                f"{'does not read' if wants else 'reads'} {reads[k]}; "
+                "set init.keep_value_head = false for a new value head")
+        if changed or not init.keep_value_head:
+            # the run's exploration first: a head reading the noise needs it correlated
+            policy.config = replace(policy.config,
+                                    noise_correlation=config.network.noise_correlation)
+            policy.reset_value_head(**changed)
         if not init.keep_obs_norm:
             policy.normalizer.reset_statistics()
         if not init.keep_log_std:

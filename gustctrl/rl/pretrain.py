@@ -315,7 +315,9 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
     rng = np.random.default_rng(seed)
     torch.manual_seed(seed)
     obs = torch.as_tensor(data.obs)
-    states = torch.as_tensor(data.critic_states) if policy.critic_state_size else None
+    # The expert's actions carry no exploration noise (offset None).
+    states = (policy.critic_input(torch.as_tensor(data.critic_states), None)
+              if policy.critic_state_size else None)
     target_a = torch.as_tensor(data.actions)
     target_v = torch.as_tensor(data.returns)
     policy.train()

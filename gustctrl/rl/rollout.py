@@ -26,8 +26,16 @@ from gustctrl.rl.config import EnvConfig
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.vector_env import GustLiftVectorEnv
 
-__all__ = ["LocalCollector", "Rollout", "collect_rollout", "draw_noise",
-           "exploration_conditional", "make_vector_env"]
+__all__ = [
+    "LocalCollector",
+    "Rollout",
+    "collect_rollout",
+    "draw_noise",
+    "exogenous_offsets",
+    "exploration_conditional",
+    "make_vector_env",
+    "previous_steps",
+]
 
 
 def make_vector_env(env_config: EnvConfig, num_envs: int,
@@ -119,6 +127,22 @@ def exploration_conditional(rho: float, previous: torch.Tensor, fresh: torch.Ten
     return offset, scale
 
 
+def exogenous_offsets(policy: ActorCritic, prev_obs: torch.Tensor, prev_actions: torch.Tensor,
+                      fresh: torch.Tensor) -> torch.Tensor:
+    """The carried-over exploration rho * (a_{t-1} - mean(s_{t-1})) under ``policy``.
+
+    Correlated exploration as noise outside the policy (``ppo.exogenous_noise``): the
+    carried-over part is the previous action's distance from *this* policy's mean there,
+    so its gradient holds the -rho * dmean(s_{t-1}) term of the AR(1) process's score.
+    Under the rollout's policy it equals the rollout's ``noise_offsets`` (to round-off).
+    ``prev_obs``, ``prev_actions`` and ``fresh`` (``(batch, ...)``) come from
+    `previous_steps`; the offset is 0 where ``fresh``.
+    """
+    rho = float(policy.config.noise_correlation)
+    carried = rho * (prev_actions - policy.action_mean(prev_obs))
+    return torch.where(fresh.reshape(-1, 1), torch.zeros_like(carried), carried)
+
+
 @torch.no_grad()
 def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: int,
                     seeds: list[int], generator: torch.Generator | None = None,
@@ -160,7 +184,7 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
             offset, scale = exploration_conditional(rho, previous, fresh)
             offsets[t], scales[t] = offset[:, 0], scale[:, 0]
         action, logprob, _, value = policy.get_action_and_value(
-            next_obs, noise=xi, state=next_state if use else None,
+            next_obs, noise=xi, state=policy.critic_input(next_state, offset) if use else None,
             noise_offset=offset, noise_scale=scale)
         actions[t], logprobs[t], values[t] = action, logprob, value
         if rho:
@@ -180,10 +204,23 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
         autoreset = done
         next_obs, next_state = torch.as_tensor(o), _critic_states(info, n)
 
-    next_value = policy.get_value(next_obs, next_state if use else None)
+    offset = exploration_conditional(rho, previous, fresh)[0] if rho else None
+    next_value = policy.get_value(next_obs, policy.critic_input(next_state, offset)
+                                  if use else None)
     return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
                    next_value, first_return, first_length, first_cut, states, offsets,
                    scales)
+
+
+def previous_steps(rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Each step's predecessor in its environment: its window ``(steps, envs, N, F)``,
+    its action ``(steps, envs, 1)``, and ``fresh`` ``(steps, envs)``, True where there is
+    none (the rollout's first step, and the first step after an autoreset), as
+    `collect_rollout` decides where correlated exploration starts afresh."""
+    prev_obs = torch.cat([rollout.obs[:1], rollout.obs[:-1]])
+    prev_actions = torch.cat([rollout.actions[:1], rollout.actions[:-1]])
+    fresh = torch.cat([torch.ones_like(rollout.valid[:1]), ~rollout.valid[:-1]])
+    return prev_obs, prev_actions, fresh
 
 
 def _critic_states(info: dict[str, Any], n: int) -> torch.Tensor:
