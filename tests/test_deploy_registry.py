@@ -81,6 +81,7 @@ def test_labels_tell_imitation_from_rl():
     assert get_shipped("ibpm_mid_three").label.startswith("RL ibpm_mid_three (")
     # a residual policy: its P law plus PPO's correction, no imitation
     assert get_shipped("ibpm_mid_three_residual").label.startswith("RL ")
+    assert get_shipped("ibpm_mid_single_residual").label.startswith("RL ")
     assert get_shipped("linear_mid_single").label.startswith("RL ")  # pretrained + 50 PPO
 
 
