@@ -45,13 +45,12 @@ from gustctrl.rl.rollout import collect_rollout
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
 
-def batch_gradient(policy: torch.nn.Module, rollout, advantages: torch.Tensor,
-                   params: list[torch.nn.Parameter], exogenous_noise: bool = False
-                   ) -> torch.Tensor:
-    """Flattened gradient of PPO's surrogate loss at ratio 1 over the valid samples, the
-    action scored as the trainer scores it (`gustctrl.rl.ppo.score_samples`)."""
-    samples = flat_samples(rollout)
-    adv = advantages.reshape(-1)[rollout.valid.reshape(-1)]
+def batch_gradient(policy: torch.nn.Module, samples: dict[str, torch.Tensor],
+                   adv: torch.Tensor, params: list[torch.nn.Parameter],
+                   exogenous_noise: bool = False) -> torch.Tensor:
+    """Flattened gradient of PPO's surrogate loss at ratio 1 over a rollout's valid
+    samples (`gustctrl.rl.ppo.flat_samples`) with their advantages ``adv``, the action
+    scored as the trainer scores it (`gustctrl.rl.ppo.score_samples`)."""
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     logprob, _, _ = score_samples(policy, samples, torch.arange(len(adv)), exogenous_noise)
     # d/dtheta of -mean(A * ratio) at ratio 1 is -mean(A * dlogpi/dtheta)
@@ -162,8 +161,10 @@ def main(argv: list[str] | None = None) -> int:
                                 rollout.truncated, rollout.valid, rollout.next_value,
                                 gamma, lam)
                for lam in {*lambdas, config.ppo.gae_lambda}}
+        samples, keep = flat_samples(rollout), rollout.valid.reshape(-1)
         for sc, lam in keys:
-            grads[sc, lam].append(batch_gradient(policy, rollout, gae[lam][0], params,
+            grads[sc, lam].append(batch_gradient(policy, samples,
+                                                 gae[lam][0].reshape(-1)[keep], params,
                                                  exogenous_noise=sc == "exogenous"))
         # how well the critic predicts the run's own value targets
         v, r = rollout.values[rollout.valid], gae[config.ppo.gae_lambda][1][rollout.valid]

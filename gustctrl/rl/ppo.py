@@ -140,8 +140,7 @@ def score_samples(policy: ActorCritic, samples: dict[str, torch.Tensor], idx: to
     the offset recomputed under ``policy`` (`exogenous_offsets`; ``ppo.exogenous_noise``).
     """
     offsets = samples["offsets"][idx]
-    state = (policy.critic_input(samples["states"][idx], offsets)
-             if policy.critic_state_size else None)
+    state = policy.critic_input(samples["states"][idx], offsets)
     if exogenous_noise and policy.config.noise_correlation:
         offsets = exogenous_offsets(policy, samples["prev_obs"][idx],
                                     samples["prev_actions"][idx], samples["fresh"][idx])
@@ -323,6 +322,10 @@ class Trainer:
                 f"network.residual_kp is {config.network.residual_kp:g} but the policy of "
                 f"{checkpoint} was trained with residual_kp = {policy.config.residual_kp:g}; "
                 "set network.residual_kp to the checkpoint's")
+        # How the run explores is the run's choice; the policy's function does not depend
+        # on it. Set first: a value head that reads the noise needs it correlated.
+        policy.config = replace(policy.config,
+                                noise_correlation=config.network.noise_correlation)
         # What the value head reads is the run's; a head that reads otherwise is replaced.
         reads = {"critic_state": "the critic state", "critic_noise": "the carried-over noise"}
         changed = {k: getattr(config.network, k) for k in reads
@@ -334,9 +337,6 @@ class Trainer:
                 f"{'does not read' if wants else 'reads'} {reads[k]}; "
                 "set init.keep_value_head = false for a new value head")
         if changed or not init.keep_value_head:
-            # the run's exploration first: a head reading the noise needs it correlated
-            policy.config = replace(policy.config,
-                                    noise_correlation=config.network.noise_correlation)
             policy.reset_value_head(**changed)
         if not init.keep_obs_norm:
             policy.normalizer.reset_statistics()
@@ -346,9 +346,6 @@ class Trainer:
                                     init_action_std=config.network.init_action_std)
             with torch.no_grad():
                 policy.actor_logstd.fill_(policy.initial_log_std())
-        # How the run explores is the run's choice; the policy's function does not depend on it.
-        policy.config = replace(policy.config,
-                                noise_correlation=config.network.noise_correlation)
         opt = state.get("optimizer_state") if init.keep_optimizer else None
         if init.keep_optimizer and opt is None:
             raise ValueError(f"init.keep_optimizer is set, but {checkpoint} holds no optimiser "

@@ -316,8 +316,7 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
     torch.manual_seed(seed)
     obs = torch.as_tensor(data.obs)
     # The expert's actions carry no exploration noise (offset None).
-    states = (policy.critic_input(torch.as_tensor(data.critic_states), None)
-              if policy.critic_state_size else None)
+    states = policy.critic_input(torch.as_tensor(data.critic_states), None)
     target_a = torch.as_tensor(data.actions)
     target_v = torch.as_tensor(data.returns)
     policy.train()

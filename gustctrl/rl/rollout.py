@@ -158,8 +158,6 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     next_obs, next_state = torch.as_tensor(next_obs), _critic_states(info, n)
     obs = torch.zeros((num_steps, *next_obs.shape))
     states = torch.zeros((num_steps, *next_state.shape))
-    # the value head reads the states only if it was built to
-    use = policy.critic_state_size > 0
     actions = torch.zeros((num_steps, n, 1))
     logprobs, values, rewards = (torch.zeros((num_steps, n)) for _ in range(3))
     terminated, truncated, valid = (torch.zeros((num_steps, n), dtype=torch.bool) for _ in range(3))
@@ -184,7 +182,7 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
             offset, scale = exploration_conditional(rho, previous, fresh)
             offsets[t], scales[t] = offset[:, 0], scale[:, 0]
         action, logprob, _, value = policy.get_action_and_value(
-            next_obs, noise=xi, state=policy.critic_input(next_state, offset) if use else None,
+            next_obs, noise=xi, state=policy.critic_input(next_state, offset),
             noise_offset=offset, noise_scale=scale)
         actions[t], logprobs[t], values[t] = action, logprob, value
         if rho:
@@ -205,8 +203,7 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
         next_obs, next_state = torch.as_tensor(o), _critic_states(info, n)
 
     offset = exploration_conditional(rho, previous, fresh)[0] if rho else None
-    next_value = policy.get_value(next_obs, policy.critic_input(next_state, offset)
-                                  if use else None)
+    next_value = policy.get_value(next_obs, policy.critic_input(next_state, offset))
     return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
                    next_value, first_return, first_length, first_cut, states, offsets,
                    scales)
