@@ -18,6 +18,9 @@ alternating repeats of the same run: ``batched`` (one batched plant in this proc
 shipped before the batched plant):
 
     python benchmarks/bench_ppo.py --plant ibpm [--vectors batched,async --repeats 2]
+
+``--device cuda`` puts the batched plant on a GPU (the policy and the update stay on the
+CPU, as in `gustctrl train`).
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ def main() -> None:
                         help="with --plant ibpm: vector modes compared (batched, sync, async)")
     parser.add_argument("--dtype", default="float32", choices=["float32", "float64"],
                         help="with --plant ibpm: precision of the batched plant")
+    parser.add_argument("--device", default="cpu",
+                        help="with --plant ibpm: device of the batched plant (cpu, cuda)")
     parser.add_argument("--repeats", type=int, default=2,
                         help="with --plant ibpm: iterations timed per mode (alternating)")
     args = parser.parse_args()
@@ -147,7 +152,8 @@ def ibpm_iterations(args: argparse.Namespace) -> None:
         env_cfg = cfg.env
         if mode == "batched":
             env_cfg = dataclasses.replace(
-                env_cfg, plant_kwargs={**env_cfg.plant_kwargs, "dtype": args.dtype})
+                env_cfg, plant_kwargs={**env_cfg.plant_kwargs, "dtype": args.dtype,
+                                       "device": args.device})
         t0 = time.perf_counter()
         envs[mode] = make_vector_env(env_cfg, ppo.num_envs, mode)
         envs[mode].reset(seed=0)
@@ -175,6 +181,7 @@ def ibpm_iterations(args: argparse.Namespace) -> None:
         e.close()
     med = {m: statistics.median(r["iteration_s"] for r in times[m]) for m in modes}
     result = {"config": args.config, "threads": args.threads, "dtype": args.dtype,
+              "device": args.device,
               "num_envs": ppo.num_envs, "update_epochs": ppo.update_epochs,
               "median_iteration_s": med, "runs": times}
     if len(modes) > 1:

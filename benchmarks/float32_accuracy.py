@@ -9,7 +9,16 @@ issue is 1e-3 relative L2 and 0.1 in reward.
 ``--gain-twin EPS`` adds a third run per case: float64 again, with the gain changed by a
 relative EPS (1e-7 is float32's round-off). How far that twin drifts from the reference
 is the closed loop's own sensitivity to a perturbation of that size, the yardstick for
-what float32 can be expected to match.
+what float32 can be expected to match for a perturbation of the loop's parameters.
+
+``--noise-twin`` adds the yardstick for round-off that acts like measurement noise. Open
+loop (Kp = 0) the float32 lift differs from float64 by white noise, step to step, of
+standard deviation sigma (about 3e-6 on the paper grid); the twin runs the float64 loop
+with that much white noise (seeded) added to the lift the controller reads, and reports
+how far its lift drifts from the clean float64 run. Where the twin drifts as far as
+float32 does, the difference is the loop's own amplification of noise that small (a
+lightly damped sign-flipping mode of the mid-chord P loop, near z = -1), not an error
+that grows inside the solver.
 
     python benchmarks/float32_accuracy.py [--cases single-15 --runs mid:50,mid:60,quarter:2]
     [--gain-twin 1e-7] [--json docs/results/float32_accuracy.json]
@@ -42,6 +51,20 @@ def episode(plant: IBPMPlant, gusts, kp: float, steps: int) -> tuple[np.ndarray,
     return np.array(cl), total
 
 
+def noisy_episode(plant: IBPMPlant, gusts, kp: float, steps: int, sigma: float,
+                  seed: int) -> np.ndarray:
+    """Lift history of the P loop with white noise of std ``sigma`` on the lift it reads."""
+    rng = np.random.default_rng(seed)
+    m = plant.reset(gusts)
+    cl = []
+    for _ in range(steps):
+        m, cut = plant.step(kp * (m.cl + sigma * rng.standard_normal()))
+        cl.append(m.cl)
+        if cut:
+            break
+    return np.array(cl)
+
+
 def _rel_l2(ref: np.ndarray, other: np.ndarray) -> float:
     """Relative L2 difference over the common length (a cut run is shorter)."""
     n = min(len(ref), len(other))
@@ -56,16 +79,24 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=100)
     parser.add_argument("--gain-twin", type=float, default=None, metavar="EPS",
                         help="also run float64 with Kp (1 + EPS) (see the module docstring)")
+    parser.add_argument("--noise-twin", action="store_true",
+                        help="also run float64 with float32's open-loop lift noise added to "
+                             "the measurement (see the module docstring)")
+    parser.add_argument("--device", default="cpu",
+                        help="device of the float32 plant (the float64 reference stays on "
+                             "the CPU)")
     parser.add_argument("--json", default=None, help="also write the rows as JSON")
     args = parser.parse_args()
     cases = parse_cases(args.cases)
     out = []
+    open_loop = {}  # (pivot, case): float32's open-loop lift noise, shared by the gains
     for run in args.runs.split(","):
         pivot, kp = run.split(":")
         kp = float(kp)
-        plants = {d: IBPMPlant(pivot=pivot, dtype=d) for d in ("float64", "float32")}
+        plants = {"float64": IBPMPlant(pivot=pivot, dtype="float64"),
+                  "float32": IBPMPlant(pivot=pivot, dtype="float32", device=args.device)}
         rows = []
-        for case in cases:
+        for k, case in enumerate(cases):
             (a, ra), (b, rb) = (episode(plants[d], case.gusts, kp, args.steps)
                                 for d in ("float64", "float32"))
             rel = _rel_l2(a, b)
@@ -78,12 +109,22 @@ def main() -> None:
                                 args.steps)
                 rows[-1].update(rel_l2_cl_twin=_rel_l2(a, c), reward_diff_twin=rc - ra)
                 twin = f"  twin rel L2 {rows[-1]['rel_l2_cl_twin']:.2e}"
+            if args.noise_twin:
+                if (pivot, case.name) not in open_loop:
+                    (a0, _), (b0, _) = (episode(plants[d], case.gusts, 0.0, args.steps)
+                                        for d in ("float64", "float32"))
+                    open_loop[pivot, case.name] = float(np.std(b0[:len(a0)] - a0[:len(b0)]))
+                sigma = open_loop[pivot, case.name]
+                c = noisy_episode(plants["float64"], case.gusts, kp, args.steps, sigma, k)
+                rows[-1].update(open_loop_noise=sigma, rel_l2_cl_noise_twin=_rel_l2(a, c))
+                twin += (f"  open-loop noise {sigma:.1e}, noise twin rel L2 "
+                         f"{rows[-1]['rel_l2_cl_noise_twin']:.2e}")
             print(f"{pivot:8s} Kp={kp:5g} {case.name:14s} rel L2 {rel:.2e}  max|dC_L| "
                   f"{rows[-1]['max_abs_cl_diff']:.1e}  reward {ra:8.3f} / {rb:8.3f} "
                   f"(diff {rb - ra:+.4f}){twin}", flush=True)
         rels = [r["rel_l2_cl"] for r in rows]
         diffs = [abs(r["reward_diff"]) for r in rows]
-        summary = {"pivot": pivot, "kp": kp, "cases": args.cases,
+        summary = {"pivot": pivot, "kp": kp, "cases": args.cases, "device": args.device,
                    "median_rel_l2": statistics.median(rels), "max_rel_l2": max(rels),
                    "max_abs_reward_diff": max(diffs),
                    "mean_reward64": statistics.mean(r["reward64"] for r in rows),
@@ -100,6 +141,17 @@ def main() -> None:
         if args.gain_twin is not None:
             print(f"  float64 twin, Kp (1 + {args.gain_twin:g}): rel L2 median "
                   f"{summary['median_rel_l2_twin']:.2e}, max {summary['max_rel_l2_twin']:.2e}")
+        if args.noise_twin:
+            nt = [r["rel_l2_cl_noise_twin"] for r in rows]
+            summary.update(median_open_loop_noise=statistics.median(
+                r["open_loop_noise"] for r in rows), median_rel_l2_noise_twin=statistics.median(nt),
+                max_rel_l2_noise_twin=max(nt), cases_within_1e_3_noise_twin=sum(
+                    r <= 1e-3 for r in nt))
+            print(f"  float64 with float32's open-loop lift noise (median sigma "
+                  f"{summary['median_open_loop_noise']:.1e}): rel L2 median "
+                  f"{summary['median_rel_l2_noise_twin']:.2e}, max "
+                  f"{summary['max_rel_l2_noise_twin']:.2e} "
+                  f"({summary['cases_within_1e_3_noise_twin']}/{len(rows)} within 1e-3)")
         out.append(summary)
     if args.json:
         with open(args.json, "w") as fh:

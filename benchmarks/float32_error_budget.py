@@ -27,7 +27,10 @@ computed in float64 inside (its inputs cast up, its result cast back to float32)
 - ``f64-all``: all four; ``f64-if+slip`` and the like: the ones named.
 
 Each line is the relative L2 difference of the lift history from the plain float64 run
-over ``--steps`` control steps, and the episode-reward difference.
+over ``--steps`` control steps, the standard deviation of the lift difference and the
+episode-reward difference. With ``--kp 0`` (open loop) the difference is white noise step
+to step, so its standard deviation is each mode's share of the float32 lift noise that a
+closed loop then amplifies (`float32_accuracy.py --noise-twin`).
 
 This reaches into private methods of the solver on purpose (it is a diagnostic of how the
 solver's arithmetic is composed, not a use of its API); it is not imported by the library.
@@ -188,8 +191,10 @@ def main() -> None:
         ref, r_ref = episode(reference, case.gusts, args.kp, args.steps)
         for name, plant in runs:
             cl, r = episode(plant, case.gusts, args.kp, args.steps)
+            n = min(len(ref), len(cl))
             print(f"{case.name:14s} {args.pivot} Kp={args.kp:g}  {name:10s} rel L2 of C_L "
-                  f"{_rel_l2(ref, cl):.2e}  reward diff {r - r_ref:+.5f}", flush=True)
+                  f"{_rel_l2(ref, cl):.2e}  std of the C_L difference "
+                  f"{np.std(cl[:n] - ref[:n]):.2e}  reward diff {r - r_ref:+.5f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -2,17 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
+from conftest import load_benchmark
 
-REPO = Path(__file__).resolve().parents[1]
-_spec = importlib.util.spec_from_file_location("gradient_snr",
-                                               REPO / "benchmarks" / "gradient_snr.py")
-gradient_snr = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(gradient_snr)
+gradient_snr = load_benchmark("gradient_snr")
 
 
 def test_signal_and_noise_of_known_gradient_estimates():
