@@ -47,7 +47,7 @@ def add_common_args(p: argparse.ArgumentParser,
                    help="worker processes (default 2)")
     g.add_argument("--batch", type=_args.positive_int, default=1, metavar="B",
                    help="march B cases together on one batched plant per worker (IBPM: one "
-                   "batched solver call per step; with --plant-opt dtype=float32 a third "
+                   "batched solver call per step; with --plant-opt dtype=float32 about 0.4 "
                    "of the per-case time); default 1, each case on its own plant")
     add_ray_arg(g, "run the cases as Ray tasks instead of worker processes")
     g.add_argument("--cache", type=Path, default=None,

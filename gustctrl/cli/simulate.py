@@ -48,7 +48,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="one explicit gust as comma-separated parameters (repeatable), e.g. "
                    "'Dy=0.5,y0=0.1,sigma_x=0.07,sigma_y=0.07'")
     p.add_argument("--duration", type=_args.positive_float, default=None,
-                   help="episode length (default: 3 time units, 6 for more than four gusts)")
+                   help="episode length (default: max(3, 0.75 n) time units for n gusts: 3 up to "
+                   "four, 6 for eight)")
     p.add_argument("--animate", action="store_true", help="also write animation.gif (ibpm)")
     p.add_argument("--flow", action="store_true",
                    help="raw flow mode: prescribed kinematics instead of a control loop")

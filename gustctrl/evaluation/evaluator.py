@@ -287,11 +287,12 @@ class Evaluator:
         Plates marched together (`gustctrl.sim.iter_batch`): with ``batch > 1`` the cases
         run ``batch`` at a time on one batched plant (`make_plant_batch`: one batched
         solver call per control step for the IBPM plant), in this process or, with
-        ``n_workers > 1``, in one batch per worker. On the IBPM plant this costs a third
-        of the per-case time in float32 (``plant options dtype="float32"``). Results
-        agree with ``batch=1`` to the round-off of the batched solver (bit for bit on
-        plants without a batched implementation); the batch size is part of the cache
-        key, so a batched result never answers an unbatched query.
+        ``n_workers > 1``, in one batch per worker. On the IBPM plant this costs about 0.4
+        of the per-case time in float32 (``plant options dtype="float32"``; 2.37x faster
+        in docs/evaluation.md). Results agree with ``batch=1`` to the round-off of the
+        batched solver (bit for bit on plants without a batched implementation); the batch
+        size is part of the cache key, so a batched result never answers an unbatched
+        query.
     """
 
     def __init__(self, plant: PlantLike = "linear", n_workers: int = 2,
