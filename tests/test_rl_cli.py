@@ -74,6 +74,19 @@ def test_cli_errors_are_messages_not_tracebacks(tmp_path, cfg_path, capsys):
     assert "nothing to resume" in capsys.readouterr().err
 
 
+def test_resume_with_config_starts_a_run_that_is_not_there_yet(tmp_path, cfg_path, capsys):
+    # the same command line starts a run and then continues it (restart scripts)
+    out = tmp_path / "run"
+    cmd = ["train", str(cfg_path), "--out", str(out), "--resume", "--quiet"]
+    assert main([*cmd, "--iterations", "1"]) == 0
+    assert "starting a new run" in capsys.readouterr().err
+    assert load_checkpoint(out / "checkpoint.pt")["iteration"] == 1
+    assert main([*cmd, "--iterations", "2"]) == 0
+    assert "starting a new run" not in capsys.readouterr().err
+    assert load_checkpoint(out / "checkpoint.pt")["iteration"] == 2
+    assert read_curve_csv(out / "learning_curve.csv")["iteration"].tolist() == [1, 2]
+
+
 def test_moving_average_and_plot_with_seed_band(tmp_path):
     x = np.arange(10.0)
     ma = moving_average(x, 3)

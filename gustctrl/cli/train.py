@@ -51,6 +51,7 @@ def _load(args: argparse.Namespace):
 
 def run_train(args: argparse.Namespace) -> int:
     from gustctrl.rl.distributed import RolloutError
+    from gustctrl.rl.ppo import CHECKPOINT_NAME
     from gustctrl.rl.training import train
 
     execution = None
@@ -71,6 +72,12 @@ def run_train(args: argparse.Namespace) -> int:
                 raise UsageError("CONFIG is required (or --resume --out DIR)")
             cfg = _load(args)
             out = _out_dir(args, cfg)
+        if args.resume and cfg is not None and not (out / CHECKPOINT_NAME).is_file():
+            # One command line starts a run and continues it (restart scripts, nohup);
+            # a bare --resume --out DIR still needs a run to be there.
+            print(f"gustctrl train: no checkpoint in {out}; starting a new run there "
+                  "(--resume continues it)", file=sys.stderr)
+            args.resume = False
         if args.resume:
             trainer = train(cfg, out, resume=True, iterations=args.iterations,
                             progress=not args.quiet, execution=execution)
@@ -140,7 +147,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "configuration file; checkpoints after every iteration.")
     p.add_argument("config", nargs="?", default=None, help="JSON or TOML training config")
     p.add_argument("--resume", action="store_true",
-                   help="continue the run in --out (or the config's default directory)")
+                   help="continue the run in --out (or the config's default directory); "
+                   "with CONFIG and no run there yet, start it")
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="CHECKPOINT",
                    help="start from this checkpoint's policy (transfer; see the config's init)")
     p.add_argument("--iterations", type=_args.positive_int, default=None, metavar="N",
