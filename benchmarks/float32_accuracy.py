@@ -16,9 +16,9 @@ loop (Kp = 0) the float32 lift differs from float64 by white noise, step to step
 standard deviation sigma (about 3e-6 on the paper grid); the twin runs the float64 loop
 with that much white noise (seeded) added to the lift the controller reads, and reports
 how far its lift drifts from the clean float64 run. Where the twin drifts as far as
-float32 does, the difference is the loop's own amplification of noise that small (a
-lightly damped sign-flipping mode of the mid-chord P loop, near z = -1), not an error
-that grows inside the solver.
+float32 does, the difference is the loop's own amplification of noise that small (the
+mid-chord P loop's sign-flipping mode, excited while a gust passes; docs/plant.md), not
+an error that grows inside the solver.
 
     python benchmarks/float32_accuracy.py [--cases single-15 --runs mid:50,mid:60,quarter:2]
     [--gain-twin 1e-7] [--json docs/results/float32_accuracy.json]
@@ -37,12 +37,17 @@ from gustctrl.plant.ibpm import IBPMPlant
 from gustctrl.reward import RewardConfig, step_reward
 
 
-def episode(plant: IBPMPlant, gusts, kp: float, steps: int) -> tuple[np.ndarray, float]:
+def episode(plant: IBPMPlant, gusts, kp: float, steps: int, sigma: float = 0.0,
+            seed: int = 0) -> tuple[np.ndarray, float]:
+    """Lift history and reward of the P loop alpha_ddot = Kp C_L; with ``sigma`` > 0 the
+    controller reads the lift with white noise of that std added (seeded by ``seed``)."""
     cfg = RewardConfig()
+    rng = np.random.default_rng(seed) if sigma > 0 else None
     m = plant.reset(gusts)
     cl, total, prev = [], 0.0, 0.0
     for _ in range(steps):
-        m, cut = plant.step(kp * m.cl)
+        read = m.cl if rng is None else m.cl + sigma * rng.standard_normal()
+        m, cut = plant.step(kp * read)
         cl.append(m.cl)
         total += step_reward(m.cl, m.action, prev, cut, cfg)
         prev = m.action
@@ -51,18 +56,10 @@ def episode(plant: IBPMPlant, gusts, kp: float, steps: int) -> tuple[np.ndarray,
     return np.array(cl), total
 
 
-def noisy_episode(plant: IBPMPlant, gusts, kp: float, steps: int, sigma: float,
-                  seed: int) -> np.ndarray:
-    """Lift history of the P loop with white noise of std ``sigma`` on the lift it reads."""
-    rng = np.random.default_rng(seed)
-    m = plant.reset(gusts)
-    cl = []
-    for _ in range(steps):
-        m, cut = plant.step(kp * (m.cl + sigma * rng.standard_normal()))
-        cl.append(m.cl)
-        if cut:
-            break
-    return np.array(cl)
+def _diff_std(ref: np.ndarray, other: np.ndarray) -> float:
+    """Standard deviation of the difference over the common length."""
+    n = min(len(ref), len(other))
+    return float(np.std(other[:n] - ref[:n]))
 
 
 def _rel_l2(ref: np.ndarray, other: np.ndarray) -> float:
@@ -113,9 +110,9 @@ def main() -> None:
                 if (pivot, case.name) not in open_loop:
                     (a0, _), (b0, _) = (episode(plants[d], case.gusts, 0.0, args.steps)
                                         for d in ("float64", "float32"))
-                    open_loop[pivot, case.name] = float(np.std(b0[:len(a0)] - a0[:len(b0)]))
+                    open_loop[pivot, case.name] = _diff_std(a0, b0)
                 sigma = open_loop[pivot, case.name]
-                c = noisy_episode(plants["float64"], case.gusts, kp, args.steps, sigma, k)
+                c, _ = episode(plants["float64"], case.gusts, kp, args.steps, sigma, seed=k)
                 rows[-1].update(open_loop_noise=sigma, rel_l2_cl_noise_twin=_rel_l2(a, c))
                 twin += (f"  open-loop noise {sigma:.1e}, noise twin rel L2 "
                          f"{rows[-1]['rel_l2_cl_noise_twin']:.2e}")

@@ -48,7 +48,7 @@ import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from float32_accuracy import _rel_l2, episode
+from float32_accuracy import _diff_std, _rel_l2, episode
 
 from gustctrl.evaluation import parse_cases
 from gustctrl.flow.lgf import LGFPoisson
@@ -191,10 +191,9 @@ def main() -> None:
         ref, r_ref = episode(reference, case.gusts, args.kp, args.steps)
         for name, plant in runs:
             cl, r = episode(plant, case.gusts, args.kp, args.steps)
-            n = min(len(ref), len(cl))
             print(f"{case.name:14s} {args.pivot} Kp={args.kp:g}  {name:10s} rel L2 of C_L "
                   f"{_rel_l2(ref, cl):.2e}  std of the C_L difference "
-                  f"{np.std(cl[:n] - ref[:n]):.2e}  reward diff {r - r_ref:+.5f}", flush=True)
+                  f"{_diff_std(ref, cl):.2e}  reward diff {r - r_ref:+.5f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -16,11 +16,11 @@ def test_noise_twin_is_the_clean_loop_without_noise_and_seeded_with_it():
     plant = LinearPlant(pivot="quarter")
     gusts = parse_cases("single-15:1")[0].gusts
     clean, _ = float32_accuracy.episode(plant, gusts, 2.0, 60)
-    same = float32_accuracy.noisy_episode(plant, gusts, 2.0, 60, 0.0, seed=3)
+    same, _ = float32_accuracy.episode(plant, gusts, 2.0, 60, 0.0, seed=3)
     np.testing.assert_array_equal(same, clean)
-    a = float32_accuracy.noisy_episode(plant, gusts, 2.0, 60, 1e-3, seed=3)
-    b = float32_accuracy.noisy_episode(plant, gusts, 2.0, 60, 1e-3, seed=3)
-    c = float32_accuracy.noisy_episode(plant, gusts, 2.0, 60, 1e-3, seed=4)
+    a, _ = float32_accuracy.episode(plant, gusts, 2.0, 60, 1e-3, seed=3)
+    b, _ = float32_accuracy.episode(plant, gusts, 2.0, 60, 1e-3, seed=3)
+    c, _ = float32_accuracy.episode(plant, gusts, 2.0, 60, 1e-3, seed=4)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     # noise on the measurement moves the lift by about its own size, not by nothing

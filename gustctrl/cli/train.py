@@ -72,13 +72,14 @@ def run_train(args: argparse.Namespace) -> int:
                 raise UsageError("CONFIG is required (or --resume --out DIR)")
             cfg = _load(args)
             out = _out_dir(args, cfg)
-        if args.resume and cfg is not None and not (out / CHECKPOINT_NAME).is_file():
+        resume = args.resume
+        if resume and cfg is not None and not (out / CHECKPOINT_NAME).is_file():
             # One command line starts a run and continues it (restart scripts, nohup);
             # a bare --resume --out DIR still needs a run to be there.
             print(f"gustctrl train: no checkpoint in {out}; starting a new run there "
                   "(--resume continues it)", file=sys.stderr)
-            args.resume = False
-        if args.resume:
+            resume = False
+        if resume:
             trainer = train(cfg, out, resume=True, iterations=args.iterations,
                             progress=not args.quiet, execution=execution)
         else:
