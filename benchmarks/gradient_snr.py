@@ -21,7 +21,7 @@ same rollouts; the reference is then the exogenous Monte Carlo gradient, the unb
 one, and ``expected cos`` compares each row's expected direction with it (from cross
 products of different batches; docs/training.md, "Scoring correlated exploration").
 
-    R=controllers/runs/mid_three_residual_p50_exact_ar09_lr3
+    R=lab/runs/mid_three_residual_p50_exact_ar09_lr3
     python benchmarks/gradient_snr.py $R/policies/iter_00010.pt --batches 8 --envs 24 \
         --lambdas 0,0.5,0.8,0.9,0.95,1
 """

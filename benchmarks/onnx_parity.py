@@ -9,7 +9,7 @@ of each other on the same inputs (the exporter's own error); the closed-loop dif
 is reported beside it, since the loop amplifies round-off (by the gain of a P law, for a
 residual policy) and on a hard case can exceed the bar without any export error.
 
-    python benchmarks/onnx_parity.py controllers/runs/quarter_single_scratch/checkpoint.pt \\
+    python benchmarks/onnx_parity.py controllers/ibpm_quarter_single/policy.pt \\
         exported/ibpm_quarter_single.onnx --pivot quarter --cases single-15:0,7 \\
         --json docs/results/onnx_parity_quarter.json
 """

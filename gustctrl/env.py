@@ -216,7 +216,7 @@ class GustLiftEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, pivot: str | float = "mid", n_gusts: int = 1,
-                 episode_steps: int | None = None, plant: str | PlantFactory = "linear",
+                 episode_steps: int | None = None, plant: str | PlantFactory = "ibpm",
                  plant_kwargs: Mapping[str, Any] | None = None, window: int = 20,
                  sensor_positions: Sequence[float] | None = None,
                  reward: RewardConfig | Mapping[str, float] | None = None,

@@ -1,9 +1,9 @@
 """Paper-style figures: lift and action histories of several controllers, and gain sweeps.
 
 Colours follow the paper: no control red, P control green, RL control blue (PID purple,
-linear designs brown, open loop grey). Figures are built on `matplotlib.figure.Figure`
-directly, never through pyplot, so nothing here touches the global backend and PNGs are
-rendered by Agg on any machine.
+linear designs brown, open loop grey); a second line of a type gets a colour of its own.
+Figures are built on `matplotlib.figure.Figure` directly, never through pyplot, so nothing
+here touches the global backend and PNGs are rendered by Agg on any machine.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from matplotlib.figure import Figure
 
 from gustctrl.controllers.spec import describe_spec as describe
 from gustctrl.evaluation import SweepResult
-from gustctrl.sim import Trajectory
+from gustctrl.sim import Trajectory, saturated_steps
 
 __all__ = ["COLORS", "describe", "plot_histories", "plot_sweep", "save_figure"]
 
@@ -31,24 +31,33 @@ COLORS = {
     "linear": "#8c564b",
     "openloop": "#7f7f7f",
 }
-_FALLBACK = ("#ff7f0e", "#17becf", "#bcbd22", "#e377c2", "#9467bd")
+_FALLBACK = ("#00a0c8", "#ff7f0e", "#003f7f", "#e377c2", "#bcbd22", "#17becf",
+             "#9467bd", "#7f3f00")
 _DASHES = ("-", "--", "-.", ":")
 
 
 def _styles(kinds: Sequence[str], colors: Sequence[str] | None) -> list[tuple[str, str]]:
-    """(colour, line style) per line; lines that share a colour get other dash patterns.
+    """(colour, line style) per line: every line its own colour.
 
-    Counted by colour, not by type: a policy checkpoint and an ONNX model are both RL
-    (blue), and two solid blue lines could not be told apart.
+    The first line of a type takes the paper's colour of that type; a second line that
+    would share it (two RL policies: a checkpoint and an ONNX model are both blue) takes
+    the next unused colour of a fallback palette, so no two lines are told apart by their
+    dash pattern alone. Colours given explicitly are used as they are.
     """
-    seen: dict[str, int] = {}
+    if colors:
+        return [(c, "-") for c in colors[: len(kinds)]]
+    used: set[str] = set()
+    fallback = [c for c in _FALLBACK]
     out = []
-    fallback = iter(_FALLBACK * 10)
-    for i, kind in enumerate(kinds):
-        colour = colors[i] if colors else COLORS.get(kind) or next(fallback)
-        n = seen.get(colour, 0)
-        seen[colour] = n + 1
-        out.append((colour, _DASHES[n % len(_DASHES)]))
+    for kind in kinds:
+        colour = COLORS.get(kind)
+        if colour is None or colour in used:
+            colour = next((c for c in fallback if c not in used), None)
+            if colour is None:  # more lines than colours: cycle the dashes
+                colour = _FALLBACK[len(out) % len(_FALLBACK)]
+        used.add(colour)
+        dash = _DASHES[(len(out) // (len(COLORS) + len(_FALLBACK))) % len(_DASHES)]
+        out.append((colour, dash))
     return out
 
 
@@ -79,28 +88,38 @@ def plot_histories(trajectories: Mapping[str, Trajectory] | Sequence[Trajectory]
     if not items:
         raise ValueError("plot_histories needs at least one trajectory")
     kinds = [t.meta.get("controller", {}).get("type", "?") for _, t in items]
-    fig = Figure(figsize=(7.0, 5.6), layout="constrained")
+    # the legend sits below the axes (never over the curves), one row per run
+    fig = Figure(figsize=(7.0, 5.0 + 0.22 * len(items)), layout="constrained")
     ax_cl, ax_a = fig.subplots(2, 1, sharex=True)
+    lo, hi = items[0][1].action_limits
     for (label, traj), (colour, dash) in zip(items, _styles(kinds, colors), strict=True):
         m = traj.metrics()
+        sat = m["saturated_fraction"]
         legend = (f"{label}: $\\sum r_t$={m['reward']:.2f}, $||C_L||_2$={m['cl_norm']:.3f}, "
-                  f"$||\\ddot\\alpha||_2$={m['action_norm']:.2f}" + (" (cut)" if m["cut"] else ""))
+                  f"$||\\ddot\\alpha||_2$={m['action_norm']:.2f}"
+                  + (f", saturated {100 * sat:.0f}%" if sat > 0 else "")
+                  + (" (cut)" if m["cut"] else ""))
         ax_cl.plot(traj.t, traj.cl, color=colour, ls=dash, lw=1.5, label=legend)
         # the action is held over each step: draw it as a staircase
         ax_a.step(np.r_[traj.t[:-1], traj.t[-1]], np.r_[traj.applied, traj.applied[-1:]],
                   where="post", color=colour, ls=dash, lw=1.5)
+        # saturated steps: a tick on the limit they sit at, in the run's colour
+        at_limit = saturated_steps(traj.applied, traj.action_limits)
+        if np.any(at_limit):
+            ax_a.plot(traj.t[:-1][at_limit], traj.applied[at_limit], ls="none", marker="|",
+                      ms=7, color=colour)
     first = items[0][1]
     if np.any(first.cl_ref != 0):
         ax_cl.plot(first.t, first.cl_ref, color="k", lw=0.8, ls=":", label="$C_{L,ref}$")
     else:
         ax_cl.axhline(0.0, color="k", lw=0.6)
-    lo, hi = first.action_limits
     for y in (lo, hi):
         ax_a.axhline(y, color="k", lw=0.6, ls="--")
     ax_cl.set_ylabel("$C_L$")
-    ax_a.set_ylabel(r"$\ddot\alpha$")
+    ax_a.set_ylabel(r"$\ddot\alpha$ (ticks: saturated)")
     ax_a.set_xlabel("$t^*$")
-    ax_cl.legend(fontsize=7, loc="best")
+    fig.legend(*ax_cl.get_legend_handles_labels(), loc="outside lower center", fontsize=7,
+               ncols=1, frameon=False)
     if title:
         ax_cl.set_title(title, fontsize=9)
     if path is not None:

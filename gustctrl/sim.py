@@ -42,7 +42,7 @@ from gustctrl.plant.base import Measurement, Plant, PlantBatch
 from gustctrl.reward import RewardConfig, episode_rewards
 
 __all__ = ["Trajectory", "episode_duration", "iter_batch", "metrics", "replay",
-           "resolve_steps", "simulate", "simulate_batch"]
+           "resolve_steps", "saturated_steps", "simulate", "simulate_batch"]
 
 _FORMAT = "gustctrl-trajectory-1"
 _SERIES = ("t", "cl", "cd", "alpha", "alpha_dot", "cl_ref")
@@ -247,14 +247,22 @@ def metrics(traj: Trajectory) -> dict[str, float | int | bool]:
     }
 
 
-def _saturated_fraction(applied: np.ndarray, limits: tuple[float, float]) -> float:
-    # Counted on the applied action sitting at a limit, not on commanded != applied:
-    # a PID clips its own output, so its commands never exceed the limits.
-    if applied.size == 0:
-        return 0.0
+def saturated_steps(applied: np.ndarray, limits: tuple[float, float]) -> np.ndarray:
+    """Mask of the steps whose applied action sits at one of the plant's limits.
+
+    Counted on the applied action, not on commanded != applied: a PID clips its own
+    output, so its commands never exceed the limits.
+    """
     lo, hi = limits
     tol = 1e-9 * (hi - lo)
-    return float(np.mean((applied <= lo + tol) | (applied >= hi - tol)))
+    applied = np.asarray(applied)
+    return (applied <= lo + tol) | (applied >= hi - tol)
+
+
+def _saturated_fraction(applied: np.ndarray, limits: tuple[float, float]) -> float:
+    if applied.size == 0:
+        return 0.0
+    return float(np.mean(saturated_steps(applied, limits)))
 
 
 def _controller_meta(controller: Controller) -> dict[str, Any]:

@@ -45,7 +45,7 @@ import gustctrl
 heavy = [m for m in ("torch", "gymnasium", "control", "onnxruntime", "gustctrl.env")
          if m in sys.modules]
 import gymnasium
-env = gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")
+env = gymnasium.make("gustctrl/GustLift-v0", pivot="quarter", plant="linear")
 obs, _ = env.reset(seed=0)
 print(json.dumps({"heavy": heavy, "shape": list(obs.shape), "torch": "torch" in sys.modules}))
 """)

@@ -105,11 +105,12 @@ def test_bad_cli_input_gives_one_line_and_exit_2(work, capsys, argv, names):
 
 
 def test_evaluate_accepts_what_simulate_takes_and_writes(work, capsys):
-    assert main(["evaluate", "-c", "none", "--cases", "flat.json", "--no-progress"]) == 0
+    assert main(["evaluate", "-c", "none", "--cases", "flat.json", "--no-progress",
+                 "--plant", "linear"]) == 0
     assert "1 cases (flat.json)" in capsys.readouterr().out
     assert main([*LIN, "--gusts-json", "flat.json"]) == 0
     assert main(["evaluate", "-c", "none", "--cases", "out/summary.json", "--no-progress",
-                 "--json"]) == 0
+                 "--json", "--plant", "linear"]) == 0
     result = json.loads(capsys.readouterr().out.split("\n", 2)[-1])
     assert len(result["cases"]) == 1
 

@@ -201,7 +201,7 @@ def _flip_a_weight(path: Path) -> None:
 def test_shipped_models_carry_a_weights_digest(model):
     from gustctrl.deploy.metadata import WEIGHTS_KEY, weights_sha256
 
-    for name in ("linear_mid_single", "ibpm_mid_single_pretrained"):
+    for name in ("linear_mid_single", "ibpm_quarter_single"):
         proto = onnx.load(str(REPO / "exported" / f"{name}.onnx"))
         meta = {p.key: p.value for p in proto.metadata_props}
         assert meta[WEIGHTS_KEY] == weights_sha256(proto)

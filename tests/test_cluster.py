@@ -41,7 +41,7 @@ torch.set_num_threads(1)
 
 CONFIG = {
     "name": "ray", "seed": 5,
-    "env": {"n_gusts": 1, "episode_steps": 20},
+    "env": {"plant": "linear", "n_gusts": 1, "episode_steps": 20},
     "ppo": {"num_envs": 6, "iterations": 2, "update_epochs": 2, "num_minibatches": 2,
             "learning_rate": 1e-3},
 }
@@ -270,14 +270,14 @@ def test_evaluation_on_ray_equals_the_pool_and_shares_its_cache(tmp_path):
 def test_evaluate_sweep_and_compare_cli_with_ray(tmp_path, capsys):
     common = ["--cache", str(tmp_path / "cache"), "--no-progress"]
     assert main(["evaluate", "-c", "p:kp=40", "--cases", "single-15:0,1", "--json",
-                 "--no-cache", "--no-progress"]) == 0
+                 "--no-cache", "--no-progress", "--plant", "linear"]) == 0
     local = json.loads(capsys.readouterr().out)
     assert main(["evaluate", "-c", "p:kp=40", "--cases", "single-15:0,1", "--json",
-                 "--ray", "local", *common]) == 0
+                 "--ray", "local", *common, "--plant", "linear"]) == 0
     remote = json.loads(capsys.readouterr().out)
     assert remote["per_case"] == local["per_case"]
     assert main(["sweep", "kp", "--values", "0,40", "--cases", "single-15:0", "--json",
-                 "--ray", "local", *common]) == 0
+                 "--ray", "local", *common, "--plant", "linear"]) == 0
     sweep = json.loads(capsys.readouterr().out)
     assert sweep["mid"]["per_value"][1]["per_case"][0] == local["per_case"][0]
     runs = {}
@@ -285,7 +285,7 @@ def test_evaluate_sweep_and_compare_cli_with_ray(tmp_path, capsys):
         out = tmp_path / ("ray" if flag else "here")
         assert main(["compare", "none", "p:kp=40", "p:kp=2@quarter", "--case",
                      "single-15:0+three-45:0", "--out", str(out), "--json", "--no-progress",
-                     *flag]) == 0
+                     *flag, "--plant", "linear"]) == 0
         runs[bool(flag)] = json.loads(capsys.readouterr().out.split("\n", 2)[-1])["runs"]
     assert runs[True] == runs[False]
     assert [r["label"] for r in runs[True]][:3] == ["no control", "P (Kp=40)",
@@ -337,8 +337,8 @@ def test_bad_ray_option_is_a_one_line_error(tmp_path, capsys, monkeypatch):
     cfg_path.write_text(_cfg().to_json())
     port = _free_port()
     for argv in (["train", str(cfg_path), "--out", str(tmp_path / "a")],
-                 ["evaluate", "-c", "none", "--cases", "single-15:0"],
-                 ["compare", "none", "--out", str(tmp_path / "c")]):
+                 ["evaluate", "-c", "none", "--cases", "single-15:0", "--plant", "linear"],
+                 ["compare", "none", "--out", str(tmp_path / "c"), "--plant", "linear"]):
         t0 = time.monotonic()
         assert main([*argv, "--ray", f"127.0.0.1:{port}"]) == 2
         err = capsys.readouterr().err.strip()

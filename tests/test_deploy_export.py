@@ -153,7 +153,8 @@ def test_export_is_deterministic(exported, tmp_path):
 
 def test_export_checkpoint_takes_plant_and_config_from_the_checkpoint(tmp_path):
     policy = _policy("mlp", seed=4)
-    cfg = TrainConfig.from_dict({"name": "tiny", "env": {"pivot": "mid", "window": WINDOW}})
+    cfg = TrainConfig.from_dict({"name": "tiny",
+                                 "env": {"plant": "linear", "pivot": "mid", "window": WINDOW}})
     ckpt = save_checkpoint(tmp_path / "run" / "checkpoint.pt",
                            policy_state(policy, META, cfg, iteration=7))
     path = export_checkpoint(tmp_path / "run", tmp_path / "m.onnx")  # a run directory works
@@ -335,7 +336,8 @@ def test_a_static_batch_or_wrong_output_is_refused(exported, tmp_path):
 def test_a_policy_with_an_asymmetric_critic_exports_its_actor_alone(tmp_path):
     torch.manual_seed(5)
     policy = ActorCritic(WINDOW, 12, NetworkConfig(encoder="mlp", critic_state=True))
-    cfg = TrainConfig.from_dict({"name": "cs", "env": {"pivot": "mid", "window": WINDOW},
+    cfg = TrainConfig.from_dict({"name": "cs",
+                                 "env": {"plant": "linear", "pivot": "mid", "window": WINDOW},
                                  "network": {"encoder": "mlp", "critic_state": True}})
     save_checkpoint(tmp_path / "run" / "checkpoint.pt", policy_state(policy, META, cfg))
     ctrl = OnnxController(export_checkpoint(tmp_path / "run", tmp_path / "cs.onnx"))

@@ -76,12 +76,16 @@ def test_default_comparison_specs_filter_by_pivot_and_plant():
 
 def test_labels_tell_imitation_from_rl():
     # Pretrained on an expert with no PPO iteration: a supervised copy, not RL.
-    assert get_shipped("ibpm_mid_three_pid").label.startswith("imitation ibpm_mid_three_pid (")
-    assert get_shipped("ibpm_mid_single_pretrained").label.startswith("imitation ")
-    assert get_shipped("ibpm_mid_three").label.startswith("RL ibpm_mid_three (")
+    from gustctrl.deploy.registry import ShippedController
+
+    def entry(**trained_on):
+        return ShippedController("x", Path("x.onnx"), {"plant": "ibpm", "pivot": "mid",
+                                                       "n_gusts": 3, **trained_on})
+
+    assert entry(pretrain_expert="pid:kp=1", iterations=None).label.startswith("imitation x (")
+    assert entry(pretrain_expert="p:kp=50", iterations=77).label.startswith("RL x (")
     # a residual policy: its P law plus PPO's correction, no imitation
     assert get_shipped("ibpm_mid_three_residual").label.startswith("RL ")
-    assert get_shipped("ibpm_mid_single_residual").label.startswith("RL ")
     assert get_shipped("linear_mid_single").label.startswith("RL ")  # pretrained + 50 PPO
 
 

@@ -27,23 +27,23 @@ def test_check_env_passes(pivot):
         warnings.simplefilter("error")
         # The observation space is unbounded on purpose (pressure coefficients have no bound).
         warnings.filterwarnings("ignore", message=".*Box observation space (min|max)imum value")
-        check_env(gym.make(ENV_ID, pivot=pivot, n_gusts=1).unwrapped)
+        check_env(gym.make(ENV_ID, pivot=pivot, n_gusts=1, plant="linear").unwrapped)
 
 
 def test_registered_and_made_through_gymnasium():
-    env = gym.make(ENV_ID, pivot="quarter", n_gusts=3)
+    env = gym.make(ENV_ID, pivot="quarter", n_gusts=3, plant="linear")
     assert env.spec.id == "gustctrl/GustLift-v0"
     obs, info = env.reset(seed=3)
     assert obs.shape == (20, 12) and obs.dtype == np.float32
     assert env.observation_space.contains(obs)
     assert env.unwrapped.episode_steps == 100 and len(info["gusts"]) == 3
-    assert gym.make(ENV_ID, n_gusts=8).unwrapped.episode_steps == 200
+    assert gym.make(ENV_ID, n_gusts=8, plant="linear").unwrapped.episode_steps == 200
     assert default_episode_steps(1) == 100 and default_episode_steps(8) == 200
     assert env.unwrapped.plant.pivot == -0.25
 
 
 def test_reset_pads_window_and_steps_shift_it():
-    env = GustLiftEnv(window=6)
+    env = GustLiftEnv(plant="linear", window=6)
     obs, _ = env.reset(seed=0)
     first = env.measurement.observation()
     np.testing.assert_allclose(obs, np.tile(first, (6, 1)).astype(np.float32))
@@ -58,7 +58,7 @@ def test_reset_pads_window_and_steps_shift_it():
 
 
 def test_reward_terminated_truncated_and_info():
-    env = GustLiftEnv(episode_steps=100)
+    env = GustLiftEnv(plant="linear", episode_steps=100)
     env.reset(seed=1)
     rng = np.random.default_rng(0)
     cl, applied, rewards = [], [], []
@@ -79,7 +79,7 @@ def test_reward_terminated_truncated_and_info():
 
 
 def test_pitch_limit_terminates_with_penalty():
-    env = GustLiftEnv(n_gusts=0)
+    env = GustLiftEnv(plant="linear", n_gusts=0)
     env.reset(seed=0)
     prev, k = 0.0, 0
     while True:
@@ -95,14 +95,14 @@ def test_pitch_limit_terminates_with_penalty():
 
 
 def test_time_limit_truncates():
-    env = GustLiftEnv(n_gusts=1, episode_steps=7)
+    env = GustLiftEnv(plant="linear", n_gusts=1, episode_steps=7)
     env.reset(seed=0)
     flags = [env.step(_zero())[2:4] for _ in range(7)]
     assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
 
 
 def test_seeding_draws_gusts_from_np_random_only():
-    env = GustLiftEnv(n_gusts=2)
+    env = GustLiftEnv(plant="linear", n_gusts=2)
     _, info_a = env.reset(seed=42)
     obs_a = [env.step(_zero())[0] for _ in range(5)]
     _, info_b = env.reset(seed=42)
@@ -119,7 +119,7 @@ def test_seeding_draws_gusts_from_np_random_only():
 
 def test_reset_with_given_gusts_and_reward_config():
     gusts = GustSequence((Gust(Dy=0.5, y0=0.1, t0=0.5),))
-    env = GustLiftEnv(reward={"cl_scale": 0.6}, cl_ref=0.1)
+    env = GustLiftEnv(plant="linear", reward={"cl_scale": 0.6}, cl_ref=0.1)
     _, info = env.reset(seed=0, options={"gusts": gusts.to_list()})
     assert info["gusts"] == gusts.to_list()
     _, r, *_, info = env.step(_zero())
@@ -131,23 +131,23 @@ def test_reset_with_given_gusts_and_reward_config():
 
 def test_bad_arguments_are_refused_clearly():
     with pytest.raises(ValueError, match="pivot"):
-        GustLiftEnv(pivot="tail")
+        GustLiftEnv(plant="linear", pivot="tail")
     with pytest.raises(ValueError, match="n_gusts"):
-        GustLiftEnv(n_gusts=-1)
+        GustLiftEnv(plant="linear", n_gusts=-1)
     with pytest.raises(ValueError, match="window"):
-        GustLiftEnv(window=0)
+        GustLiftEnv(plant="linear", window=0)
     with pytest.raises(ValueError, match="episode_steps"):
-        GustLiftEnv(episode_steps=0)
+        GustLiftEnv(plant="linear", episode_steps=0)
     with pytest.raises(ValueError, match="cl_scale"):
-        GustLiftEnv(reward={"cl_scale": 0.0})
+        GustLiftEnv(plant="linear", reward={"cl_scale": 0.0})
     with pytest.raises(ValueError, match="unknown key"):
-        GustLiftEnv(reward={"scale": 1.0})
+        GustLiftEnv(plant="linear", reward={"scale": 1.0})
     with pytest.raises(ValueError, match="plant kind"):
         GustLiftEnv(plant="cfd")
 
 
 def test_bad_action_leaves_state_unchanged():
-    env = GustLiftEnv()
+    env = GustLiftEnv(plant="linear")
     env.reset(seed=5)
     env.step(np.array([0.2], dtype=np.float32))
     snap = env.plant.snapshot()
@@ -166,7 +166,7 @@ def test_factory_callable_and_pivot_check():
     assert env.plant.pivot == -0.25
     with pytest.raises(ValueError, match="pivot"):
         GustLiftEnv(plant=lambda pivot, **kw: LinearPlant(pivot="mid"), pivot="quarter")
-    env = GustLiftEnv(sensor_positions=[-0.3, 0.0, 0.3], window=4)
+    env = GustLiftEnv(plant="linear", sensor_positions=[-0.3, 0.0, 0.3], window=4)
     assert env.observation_space.shape == (4, 5)
 
 
@@ -195,7 +195,7 @@ def _run_vector(envs, steps):
 
 def test_sync_and_async_vector_envs_agree_and_autoreset_next_step():
     def make():
-        return GustLiftEnv(n_gusts=1, episode_steps=4, window=3)
+        return GustLiftEnv(plant="linear", n_gusts=1, episode_steps=4, window=3)
 
     mode = gym.vector.AutoresetMode.NEXT_STEP
     sync = _run_vector(gym.vector.SyncVectorEnv([make] * 3, autoreset_mode=mode), 10)
@@ -230,7 +230,7 @@ def test_critic_state_describes_progress_and_gusts():
 def test_env_infos_carry_the_critic_state():
     from gustctrl.env import critic_state
 
-    env = GustLiftEnv(n_gusts=3, episode_steps=12)
+    env = GustLiftEnv(plant="linear", n_gusts=3, episode_steps=12)
     _, info = env.reset(seed=4)
     np.testing.assert_array_equal(info["critic_state"], critic_state(env.gusts, 0, 12, 0.03))
     for _ in range(3):

@@ -128,8 +128,19 @@ def test_plot_functions_return_figures(tmp_path):
     gusts = case_set("single-2")[1].gusts
     runs = [simulate(ToyPlant(), P(k), gusts) for k in (0.0, 5.0)]
     fig = plot_histories(runs, path=tmp_path / "h.png")
-    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
     assert legend[1].startswith("P (Kp=5)") and f"{runs[1].metrics()['reward']:.2f}" in legend[1]
+    # the legend sits outside the axes: its box overlaps neither plot
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    box = fig.legends[0].get_window_extent(renderer)
+    assert not any(box.overlaps(ax.get_window_extent(renderer)) for ax in fig.axes)
+    # every line its own colour, even two of the same controller type
+    colours = [line.get_color() for line in fig.axes[0].get_lines()[:2]]
+    assert len(set(colours)) == 2
     assert _is_png(tmp_path / "h.png")
     res = sweep_kp([0, 50, 60, 70], "single-2", "test_sim_plants:toy_factory", n_workers=1,
                    progress=False)
@@ -141,15 +152,15 @@ def test_plot_functions_return_figures(tmp_path):
         plot_histories([])
 
 
-def test_lines_of_one_colour_get_different_dashes():
+def test_every_line_gets_a_colour_of_its_own():
     from gustctrl.plots import COLORS, _styles
 
-    # a policy checkpoint and an ONNX model are both RL, drawn in the same blue
+    # a policy checkpoint and an ONNX model are both RL: the first takes the paper's blue,
+    # the others a colour of their own, so no two lines are told apart by dashes alone
     styles = _styles(["none", "policy", "onnx", "p", "policy"], None)
-    assert [c for c, _ in styles] == [COLORS["none"], COLORS["policy"], COLORS["onnx"],
-                                      COLORS["p"], COLORS["policy"]]
-    blue = [d for c, d in styles if c == COLORS["policy"]]
-    assert len(set(blue)) == 3 and styles[0][1] == styles[3][1] == "-"
+    colours = [c for c, _ in styles]
+    assert colours[:2] == [COLORS["none"], COLORS["policy"]] and colours[3] == COLORS["p"]
+    assert len(set(colours)) == 5 and all(d == "-" for _, d in styles)
 
 
 def test_pid_start_gains_keep_their_order():

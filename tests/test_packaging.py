@@ -32,9 +32,9 @@ def test_a_built_wheel_ships_and_verifies_every_registered_controller(tmp_path):
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
         z.extractall(site)
-    # Only the registry's folders (and the top-level files) ship: unfinished runs in
-    # controllers/runs/ are tracked but never shipped, and a stale build/ directory must
-    # not smuggle in folders that no longer exist.
+    # Only the registry's folders (and the top-level files) ship: a stale build/ directory
+    # must not smuggle in folders that no longer exist, and the research record (lab/)
+    # is never part of the package.
     registry = json.loads((REPO / "controllers" / "registry.json").read_text())
     folders = {Path(f).parts[1] for c in registry["controllers"] for f in c["files"].values()}
     prefix = "gustctrl/_shipped/controllers/"

@@ -16,7 +16,7 @@ torch.set_num_threads(1)
 
 CFG = {
     "name": "cli", "seed": 9,
-    "env": {"n_gusts": 1, "episode_steps": 15},
+    "env": {"plant": "linear", "n_gusts": 1, "episode_steps": 15},
     "ppo": {"num_envs": 2, "iterations": 3, "update_epochs": 1, "num_minibatches": 1},
     "pretrain": {"expert": "p:kp=20", "episodes": 2, "epochs": 2},
 }

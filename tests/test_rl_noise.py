@@ -18,7 +18,7 @@ torch.set_num_threads(1)
 
 SMALL = {
     "name": "noise", "seed": 3,
-    "env": {"n_gusts": 1, "episode_steps": 20},
+    "env": {"plant": "linear", "n_gusts": 1, "episode_steps": 20},
     "network": {"init_action_std": 2.0},
     "ppo": {"num_envs": 3, "iterations": 2, "update_epochs": 2, "num_minibatches": 2,
             "learning_rate": 1e-3},

@@ -23,7 +23,7 @@ torch.set_num_threads(1)
 def checkpoint(tmp_path_factory):
     out = tmp_path_factory.mktemp("run")
     cfg = TrainConfig.from_dict({
-        "seed": 5, "env": {"pivot": "mid", "n_gusts": 1},
+        "seed": 5, "env": {"plant": "linear", "pivot": "mid", "n_gusts": 1},
         "ppo": {"num_envs": 2, "iterations": 1, "update_epochs": 1, "learning_rate": 1e-3},
     })
     trainer = train(cfg, out)
@@ -47,7 +47,7 @@ def test_simulate_matches_the_environment_episode(checkpoint):
     ctrl = PolicyController.from_checkpoint(checkpoint)
     gusts = sample_gusts(1, np.random.default_rng(7))
     traj = simulate(LinearPlant(pivot="mid"), ctrl, gusts)
-    env = GustLiftEnv(pivot="mid")
+    env = GustLiftEnv(plant="linear", pivot="mid")
     ep = run_episode(env, _policy_act(ctrl.policy), gusts=gusts)
     np.testing.assert_allclose(traj.applied, env.to_physical(0) + 10 * ep["actions"], atol=1e-5)
     np.testing.assert_allclose(traj.rewards, ep["rewards"], rtol=1e-5, atol=1e-4)

@@ -32,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 SMALL = {
     "name": "small", "seed": 3,
-    "env": {"n_gusts": 1, "episode_steps": 20},
+    "env": {"plant": "linear", "n_gusts": 1, "episode_steps": 20},
     "ppo": {"num_envs": 3, "iterations": 4, "update_epochs": 2, "num_minibatches": 2,
             "learning_rate": 1e-3},
 }
@@ -272,7 +272,8 @@ def test_shipped_configs_match_table_ii(name):
 
 def test_config_files_json_and_toml_and_errors(tmp_path):
     toml = tmp_path / "c.toml"
-    toml.write_text('name = "t"\nseed = 4\n[env]\npivot = "quarter"\n[ppo]\nnum_envs = 2\n'
+    toml.write_text('name = "t"\nseed = 4\n[env]\nplant = "linear"\npivot = "quarter"\n'
+                    '[ppo]\nnum_envs = 2\n'
                     '[pretrain]\nexpert = "p:kp=2"\n')
     cfg = load_config(toml)
     assert (cfg.env.pivot, cfg.ppo.num_envs, cfg.pretrain.expert, cfg.seed) == (

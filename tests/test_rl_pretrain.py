@@ -25,7 +25,7 @@ torch.set_num_threads(1)
 # Kp = 20 is a well-damped gain on the classical linear mid-chord plant.
 PRETRAIN = {
     "seed": 2,
-    "env": {"pivot": "mid", "n_gusts": 1},
+    "env": {"plant": "linear", "pivot": "mid", "n_gusts": 1},
     "ppo": {"num_envs": 4, "iterations": 1, "update_epochs": 1},
     "pretrain": {"expert": "p:kp=20", "episodes": 16, "epochs": 30, "learning_rate": 3e-3},
 }
@@ -64,7 +64,7 @@ def test_pretrained_file_and_report(pretrained):
 
 
 def test_expert_data_are_saturated_normalised_actions():
-    env = GustLiftEnv(n_gusts=1, episode_steps=30)
+    env = GustLiftEnv(plant="linear", n_gusts=1, episode_steps=30)
     data = collect_expert_data(env, P(200.0), [0, 1], gamma=1.0)
     assert data.obs.shape == (60, 20, 12) and data.actions.shape == (60, 1)
     assert np.abs(data.actions).max() == pytest.approx(1.0)       # saturated at +-10
@@ -144,7 +144,7 @@ def test_expert_data_carries_critic_states_for_an_asymmetric_critic():
     from gustctrl.rl.networks import ActorCritic
     from gustctrl.rl.pretrain import pretrain_policy
 
-    env = GustLiftEnv(n_gusts=2, episode_steps=30)
+    env = GustLiftEnv(plant="linear", n_gusts=2, episode_steps=30)
     data = collect_expert_data(env, P(20), [1, 2, 3])
     assert data.critic_states.shape == (90, CRITIC_STATE_SIZE)
     np.testing.assert_allclose(data.critic_states[:30, 0], np.arange(30) / 30, atol=1e-6)
@@ -166,7 +166,7 @@ class _LiftLabel:
 
 def test_dagger_data_are_the_policy_driven_episodes_labelled_by_the_expert(pretrained):
     policy = pretrained[2]
-    env = GustLiftEnv(pivot="mid", n_gusts=1)
+    env = GustLiftEnv(plant="linear", pivot="mid", n_gusts=1)
     seeds = [31, 32]
     data = collect_dagger_data(env, _LiftLabel(), policy, seeds, progress=False)
     # the policy drove: the episode rewards are the deterministic policy's

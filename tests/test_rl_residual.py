@@ -22,7 +22,7 @@ torch.set_num_threads(1)
 KP = 20.0
 # Extras move nothing before C_L, but they make the observation longer than the paper's,
 # so a wrong column (the default obs_size - 2) would read alpha_dot instead of C_L.
-CFG = {"seed": 3, "env": {"pivot": "mid", "n_gusts": 1,
+CFG = {"seed": 3, "env": {"plant": "linear", "pivot": "mid", "n_gusts": 1,
                           "observation_extras": ["alpha_dot", "action"]},
        "network": {"residual_kp": KP},
        "ppo": {"num_envs": 2, "iterations": 1, "update_epochs": 1}}

@@ -16,7 +16,7 @@ torch.set_num_threads(1)
 
 SMALL = {
     "name": "small", "seed": 3,
-    "env": {"n_gusts": 1, "episode_steps": 20},
+    "env": {"plant": "linear", "n_gusts": 1, "episode_steps": 20},
     "ppo": {"num_envs": 3, "iterations": 3, "update_epochs": 2, "num_minibatches": 2,
             "learning_rate": 1e-3, "scale_rewards": True},
 }

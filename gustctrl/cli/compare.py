@@ -90,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
 
     builtin = not args.controllers
     if args.plant is None:
-        args.plant = "ibpm" if builtin else "linear"
+        args.plant = "ibpm"
     if args.case is None:
         args.case = DEFAULT_CASES if builtin else "single-15:0"
     specs, labels = (_builtin_specs(args.pivot) if builtin else (args.controllers, None))

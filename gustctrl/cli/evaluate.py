@@ -36,8 +36,9 @@ def add_common_args(p: argparse.ArgumentParser,
                     pivot_type: Callable[[str], Any] = _args.pivot) -> None:
     """Plant, parallelism and cache options."""
     g = p.add_argument_group("plant and run")
-    g.add_argument("--plant", default="linear",
-                   help="plant kind: linear, ibpm, or module:factory (default linear)")
+    g.add_argument("--plant", default="ibpm",
+                   help="plant kind: ibpm (the viscous flow, paper grid), linear, or "
+                   "module:factory (default ibpm)")
     g.add_argument("--pivot", default="mid", type=pivot_type, help=pivot_help)
     g.add_argument("--plant-opt", action="append", default=[], metavar="KEY=VALUE",
                    help="extra plant constructor option (repeatable), e.g. model=br")

@@ -43,7 +43,7 @@ from gustctrl.sim import iter_batch, resolve_steps, simulate
 class PlantSpec:
     """A picklable recipe for a plant: ``make_plant(kind, pivot, **options)``."""
 
-    kind: str = "linear"
+    kind: str = "ibpm"
     pivot: str | float = "mid"
     options: Mapping[str, Any] = field(default_factory=dict)
 
@@ -295,7 +295,7 @@ class Evaluator:
         query.
     """
 
-    def __init__(self, plant: PlantLike = "linear", n_workers: int = 2,
+    def __init__(self, plant: PlantLike = "ibpm", n_workers: int = 2,
                  cache_dir: str | Path | None = None, reward: RewardConfig | None = None,
                  progress: bool = True, min_pool_work: float = 5.0,
                  runner: Any = None, batch: int = 1) -> None:
@@ -529,7 +529,7 @@ def _run_batch_cases(*args: Any) -> list[tuple[str, dict[str, Any]]]:
     return list(_iter_batch_cases(*args))
 
 
-def evaluate(controller: Any, cases: Any = "single-15", plant: PlantLike = "linear", *,
+def evaluate(controller: Any, cases: Any = "single-15", plant: PlantLike = "ibpm", *,
              n_workers: int = 2, cache_dir: str | Path | None = None,
              reward: RewardConfig | None = None, n_steps: int | None = None,
              progress: bool = True, batch: int = 1) -> EvaluationResult:

@@ -63,7 +63,7 @@ class SweepResult:
 
 
 def sweep(make_spec: Callable[[float], Any], values: Iterable[float], cases: Any,
-          plant: PlantLike = "linear", *, parameter: str = "value",
+          plant: PlantLike = "ibpm", *, parameter: str = "value",
           evaluator: Evaluator | None = None, **kw: Any) -> SweepResult:
     """Evaluate ``make_spec(v)`` for every value ``v``, all in one parallel batch."""
     values = np.asarray(list(values), dtype=float)
@@ -79,7 +79,7 @@ def sweep(make_spec: Callable[[float], Any], values: Iterable[float], cases: Any
     return SweepResult(parameter=parameter, values=values, results=results)
 
 
-def sweep_kp(values: Iterable[float], cases: Any = "single-15", plant: PlantLike = "linear",
+def sweep_kp(values: Iterable[float], cases: Any = "single-15", plant: PlantLike = "ibpm",
              **kw: Any) -> SweepResult:
     """The paper's P-gain sweep: alpha_ddot = Kp C_L for each Kp in ``values``."""
     return sweep(lambda kp: {"type": "p", "kp": kp}, values, cases, plant, parameter="kp", **kw)
@@ -120,7 +120,7 @@ _START_KP = (1.0, 3.0, 10.0, 30.0, 100.0)
 _START_KI = (0.1, 3.0, 30.0)  # ki / kp of the start grid
 
 
-def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
+def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "ibpm", *,
              x0: Sequence[float] | None = None, tf: float | None = None,
              method: str = "nelder-mead", max_evals: int = 60, seed: int = 0,
              stable_on: str | None = None, evaluator: Evaluator | None = None,

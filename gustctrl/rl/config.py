@@ -77,7 +77,7 @@ class EnvConfig:
     pivot: str | float = "mid"
     n_gusts: int = 1
     episode_steps: int | None = None
-    plant: str = "linear"
+    plant: str = "ibpm"
     plant_kwargs: dict[str, Any] = field(default_factory=dict)
     window: int = 20
     sensor_positions: list[float] | None = None
