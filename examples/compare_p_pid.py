@@ -15,9 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from gustctrl.cli.evaluate import format_table
 from gustctrl.controllers import controller_from_spec
-from gustctrl.evaluation import Evaluator, PlantSpec, parse_cases, sweep_kp, tune_pid
+from gustctrl.evaluation import (
+    Evaluator,
+    PlantSpec,
+    parse_cases,
+    results_table,
+    sweep_kp,
+    tune_pid,
+)
 from gustctrl.plots import describe, plot_histories
 from gustctrl.sim import simulate
 
@@ -48,7 +54,7 @@ def main() -> None:
             print(f"\n{pivot}-chord pivot, plant {args.plant}, {args.eval} "
                   f"(P and PID tuned on {args.train}; PID cost {tuned.n_evaluations} "
                   f"evaluations, {tuned.wall_time:.1f} s)")
-            print(format_table(results))
+            print(results_table(results))
             runs = {describe(s): simulate(ev.plant, controller_from_spec(s), case.gusts)
                     for s in specs}
         fig_path = args.out / f"compare_{pivot}.png"

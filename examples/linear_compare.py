@@ -2,7 +2,8 @@
 the classical and the fitted linear models, for a small pitch manoeuvre, a weak gust and
 the paper's one, three and eight gusts, on both pivots.
 
-    OMP_NUM_THREADS=1 python examples/linear_compare.py [--coarse] [--out linear_compare]
+    OMP_NUM_THREADS=1 python examples/linear_compare.py [--coarse] \
+        [--out gustctrl-out/linear_compare]
 
 Writes compare_<pivot>.png / .csv / .json into the output folder and prints the relative
 lift errors ||C_L,lin - C_L,ibpm||_2 / ||C_L,ibpm||_2. The IBPM runs take about a minute
@@ -22,7 +23,7 @@ CASES = ("single-15:0", "three-45:0", "eight-15:0")
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--coarse", action="store_true", help="coarse IBPM grid (dx = 0.03)")
-    ap.add_argument("--out", default="linear_compare")
+    ap.add_argument("--out", default="gustctrl-out/linear_compare")
     args = ap.parse_args()
     grid = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03) if args.coarse else None
     for pivot in ("mid", "quarter"):

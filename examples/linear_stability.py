@@ -1,7 +1,7 @@
 """Linear-theory view of the paper's P control: stable gain ranges of the sampled loop,
 a spectral-radius sweep plot, and P / LQG episode rewards on the classical linear plant.
 
-    OMP_NUM_THREADS=1 python examples/linear_stability.py [--out linear_sweep.png]
+    OMP_NUM_THREADS=1 python examples/linear_stability.py [--out gustctrl-out/linear_sweep.png]
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def lqg_policy(ctrl):
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="linear_sweep.png")
+    ap.add_argument("--out", default="gustctrl-out/linear_sweep.png")
     ap.add_argument("--cases", type=int, default=15, help="random single-gust cases")
     args = ap.parse_args()
     for piv in ("mid", "quarter"):

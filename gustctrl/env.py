@@ -113,6 +113,12 @@ def default_episode_steps(n_gusts: int, dt_control: float = DT_CONTROL) -> int:
     return resolve_steps(dt_control, int(n_gusts))
 
 
+#: What ``render_mode`` may be: None, or "rgb_array" (the episode's lift and pitch
+#: acceleration so far as an RGB image, e.g. for Stable-Baselines3's video recorders,
+#: which ask for it by default).
+RENDER_MODES = (None, "rgb_array")
+
+
 def check_task(pivot: str | float, n_gusts: int, episode_steps: int | None, window: int,
                render_mode: str | None) -> None:
     """Refuse bad task arguments before a possibly expensive plant is built."""
@@ -123,9 +129,8 @@ def check_task(pivot: str | float, n_gusts: int, episode_steps: int | None, wind
         raise ValueError(f"episode_steps must be a positive integer, got {episode_steps!r}")
     if not isinstance(window, int | np.integer) or window < 1:
         raise ValueError(f"window must be a positive integer, got {window!r}")
-    if render_mode is not None:
-        raise ValueError(
-            f"render_mode must be None (this environment does not render), got {render_mode!r}")
+    if render_mode not in RENDER_MODES:
+        raise ValueError(f"render_mode must be one of {list(RENDER_MODES)}, got {render_mode!r}")
     pivot_offset(pivot)
 
 
@@ -213,7 +218,8 @@ class GustLiftEnv(gym.Env):
         (beyond the paper; default none).
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"],
+                                          "render_fps": round(1 / DT_CONTROL)}
 
     def __init__(self, pivot: str | float = "mid", n_gusts: int = 1,
                  episode_steps: int | None = None, plant: str | PlantFactory = "ibpm",
@@ -246,6 +252,7 @@ class GustLiftEnv(gym.Env):
         self._steps = 0
         self._prev_applied = 0.0
         self._done = True
+        self._history: list[tuple[float, float, float]] = []
 
     # -- conversions --------------------------------------------------------------------
     def to_physical(self, action: float | np.ndarray) -> float:
@@ -292,6 +299,7 @@ class GustLiftEnv(gym.Env):
         self._steps = 0
         self._prev_applied = 0.0
         self._done = False
+        self._history = [(m.t, m.cl, 0.0)]
         obs = self._window.reset(m.observation(self.observation_extras))
         info = self._info(m, commanded=0.0)
         info["gusts"] = gusts.to_list()
@@ -319,11 +327,34 @@ class GustLiftEnv(gym.Env):
         reward = step_reward(m.cl, m.action, self._prev_applied, bool(cut), self.reward_config)
         self._prev_applied = float(m.action)
         self._measurement = m
+        self._history.append((m.t, m.cl, float(m.action)))
         terminated = bool(cut)
         truncated = not terminated and self._steps >= self.episode_steps
         self._done = terminated or truncated
         obs = self._window.push(m.observation(self.observation_extras))
         return obs, float(reward), terminated, truncated, self._info(m, commanded)
+
+    def render(self) -> np.ndarray | None:
+        """With ``render_mode="rgb_array"``: C_L(t) and the applied alpha_ddot(t) of the
+        episode so far, as a ``(H, W, 3)`` uint8 image; None without a render mode."""
+        if self.render_mode is None:
+            return None
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        t, cl, a = (np.asarray(c) for c in zip(*self._history, strict=True)) \
+            if self._history else (np.zeros(1),) * 3
+        fig = Figure(figsize=(4.0, 3.0), dpi=80, layout="constrained")
+        ax_cl, ax_a = fig.subplots(2, 1, sharex=True)
+        ax_cl.plot(t, cl, color="#1f4fd6")
+        ax_cl.axhline(0.0, color="k", lw=0.6)
+        ax_a.step(t, a, where="pre", color="#1f4fd6")
+        ax_cl.set_ylabel("$C_L$")
+        ax_a.set_ylabel(r"$\ddot\alpha$")
+        ax_a.set_xlabel("$t^*$")
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
     def _info(self, m: Measurement, commanded: float) -> dict[str, Any]:
         return step_info(m, self._steps, commanded, critic_state(

@@ -370,7 +370,7 @@ def simulate(plant: Plant, controller: Controller,
     if callback is not None:
         callback(0, plant, m)
 
-    from tqdm.auto import tqdm
+    from gustctrl.progress import progress_bar as tqdm
 
     with tqdm(total=n, disable=not progress, desc="simulate", leave=False) as bar:
         for k in range(n):
@@ -458,7 +458,7 @@ def iter_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller
             for b, m in zip(started, first, strict=True):
                 slots[b].history.append(m)
 
-    from tqdm.auto import tqdm
+    from gustctrl.progress import progress_bar as tqdm
 
     fill(list(range(plants.batch)))
     commands = np.zeros(plants.batch)

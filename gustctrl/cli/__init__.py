@@ -24,6 +24,7 @@ import warnings
 from typing import TextIO
 
 from gustctrl.errors import GustctrlError
+from gustctrl.progress import QUIET_ENV
 
 #: Exceptions reported in one line; anything else is a bug and keeps its traceback.
 EXPECTED_ERRORS: tuple[type[BaseException], ...] = (GustctrlError, ValueError, TypeError,
@@ -93,10 +94,17 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # --debug is taken from anywhere, so it can follow the sub-command's own options.
     debug = "--debug" in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
-    argv = [a for a in argv if a != "--debug"]
+    # --quiet likewise: no progress bar or notice in any command (or its worker processes)
+    quiet = "--quiet" in argv
+    argv = [a for a in argv if a not in ("--debug", "--quiet")]
+    if quiet:
+        os.environ[QUIET_ENV] = "1"
     parser = build_parser()
     args = parser.parse_args(argv)
     args.debug = debug  # for commands that add advice to an error they catch themselves
+    for name in ("quiet", "no_progress"):  # the commands' own switches follow it
+        if quiet and hasattr(args, name):
+            setattr(args, name, True)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2

@@ -7,9 +7,14 @@ and ``DIR/compare.md`` (metrics per controller) and each run's trajectory
 at another pivot than ``--pivot``, as in the paper's mid- versus quarter-chord figures.
 
 With no SPEC it runs the built-in comparison, the package's main job: no control, the
-best P and the tuned PID recorded in ``controllers/baselines.json`` and every shipped
-ONNX controller for the pivot (``controllers/registry.json``), on the IBPM plant, over
-``DEFAULT_CASES``; several cases give one figure each (``DIR/<case>/``) and one table.
+best P and the best classical controller recorded in ``controllers/baselines.json`` and
+the shipped transformers trained for the pivot on the plant (``controllers/registry.json``;
+`gustctrl.deploy.registry.comparison_lineup`), at most five controllers, on the IBPM
+plant, over ``DEFAULT_CASES``; ``--all`` adds every baseline and shipped controller of the
+pivot. Several cases give one figure each (``DIR/<case>/``), one table of every run and a
+summary (``DIR/summary.md``): one row per controller sorted by mean reward, with its
+paired difference against the best classical controller and a flag for a controller that
+saturates at every step, sits at a limit for much of an episode or lets its pitch run away.
 With ``--ray local|auto|ADDRESS`` the runs are Ray tasks, all cases at once.
 """
 
@@ -33,7 +38,7 @@ from gustctrl.errors import UsageError
 if TYPE_CHECKING:
     from gustctrl.sim import Trajectory
 
-__all__ = ["DEFAULT_CASES", "register", "split_pivot"]
+__all__ = ["DEFAULT_CASES", "SATURATION_FLAG", "register", "split_pivot", "summarize"]
 
 #: Cases of the built-in comparison: two single-gust, one three-gust and one eight-gust
 #: evaluation case (eight-15:11, whose no-control reward, -800, is the set's nearest to the
@@ -74,15 +79,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=Path("gustctrl-out/compare"),
                    help="output folder (default gustctrl-out/compare)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.add_argument("--all", action="store_true", dest="everything",
+                   help="built-in comparison: every recorded baseline and every shipped "
+                   "controller of the pivot, not only the best of each kind")
     add_common_args(p)
     p.set_defaults(func=run, plant=None)
 
 
-def _builtin_specs(pivot: str) -> tuple[list[str], list[str]]:
-    from gustctrl.deploy.registry import baseline_specs, default_comparison
+def _builtin_specs(args: argparse.Namespace) -> tuple[list[str], list[str], list[str]]:
+    from gustctrl.deploy.registry import comparison_lineup
 
-    pairs = baseline_specs(pivot) + default_comparison(pivot)
-    return [json.dumps(spec) for _, spec in pairs], [label for label, _ in pairs]
+    lineup = comparison_lineup(args.pivot, args.plant, everything=args.everything)
+    return ([json.dumps(e.spec) for e in lineup], [e.label for e in lineup],
+            [e.role for e in lineup])
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         args.plant = "ibpm"
     if args.case is None:
         args.case = DEFAULT_CASES if builtin else "single-15:0"
-    specs, labels = (_builtin_specs(args.pivot) if builtin else (args.controllers, None))
+    specs, labels, roles = (_builtin_specs(args) if builtin
+                            else (args.controllers, None, None))
     if args.labels:
         labels = args.labels.split(",")
     cases = cases_from_args(args.case, "--case")
@@ -112,8 +122,10 @@ def run(args: argparse.Namespace) -> int:
             traj = trajectories[j, i]
             label = labels[i] if labels else describe_run(traj, pivot)
             runs[label] = traj
-        rows.extend({"case": case.name, **r} for r in _write_case(args, case, runs, out))
+        rows.extend({"case": case.name, "index": i, **r}
+                    for i, r in enumerate(_write_case(args, case, runs, out)))
     _write_tables(rows, args.out, args.json, args.plant)
+    _write_summary(summarize(rows, roles), args.out, quiet=args.json)
     return 0
 
 
@@ -176,9 +188,8 @@ def _in_pool(args, workers: int, chunks: list, run_chunk) -> dict:
     """The chunks in a pool of ``workers`` processes, with one bar over the runs."""
     import concurrent.futures as cf
 
-    from tqdm.auto import tqdm
-
     from gustctrl.evaluation.evaluator import cancel_on_error, process_pool
+    from gustctrl.progress import progress_bar as tqdm
 
     out = {}
     n_runs = sum(len(keys) for keys, _ in chunks)
@@ -259,3 +270,65 @@ def _write_tables(rows: list[dict], out: Path, as_json: bool, plant: str) -> Non
         print(f"plant {plant}")
         print("\n".join(md))
         print(f"wrote {out}/compare.csv, compare.md, the figures and the trajectories")
+
+
+#: A run is flagged when it sits at an actuation limit on more than this share of its
+#: steps (a chattering policy, or a loop at its stability edge); 1.0 means every step.
+SATURATION_FLAG = 0.10
+
+
+def summarize(rows: list[dict], roles: list[str] | None = None) -> list[dict]:
+    """One row per controller over all cases of a comparison, sorted by mean reward.
+
+    Each row has the controller's ``label``, ``mean_reward``, ``min_reward``, the number
+    of ``cases``, the largest ``saturated_fraction``, ``flags`` (text; empty when none)
+    and, when a best classical controller is among the runs (``roles``), ``vs_classical``:
+    the mean of its case-by-case reward differences and the number of cases it wins.
+    """
+    import numpy as np
+
+    by_index: dict[int, list[dict]] = {}
+    for r in rows:
+        by_index.setdefault(r["index"], []).append(r)
+    reference = None
+    if roles and "best classical" in roles:
+        ref_runs = by_index.get(roles.index("best classical"), [])
+        reference = {r["case"]: r["reward"] for r in ref_runs}
+    out = []
+    for i, runs in by_index.items():
+        rewards = [r["reward"] for r in runs]
+        sat = max(r["saturated_fraction"] for r in runs)
+        flags = []
+        if any(r["cut"] for r in runs):
+            flags.append("pitch runaway (" + ", ".join(r["case"] for r in runs if r["cut"]) + ")")
+        if sat >= 1.0 - 1e-12:
+            flags.append("saturated at every step")
+        elif sat > SATURATION_FLAG:
+            worst = max(runs, key=lambda r: r["saturated_fraction"])
+            flags.append(f"at a limit on {100 * sat:.0f}% of steps ({worst['case']})")
+        row = {"label": runs[0]["label"], "role": roles[i] if roles else "",
+               "mean_reward": float(np.mean(rewards)), "min_reward": float(min(rewards)),
+               "cases": len(runs), "saturated_fraction": sat, "flags": "; ".join(flags)}
+        if reference is not None and roles[i] != "best classical":
+            diffs = [r["reward"] - reference[r["case"]] for r in runs if r["case"] in reference]
+            row["vs_classical"] = {"mean": float(np.mean(diffs)),
+                                   "wins": int(sum(d > 0 for d in diffs)), "of": len(diffs)}
+        out.append(row)
+    return sorted(out, key=lambda r: -r["mean_reward"])
+
+
+def _write_summary(summary: list[dict], out: Path, quiet: bool) -> None:
+    md = ["| controller | mean sum r_t | worst case | against the best classical | "
+          "most saturated | flags |", "|---|---|---|---|---|---|"]
+    for r in summary:
+        vs = r.get("vs_classical")
+        vs_text = ("(reference)" if r["role"] == "best classical" else
+                   f"{vs['mean']:+.2f} (better on {vs['wins']} of {vs['of']})" if vs else "")
+        md.append(f"| {r['label']} | {r['mean_reward']:.2f} | {r['min_reward']:.2f} | {vs_text} | "
+                  f"{100 * r['saturated_fraction']:.0f}% | {r['flags'] or '-'} |")
+    (out / "summary.md").write_text("\n".join(md) + "\n")
+    (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
+    if not quiet:
+        print(f"summary over {summary[0]['cases'] if summary else 0} cases, sorted by mean "
+              "reward (differences are case by case, against the best classical controller):")
+        print("\n".join(md))

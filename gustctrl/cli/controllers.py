@@ -1,10 +1,14 @@
 """``gustctrl controllers``: the shipped controllers (``controllers/registry.json``).
 
     gustctrl controllers list [--pivot P] [--plant K] [--json]
+    gustctrl controllers show NAME
     gustctrl controllers verify
     gustctrl controllers ship NAME CHECKPOINT [--description TEXT] [--file ROLE=PATH ...]
 
-``list`` names each shipped controller with what it was trained on; ``verify`` checks
+``list`` names each shipped controller with what it was trained on and its model card's
+one-line summary; ``show`` prints a controller's model card (task, plant, observation,
+recipe, compute, the set it was chosen on, its results against the best P and the best
+classical controller, the ONNX digest); ``verify`` checks
 every file against its recorded sha256 and the ONNX metadata against the entry; ``ship``
 exports a checkpoint to ``exported/NAME.onnx`` and records it.
 """
@@ -27,6 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     ls.add_argument("--plant", default=None, help="only those trained on this plant kind")
     ls.add_argument("--json", action="store_true", help="print the entries as JSON")
     ls.set_defaults(func=run_list)
+    sw = sub.add_parser("show", help="print a shipped controller's model card")
+    sw.add_argument("name", help="registry name (see `gustctrl controllers list`)")
+    sw.set_defaults(func=run_show)
     ve = sub.add_parser("verify", help="check the shipped files against their hashes")
     ve.set_defaults(func=run_verify)
     sh = sub.add_parser("ship", help="export a checkpoint and add it to the registry")
@@ -39,7 +46,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="headline results as a JSON object")
     sh.add_argument("--replace", action="store_true", help="replace an entry of that name")
     sh.set_defaults(func=run_ship)
-    for q in (ls, ve, sh):
+    for q in (ls, sw, ve, sh):
         q.add_argument("--registry", type=Path, default=None,
                        help="registry file (default controllers/registry.json)")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
@@ -51,24 +58,32 @@ def run_list(args: argparse.Namespace) -> int:
     entries = shipped_controllers(args.pivot, args.plant, registry=args.registry)
     if args.json:
         print(json.dumps([{"name": e.name, "label": e.label, "description": e.description,
-                           "encoder": e.encoder, "trained_on": e.trained_on,
+                           "card": e.card, "encoder": e.encoder, "trained_on": e.trained_on,
                            "spec": e.spec(), "files": {k: str(v) for k, v in e.files.items()},
                            "summary": e.summary} for e in entries], indent=2))
         return 0
     if not entries:
         print(f"no shipped controllers match (registry {args.registry or default_registry_path()})")
         return 0
-    rows = [("name", "plant", "pivot", "gusts", "encoder", "onnx", "summary")]
+    rows = [("name", "plant", "pivot", "gusts", "summary")]
     for e in entries:
         t = e.trained_on
         s = e.summary
-        headline = (f"{s['mean_reward']:.2f} on {s.get('plant', '?')} {s.get('cases', '')}"
-                    if "mean_reward" in s else "")
-        rows.append((e.name, str(t["plant"]), f"{t['pivot']} (d={e.pivot_offset:g})",
-                     str(t["n_gusts"]), e.encoder, e.onnx.name, headline))
+        headline = e.card.get("summary") or (
+            f"{s['mean_reward']:.2f} on {s.get('plant', '?')} {s.get('cases', '')}"
+            if "mean_reward" in s else e.description)
+        rows.append((e.name, str(t["plant"]), str(t["pivot"]), str(t["n_gusts"]), headline))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     for r in rows:
         print("  ".join(v.ljust(w) for v, w in zip(r, widths, strict=True)).rstrip())
+    print("(`gustctrl controllers show NAME` prints a model card)")
+    return 0
+
+
+def run_show(args: argparse.Namespace) -> int:
+    from gustctrl.deploy.registry import get_shipped, render_card
+
+    print(render_card(get_shipped(args.name, registry=args.registry)), end="")
     return 0
 
 

@@ -167,15 +167,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 def format_table(results: list) -> str:
-    """A Markdown table of mean ± std per controller."""
-    from gustctrl.controllers.spec import describe_spec as describe
+    """A Markdown table of mean ± std per controller (`gustctrl.evaluation.results_table`)."""
+    from gustctrl.evaluation import results_table
 
-    rows = ["| controller | sum r_t | ||C_L||_2 | ||alpha_ddot||_2 | peak |C_L| | saturated "
-            "| cut | simulated |", "|---|---|---|---|---|---|---|---|"]
-    for r in results:
-        m, s = r.mean, r.std
-        rows.append(f"| {describe(r.controller)} | {m['reward']:.2f} ± {s['reward']:.2f} | "
-                    f"{m['cl_norm']:.4f} | {m['action_norm']:.3f} | {m['peak_cl']:.3f} | "
-                    f"{100 * m['saturated_fraction']:.1f}% | {100 * m['cut']:.0f}% | "
-                    f"{r.n_simulated} |")
-    return "\n".join(rows)
+    return results_table(results)

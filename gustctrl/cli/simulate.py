@@ -204,11 +204,10 @@ def _motion(args):
 
 
 def run_flow(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from gustctrl.flow import FlowSolver, FlowState
     from gustctrl.gusts import GustSequence
     from gustctrl.plant.base import pivot_offset
+    from gustctrl.progress import progress_bar as tqdm
     from gustctrl.viz import save_vorticity
 
     out = _args.output_dir(args.out, "--out")

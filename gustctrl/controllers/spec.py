@@ -15,13 +15,23 @@ Controller types live in a registry; other modules add theirs with
 `register_controller`, either eagerly (a factory) or lazily by import path
 (``"package.module:Factory"``) so that, e.g., torch is imported only when a policy is
 built. The factory receives the spec's parameters as keyword arguments.
+
+A controller object whose own spec names no registered type (a user's class that follows
+the `Controller` protocol) still has a spec, of type ``"object"`` (`object_spec`): the
+object travels inside it, pickled, so evaluations can key their cache on it and run it in
+worker processes; an object that cannot be pickled runs in this process only and is never
+cached. Such specs come only from objects in Python: a spec string or file of type
+``"object"`` is refused, since unpickling text from outside would run arbitrary code.
 """
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import importlib
 import json
 import math
+import pickle
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -29,11 +39,13 @@ from typing import Any
 from gustctrl.controllers.base import Controller
 
 __all__ = [
+    "OBJECT_TYPE",
     "canonical_spec",
     "controller_factory",
     "controller_from_spec",
     "describe_spec",
     "format_spec",
+    "object_spec",
     "parse_spec",
     "parse_value",
     "register_controller",
@@ -99,7 +111,7 @@ def registered_types() -> list[str]:
 def parse_spec(spec: str | Mapping[str, Any] | Path) -> dict[str, Any]:
     """Turn any accepted spec form into a dict ``{"type": ..., **params}`` (not validated)."""
     if isinstance(spec, Path):
-        return _load_file(spec)
+        return _refuse_object(_load_file(spec), spec)
     if isinstance(spec, Mapping):
         out = dict(spec)
         if "type" not in out:
@@ -112,13 +124,14 @@ def parse_spec(spec: str | Mapping[str, Any] | Path) -> dict[str, Any]:
         raise ValueError("empty controller spec")
     if text.startswith("{"):
         try:
-            return parse_spec(json.loads(text))
+            return _refuse_object(parse_spec(json.loads(text)), spec)
         except json.JSONDecodeError as exc:
             raise ValueError(f"controller spec is not valid JSON: {exc}") from None
     if text.startswith("@") or text.endswith(".json"):
-        return _load_file(Path(text.lstrip("@")))
+        return _refuse_object(_load_file(Path(text.lstrip("@"))), spec)
     name, _, rest = text.partition(":")
     out: dict[str, Any] = {"type": name.strip().lower()}
+    _refuse_object(out, spec)
     _ensure_builtin()
     positional = _POSITIONAL.get(_ALIASES.get(out["type"], out["type"]))
     for i, item in enumerate(filter(None, (s.strip() for s in rest.split(",")))):
@@ -140,8 +153,65 @@ def canonical_spec(spec: str | Mapping[str, Any] | Path | Controller) -> dict[st
     Two specs that build the same controller (``"p:kp=60"`` and ``{"type": "p",
     "kp": 60.0}``) have the same canonical spec; evaluation caches are keyed on it.
     """
-    controller = spec if _is_controller(spec) else controller_from_spec(spec)
-    return json.loads(json.dumps(controller.spec()))
+    if _is_controller(spec):
+        own = spec.spec()
+        if not _is_registered(own):
+            return object_spec(spec)
+        return json.loads(json.dumps(own))
+    return json.loads(json.dumps(controller_from_spec(spec).spec()))
+
+
+#: The spec type of a controller object whose own spec names no registered type.
+OBJECT_TYPE = "object"
+# Objects that cannot be pickled, by reference: kept alive here, so their id is never
+# reused while a spec naming it exists.
+_LOCAL_OBJECTS: dict[str, Controller] = {}
+
+
+def object_spec(controller: Controller) -> dict[str, Any]:
+    """The ``"object"`` spec of a controller object (see the module docstring).
+
+    Returns ``{"type": "object", "class": "module.Class", "spec": <its own spec>,
+    "pickle": <base64>, "portable": bool}``; ``portable`` says whether a spawned worker can
+    import the class (not one defined in ``__main__``). An object that cannot be pickled
+    gets ``"ref"`` instead of ``"pickle"``: usable in this process only.
+    """
+    if not _is_controller(controller):
+        raise TypeError(f"expected a controller (an object with __call__, reset and spec), "
+                        f"got {type(controller).__name__}")
+    cls = type(controller)
+    try:
+        own = json.loads(json.dumps(controller.spec(), default=str))
+    except (TypeError, ValueError):
+        own = {}
+    out: dict[str, Any] = {"type": OBJECT_TYPE, "class": f"{cls.__module__}.{cls.__qualname__}",
+                           "spec": own}
+    try:
+        blob = pickle.dumps(controller, protocol=4)
+    except Exception:  # a lambda, a lock, an open file...: this process only
+        ref = hashlib.sha256(f"{id(controller)}:{out['class']}".encode()).hexdigest()[:16]
+        _LOCAL_OBJECTS[ref] = controller
+        return {**out, "ref": ref}
+    portable = cls.__module__ != "__main__" and "<locals>" not in cls.__qualname__
+    return {**out, "pickle": base64.b64encode(blob).decode("ascii"), "portable": portable}
+
+
+def _object_factory(**params: Any) -> Controller:
+    if "pickle" in params:
+        return pickle.loads(base64.b64decode(params["pickle"]))
+    ref = params.get("ref")
+    if ref in _LOCAL_OBJECTS:
+        return _LOCAL_OBJECTS[ref]
+    raise ValueError(f"controller object {params.get('class', '?')!r} cannot be pickled, so it "
+                     "runs only in the process that made it (use one worker)")
+
+
+def _is_registered(spec: Any) -> bool:
+    if not isinstance(spec, Mapping) or "type" not in spec:
+        return False
+    _ensure_builtin()
+    kind = str(spec["type"]).lower()
+    return _ALIASES.get(kind, kind) in _REGISTRY
 
 
 def controller_factory(kind: str) -> Factory:
@@ -168,6 +238,8 @@ def format_spec(spec: Mapping[str, Any] | Controller) -> str:
     """
     d = dict(spec.spec() if _is_controller(spec) else spec)
     kind = d.pop("type")
+    if kind == OBJECT_TYPE:  # the class, not the pickle it carries
+        return f"{OBJECT_TYPE}:{d.get('class', '?')}"
     parts = []
     for key, value in d.items():
         if value is None:
@@ -203,10 +275,19 @@ def describe_spec(spec: Mapping[str, Any]) -> str:
     if kind in ("onnx", "policy"):
         source = spec.get("path") or spec.get("checkpoint") or ""
         return f"RL ({Path(str(source)).stem or kind})"
+    if kind == OBJECT_TYPE:
+        return str(spec.get("class", kind)).rsplit(".", 1)[-1]
     return str(kind)
 
 
 # -- internals -------------------------------------------------------------------------
+def _refuse_object(params: dict[str, Any], source: Any) -> dict[str, Any]:
+    if str(params.get("type", "")).lower() == OBJECT_TYPE:
+        raise ValueError(f"controller spec {str(source)[:60]!r}: type {OBJECT_TYPE!r} is made "
+                         "only from a controller object in Python, not from text or a file")
+    return params
+
+
 def _is_controller(obj: Any) -> bool:
     return callable(obj) and hasattr(obj, "spec") and hasattr(obj, "reset")
 
@@ -300,6 +381,8 @@ def _ensure_builtin() -> None:
          "checkpoint"),
         # Exported policies: onnxruntime only, no torch.
         ("onnx", "gustctrl.deploy.runtime:OnnxController", (), "path"),
+        # A user's controller object, carried inside its spec (see `object_spec`).
+        (OBJECT_TYPE, _object_factory, (), None),
     ):
         if name not in _REGISTRY:
             register_controller(name, factory, aliases=aliases, positional=positional)

@@ -33,6 +33,7 @@ _LAZY = {
     "shipped_controllers": "gustctrl.deploy.registry",
     "default_comparison": "gustctrl.deploy.registry",
     "default_comparison_specs": "gustctrl.deploy.registry",
+    "comparison_lineup": "gustctrl.deploy.registry",
     "bench_controllers": "gustctrl.deploy.bench",
 }
 

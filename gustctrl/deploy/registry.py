@@ -32,15 +32,20 @@ if TYPE_CHECKING:
     from gustctrl.deploy.runtime import OnnxController
 
 __all__ = [
+    "CARD_KEYS",
     "FORMAT",
+    "LINEUP_LIMIT",
+    "LineupEntry",
     "RegistryError",
     "ShippedController",
     "baseline_specs",
+    "comparison_lineup",
     "default_comparison",
     "default_comparison_specs",
     "default_registry_path",
     "get_shipped",
     "load_registry",
+    "render_card",
     "ship",
     "shipped_controllers",
 ]
@@ -90,6 +95,14 @@ class ShippedController:
         Other artifacts (checkpoint, config, learning curve, evaluation) by role.
     sha256 : dict
         Recorded hashes by role (``"onnx"`` and the keys of ``files``).
+    summary : dict
+        Headline results as recorded when it was shipped.
+    card : dict
+        The model card (`CARD_KEYS`): a one-line ``summary``, the ``task``, the
+        ``observation``, the ``recipe`` (a config under ``configs/`` and the commands),
+        the ``compute`` spent, the case set it was ``chosen_on`` and an ``evaluation``
+        table (rows of case set, this controller, best P, best classical controller).
+        `render_card` prints it.
     """
 
     name: str
@@ -100,6 +113,7 @@ class ShippedController:
     files: dict[str, Path] = field(default_factory=dict)
     sha256: dict[str, str] = field(default_factory=dict)
     summary: dict[str, Any] = field(default_factory=dict)
+    card: dict[str, Any] = field(default_factory=dict)
 
     @property
     def pivot_offset(self) -> float:
@@ -166,7 +180,7 @@ class ShippedController:
             "onnx": _relative(self.onnx, root),
             "files": {k: _relative(v, root) for k, v in self.files.items()},
             "sha256": dict(self.sha256), "trained_on": dict(self.trained_on),
-            "summary": dict(self.summary),
+            "summary": dict(self.summary), **({"card": dict(self.card)} if self.card else {}),
         }
 
 
@@ -250,19 +264,78 @@ def baseline_specs(pivot: str | float, path: str | Path | None = None
     always first.
     """
     file = Path(path) if path else default_registry_path().with_name("baselines.json")
-    key = pivot if isinstance(pivot, str) else f"{float(pivot):g}"
     out: list[tuple[str, dict[str, Any]]] = [("no control", {"type": "none"})]
+    out += [(str(item["label"]), dict(item["spec"])) for item in _baseline_items(file, pivot)]
+    return out
+
+
+@dataclass(frozen=True)
+class LineupEntry:
+    """One controller of the built-in comparison: its legend label, spec and role.
+
+    ``role`` is ``"none"``, ``"best P"``, ``"best classical"``, ``"classical"`` (another
+    recorded baseline, shown with ``everything``) or ``"transformer"`` (a shipped policy).
+    """
+
+    label: str
+    spec: dict[str, Any]
+    role: str
+
+
+#: At most this many controllers per case in the default comparison (a figure with more
+#: lines cannot be read).
+LINEUP_LIMIT = 5
+
+
+def comparison_lineup(pivot: str | float, plant: str = "ibpm", *, everything: bool = False,
+                      baselines: str | Path | None = None,
+                      registry: str | Path | None = None) -> list[LineupEntry]:
+    """The controllers of ``gustctrl compare`` without SPEC, for ``pivot`` on ``plant``.
+
+    By default: no control, the best P, the best classical controller (the baseline marked
+    ``"best_classical": true`` in ``controllers/baselines.json``, else its last entry for
+    the pivot) and the shipped transformers trained for this pivot on this plant, at most
+    `LINEUP_LIMIT` in all. ``everything`` adds every recorded baseline and every shipped
+    controller of the pivot, whatever plant it was trained on. A baseline tuned on another
+    plant than ``plant`` keeps its gains but says so in its label ("tuned on ibpm"), so it
+    is never shown under a label that claims it was tuned for this plant.
+    """
+    file = Path(baselines) if baselines else default_registry_path().with_name("baselines.json")
+    items = _baseline_items(file, pivot)
+    out = [LineupEntry("no control", {"type": "none"}, "none")]
+    best = next((i for i, it in enumerate(items) if it.get("best_classical")), len(items) - 1)
+    for i, item in enumerate(items):
+        role = ("best P" if i == 0 else "best classical" if i == best else "classical")
+        if role == "classical" and not everything:
+            continue
+        label = str(item["label"])
+        tuned = str(item.get("plant", "ibpm"))
+        if tuned != plant and tuned.lower() not in label.lower():
+            label = f"{label}, tuned on {tuned.upper() if tuned == 'ibpm' else tuned}"
+        elif tuned != plant:
+            label = f"{label}, not tuned for {plant}"
+        out.append(LineupEntry(label, dict(item["spec"]), role))
+    room = len(out) + 10**6 if everything else LINEUP_LIMIT
+    for label, spec in default_comparison(pivot, None if everything else plant, registry):
+        if len(out) >= room:
+            break
+        out.append(LineupEntry(label, spec, "transformer"))
+    return out
+
+
+def _baseline_items(file: Path, pivot: str | float) -> list[Mapping[str, Any]]:
+    key = pivot if isinstance(pivot, str) else f"{float(pivot):g}"
     if not file.exists():
-        return out
+        return []
     try:
         data = json.loads(file.read_text())
     except (OSError, ValueError) as exc:
         raise RegistryError(f"{file}: unreadable baselines file ({exc})") from None
-    for item in data.get(key, []):
+    items = data.get(key, [])
+    for item in items:
         if not isinstance(item, Mapping) or "spec" not in item or "label" not in item:
             raise RegistryError(f"{file}: each baseline needs 'label' and 'spec', got {item!r}")
-        out.append((str(item["label"]), dict(item["spec"])))
-    return out
+    return items
 
 
 def default_comparison_specs(pivot: str | float, plant: str | None = None,
@@ -375,7 +448,46 @@ def _parse_entry(item: Any, root: Path, where: str) -> ShippedController:
         encoder=str(item.get("encoder", "")),
         files={k: (root / v).resolve() for k, v in (item.get("files") or {}).items()},
         sha256=dict(item.get("sha256") or {}), summary=dict(item.get("summary") or {}),
+        card=_parse_card(item.get("card"), f"{where} ({item['name']!r})"),
     )
+
+
+#: The fields of a model card, in the order `render_card` prints them.
+CARD_KEYS = ("summary", "task", "observation", "recipe", "compute", "chosen_on", "evaluation")
+
+
+def _parse_card(card: Any, where: str) -> dict[str, Any]:
+    if card is None:
+        return {}
+    if not isinstance(card, Mapping):
+        raise RegistryError(f"{where}: card must be an object, got {type(card).__name__}")
+    unknown = sorted(set(card) - set(CARD_KEYS))
+    if unknown:
+        raise RegistryError(f"{where}: unknown card field(s) {unknown}; known: {list(CARD_KEYS)}")
+    rows = card.get("evaluation", [])
+    if not isinstance(rows, list) or not all(isinstance(r, list) and len(r) == 4 for r in rows):
+        raise RegistryError(f"{where}: card.evaluation must be a list of [case set, this "
+                            "controller, best P, best classical] rows")
+    return dict(card)
+
+
+def render_card(entry: ShippedController) -> str:
+    """The model card of ``entry`` as Markdown (``gustctrl controllers show NAME``)."""
+    c, t = entry.card, entry.trained_on
+    lines = [f"# {entry.name}", "", c.get("summary") or entry.description, ""]
+    facts = [("task", c.get("task", f"{t['pivot']} pivot, {t['n_gusts']} gust(s)")),
+             ("plant trained on", f"{t['plant']} {t.get('plant_kwargs') or ''}".rstrip()),
+             ("pivot", f"{t['pivot']} (d = {entry.pivot_offset:g} from mid-chord)"),
+             ("observation", c.get("observation", f"window of {t.get('window', '?')}")),
+             ("network", entry.encoder), ("recipe", c.get("recipe", "")),
+             ("compute", c.get("compute", "")), ("chosen on", c.get("chosen_on", "")),
+             ("ONNX", f"{entry.onnx.name}, sha256 {entry.sha256.get('onnx', '?')}")]
+    lines += [f"- **{k}**: {v}" for k, v in facts if v]
+    rows = c.get("evaluation", [])
+    if rows:
+        lines += ["", "| case set | this controller | best P | best classical |",
+                  "|---|---|---|---|"] + [f"| {' | '.join(str(x) for x in r)} |" for r in rows]
+    return "\n".join(lines) + "\n"
 
 
 def _write_registry(path: Path, entries: list[ShippedController], root: Path) -> None:

@@ -54,6 +54,7 @@ from gustctrl.evaluation.evaluator import (
     PlantSpec,
     evaluate,
     make_plant,
+    results_table,
     runtime_key,
 )
 from gustctrl.evaluation.paired import PairedComparison, load_results, paired, select_result
@@ -83,6 +84,7 @@ __all__ = [
     "make_plant",
     "paired",
     "parse_cases",
+    "results_table",
     "runtime_key",
     "select_result",
     "sweep",

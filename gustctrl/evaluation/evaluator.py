@@ -24,6 +24,7 @@ import numpy as np
 from gustctrl import __version__, cache
 from gustctrl.controllers.base import Controller
 from gustctrl.controllers.spec import (
+    OBJECT_TYPE,
     canonical_spec,
     controller_factory,
     controller_from_spec,
@@ -68,7 +69,7 @@ def _as_factory(plant: PlantLike) -> Callable[[], Plant]:
         return PlantSpec(plant)
     if isinstance(plant, Mapping):
         d = dict(plant)
-        return PlantSpec(d.pop("kind", "linear"), d.pop("pivot", "mid"),
+        return PlantSpec(d.pop("kind", "ibpm"), d.pop("pivot", "mid"),
                          dict(d.pop("options", {}), **d))
     if callable(plant):
         return plant
@@ -383,6 +384,8 @@ class Evaluator:
         dt = float(self.plant.dt_control)
         specs = [canonical_spec(c) for c in controllers]
         factories = [controller_factory(spec["type"]) for spec in specs]
+        # a controller object that a spawned worker could not rebuild runs here
+        local = any(s["type"] == OBJECT_TYPE and not s.get("portable") for s in specs)
         for spec, fac in zip(specs, factories, strict=True):
             # Refuse a mismatched plant here, once, rather than in every worker.
             controller_from_spec(spec).check_plant(self.plant)
@@ -397,9 +400,12 @@ class Evaluator:
         grid: list[list[dict[str, Any] | None]] = [[None] * len(cases) for _ in specs]
         pending: dict[str, list[tuple[int, int]]] = {}
         tasks: dict[str, tuple[Any, ...]] = {}
+        uncached: set[str] = set()
         for i, spec in enumerate(specs):
             files = _file_digests(spec)
             ctrl_key = cache.cache_key({"controller": spec, "files": files}, length=64)
+            # an object known by reference only has no content to key a cache entry on
+            cacheable = "ref" not in spec
             for j, case in enumerate(cases):
                 n = resolve_steps(dt, len(case.gusts), None, case.n_steps or n_steps)
                 gusts = case.gusts.to_list()
@@ -408,10 +414,12 @@ class Evaluator:
                      "runtime": self.runtime_key, "controller": spec, "files": files,
                      "gusts": gusts, "n_steps": n, "reward": reward},
                     solver_revision=SOLVER_REVISION, length=64)
-                hit = self._cache_get(key)
+                hit = self._cache_get(key) if cacheable else None
                 if hit is not None:
                     grid[i][j] = hit
                     continue
+                if not cacheable:
+                    uncached.add(key)
                 pending.setdefault(key, []).append((i, j))
                 tasks[key] = (self.factory, self.plant_key, factories[i], spec, ctrl_key,
                               gusts, n, reward)
@@ -421,15 +429,17 @@ class Evaluator:
                 # Hold the lock of every entry this batch computes (in sorted order, so two
                 # evaluations cannot deadlock); an entry another evaluation finished while
                 # this one waited is read instead of simulated again.
-                for key in sorted(tasks):
+                for key in sorted(set(tasks) - uncached):
                     locks.enter_context(cache.entry_lock(self._cache_path(key)))
                     hit = self._cache_get(key, quiet=True)
                     if hit is not None:
                         del tasks[key]
                         for i, j in pending.pop(key):
                             grid[i][j] = hit
-            for key, metrics in self._run(tasks, label=", ".join(format_spec(s) for s in specs)):
-                self._cache_put(key, metrics)
+            for key, metrics in self._run(tasks, label=", ".join(format_spec(s) for s in specs),
+                                          local=local):
+                if key not in uncached:
+                    self._cache_put(key, metrics)
                 for i, j in pending[key]:
                     grid[i][j] = metrics
                 simulated[pending[key][0][0]] += 1
@@ -440,9 +450,9 @@ class Evaluator:
                                  n_simulated=simulated[i], wall_time=wall)
                 for i, spec in enumerate(specs)]
 
-    def _run(self, tasks: dict[str, tuple[Any, ...]], label: str
+    def _run(self, tasks: dict[str, tuple[Any, ...]], label: str, local: bool = False
              ) -> Iterable[tuple[str, dict[str, Any]]]:
-        from tqdm.auto import tqdm
+        from gustctrl.progress import progress_bar as tqdm
 
         if not tasks:
             return
@@ -450,17 +460,17 @@ class Evaluator:
                    leave=False)
         items = list(tasks.items())
         try:
-            if self.batch > 1:
+            if self.batch > 1 and not local:
                 for key, metrics in self._run_batched(items):
                     yield key, metrics
                     bar.update()
                 return
-            if self.runner is not None:
+            if self.runner is not None and not local:
                 for key, metrics in self.runner.map(_run_case, items):
                     yield key, metrics
                     bar.update()
                 return
-            in_process = self.n_workers == 1 or len(items) == 1
+            in_process = self.n_workers == 1 or len(items) == 1 or local
             if not in_process and self._pool is None:
                 t0 = time.perf_counter()
                 key, task = items.pop(0)
@@ -543,4 +553,18 @@ def evaluate(controller: Any, cases: Any = "single-15", plant: PlantLike = "ibpm
     with Evaluator(plant, n_workers=n_workers, cache_dir=cache_dir, reward=reward,
                    progress=progress, batch=batch) as ev:
         return ev.evaluate(controller, cases, n_steps=n_steps)
+
+
+def results_table(results: Sequence[EvaluationResult]) -> str:
+    """A Markdown table of each result's mean ± std reward and mean norms, one row per
+    controller (what ``gustctrl evaluate`` prints)."""
+    rows = ["| controller | sum r_t | ||C_L||_2 | ||alpha_ddot||_2 | peak |C_L| | saturated "
+            "| cut | simulated |", "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        m, s = r.mean, r.std
+        rows.append(f"| {describe_spec(r.controller)} | {m['reward']:.2f} ± {s['reward']:.2f} | "
+                    f"{m['cl_norm']:.4f} | {m['action_norm']:.3f} | {m['peak_cl']:.3f} | "
+                    f"{100 * m['saturated_fraction']:.1f}% | {100 * m['cut']:.0f}% | "
+                    f"{r.n_simulated} |")
+    return "\n".join(rows)
 

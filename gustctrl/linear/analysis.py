@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import control
 import numpy as np
@@ -184,6 +185,7 @@ def plot_spectral_radius_sweep(path: str, pivots: Sequence[str] = ("mid", "quart
     ax2.set_ylabel("growth rate ln(rho)/dt")
     ax2.set_xlabel("Kp  (alpha_ddot = Kp C_L, acting one step late)")
     fig.tight_layout()
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path

@@ -41,6 +41,7 @@ from gustctrl.plant.base import (
     PlantBatch,
     pivot_offset,
 )
+from gustctrl.progress import notice
 
 __all__ = ["BatchedIBPMPlant", "IBPMPlant", "IBPMPlantState", "developed_flow"]
 
@@ -71,8 +72,11 @@ def developed_flow(
         last_unit = round(1.0 / dt)
         cd = np.empty(n)
         steps = range(n)
+        # the first plant on a new grid is silent for seconds otherwise: say what it does
+        notice(f"developing the undisturbed flow ({n} solver steps, done once; cached in "
+               f"{path.parent if path is not None else 'memory only'})")
         if progress:
-            from tqdm import tqdm
+            from gustctrl.progress import progress_bar as tqdm
 
             steps = tqdm(steps, desc="developing the undisturbed flow", unit="step")
         for k in steps:

@@ -446,7 +446,7 @@ class Trainer:
               callback: Any = None) -> list[dict[str, float]]:
         """Run until ``iterations`` (default ``config.ppo.iterations``) have been done."""
         target = self.config.ppo.iterations if iterations is None else int(iterations)
-        from tqdm.auto import tqdm
+        from gustctrl.progress import progress_bar as tqdm
 
         with tqdm(total=target, initial=self.iteration, disable=not progress,
                   desc=self.config.name, unit="it") as bar:

@@ -138,7 +138,7 @@ def run_episodes(env: GustLiftEnv | GustLiftVectorEnv, make_act: Callable[[], Ac
                  desc: str = "episodes") -> list[dict[str, Any]]:
     """One episode per seed, each acted on by a fresh ``make_act()`` (see `run_episode`);
     on a vector environment ``num_envs`` at a time. ``progress`` shows a tqdm bar."""
-    from tqdm.auto import tqdm
+    from gustctrl.progress import progress_bar as tqdm
 
     out: list[dict[str, Any]] = []
     with tqdm(total=len(seeds), desc=desc, disable=not progress, leave=False) as bar:
@@ -308,7 +308,7 @@ def pretrain_policy(policy: ActorCritic, data: ExpertData, cfg: PretrainConfig,
 
     ``progress`` shows a tqdm bar over the epochs (of the action fit, then the value fit).
     """
-    from tqdm.auto import tqdm
+    from gustctrl.progress import progress_bar as tqdm
 
     if len(data) == 0:
         raise ValueError("pretraining needs at least one expert transition")

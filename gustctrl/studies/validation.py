@@ -184,7 +184,7 @@ def _history(solver: FlowSolver, n: int, progress: bool = False,
         record = {k: state.history[k].tolist() for k in keys}
     steps = range(solver.step_count, n)
     if progress:
-        from tqdm import tqdm
+        from gustctrl.progress import progress_bar as tqdm
 
         steps = tqdm(steps, desc="time steps", mininterval=5.0, initial=solver.step_count,
                      total=n)
