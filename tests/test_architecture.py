@@ -74,13 +74,15 @@ def test_the_top_level_api_resolves_every_name():
         gustctrl.not_a_name  # noqa: B018
 
 
-def test_old_module_paths_of_the_linear_models_are_the_aero_modules():
-    import gustctrl.aero.models
-    import gustctrl.linear.models
+def test_the_linear_models_have_one_home():
+    import importlib
+
     from gustctrl.linear import PRESETS
 
-    assert gustctrl.linear.models is gustctrl.aero.models
     assert PRESETS is gustctrl.aero.models.PRESETS
+    for old in ("models", "theodorsen", "gust_upwash"):  # the aliases are gone
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(f"gustctrl.linear.{old}")
 
 
 def test_nothing_refers_to_files_outside_the_repository():

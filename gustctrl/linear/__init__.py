@@ -2,10 +2,9 @@
 law, closed-loop poles and LQG / mixed-sensitivity (H-infinity) controllers (`analysis`).
 
 The models themselves live in `gustctrl.aero` (one layer down, beside the flow solver);
-their names are re-exported here, and ``gustctrl.linear.models``, ``.theodorsen`` and
-``.gust_upwash`` remain as aliases of the `gustctrl.aero` modules, for older imports. The
-fit of a model to the IBPM plant and the IBPM-versus-linear comparison are studies
-(`gustctrl.studies.linear_fit`, `gustctrl.studies.linear_compare`).
+their names are re-exported here for convenience. The fit of a model to the IBPM plant
+and the IBPM-versus-linear comparison are studies (`gustctrl.studies.linear_fit`,
+`gustctrl.studies.linear_compare`).
 """
 
 from gustctrl.aero import (

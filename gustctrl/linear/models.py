@@ -1,8 +1,0 @@
-"""Alias of `gustctrl.aero.models` (its old home), kept for older imports."""
-
-import sys
-
-from gustctrl.aero import models as _module
-
-# The very module object, not a copy: its globals (and monkeypatching them) are shared.
-sys.modules[__name__] = _module
