@@ -38,7 +38,7 @@ from gustctrl.env import (
     plant_meta,
     step_info,
 )
-from gustctrl.gusts import sample_gusts
+from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.base import check_observation_extras
 from gustctrl.plant.factory import make_plant_batch
 from gustctrl.reward import RewardConfig, step_reward
@@ -134,10 +134,23 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode in every sub-environment (``options`` is not supported)."""
-        if options:
-            raise ValueError(f"reset options are not supported by the vector environment, "
-                             f"got {sorted(options)}")
+        """Start an episode in every sub-environment.
+
+        ``options={"gusts": [g_0, ..., g_{N-1}]}`` fixes the gusts per sub-environment, as
+        ``reset(options={"gusts": ...})`` of `GustLiftEnv` does for one: each entry a
+        `GustSequence`, a list of gust dicts, or None to sample from that slot's generator.
+        """
+        options = dict(options or {})
+        unknown = set(options) - {"gusts"}
+        if unknown:
+            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)}; valid: ['gusts']")
+        fixed = options.get("gusts")
+        if fixed is not None:
+            if isinstance(fixed, GustSequence) or len(fixed) != self.num_envs:
+                raise ValueError(f"reset options: 'gusts' must list one entry (or None) per "
+                                 f"sub-environment ({self.num_envs})")
+            fixed = [g if g is None or isinstance(g, GustSequence) else
+                     GustSequence.from_list(g) for g in fixed]
         if seed is None:
             seeds = [None] * self.num_envs
         elif isinstance(seed, int | np.integer):
@@ -151,7 +164,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             if s is not None or self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(s)
         every = list(range(self.num_envs))
-        infos = self._start(every)
+        infos = self._start(every, fixed=fixed)
         self._autoreset[:] = False
         self._started = True
         return self._obs.copy(), infos
@@ -199,10 +212,12 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     # -- helpers ------------------------------------------------------------------------------
-    def _start(self, idx: list[int], infos: dict[str, Any] | None = None) -> dict[str, Any]:
-        """New episodes in sub-environments ``idx`` (gusts from each one's generator);
-        their reset infos are added to ``infos``."""
-        gusts = [sample_gusts(self.n_gusts, self._rngs[i]) for i in idx]
+    def _start(self, idx: list[int], infos: dict[str, Any] | None = None,
+               fixed: Sequence[GustSequence | None] | None = None) -> dict[str, Any]:
+        """New episodes in sub-environments ``idx`` (gusts from ``fixed[i]`` where given,
+        else from each one's generator); their reset infos are added to ``infos``."""
+        gusts = [fixed[i] if fixed is not None and fixed[i] is not None
+                 else sample_gusts(self.n_gusts, self._rngs[i]) for i in idx]
         infos = {} if infos is None else infos
         for i, g, m in zip(idx, gusts, self.plants.reset(gusts, idx), strict=True):
             self._steps[i] = 0

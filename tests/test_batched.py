@@ -197,6 +197,30 @@ def test_vector_env_refuses_bad_actions_and_seeds():
         GustLiftVectorEnv(0)
 
 
+def test_vector_env_reset_takes_gusts_per_slot_as_the_single_env_does():
+    from gustctrl.evaluation import case_set
+    from gustctrl.gusts import sample_gusts
+
+    cases = case_set("single-15")
+    venv = GustLiftVectorEnv(3, plant="linear")
+    obs, info = venv.reset(seed=7, options={"gusts": [cases[0].gusts, None,
+                                                      cases[2].gusts.to_list()]})
+    single = GustLiftEnv(plant="linear")
+    for i in (0, 2):
+        o1, _ = single.reset(options={"gusts": cases[i].gusts})
+        np.testing.assert_array_equal(obs[i], o1)
+        assert info["gusts"][i] == cases[i].gusts.to_list()
+    # the slot without gusts draws from its own generator, as seed 7 + 1 would
+    import gymnasium
+
+    rng, _ = gymnasium.utils.seeding.np_random(8)
+    assert info["gusts"][1] == sample_gusts(1, rng).to_list()
+    with pytest.raises(ValueError, match="one entry"):
+        venv.reset(options={"gusts": [None]})
+    with pytest.raises(ValueError, match="unknown key"):
+        venv.reset(options={"wind": 1})
+
+
 def test_trainer_uses_the_batched_plant_for_ibpm_by_default():
     envs = make_vector_env(EnvConfig(plant="ibpm", plant_kwargs=IBPM_COARSE,
                                      episode_steps=3), 2)
