@@ -52,7 +52,7 @@ from float32_accuracy import _diff_std, _rel_l2, episode
 
 from gustctrl.evaluation import parse_cases
 from gustctrl.flow.lgf import LGFPoisson
-from gustctrl.flow.solver import _window_indices
+from gustctrl.flow.operators import window_indices
 from gustctrl.plant.ibpm import IBPMPlant
 
 MODES = ("state", "state-rel", "psi", "if", "poisson", "rates", "outputs")
@@ -92,14 +92,14 @@ def rounded_plant(pivot: str, mode: str) -> IBPMPlant:
         ref = torch.as_tensor(batch._initial.omega, dtype=torch.float64)
         commit = solver._commit
 
-        def rounded_commit(omega, psi, f, *rest):
+        def rounded_commit(res):
             if "state" in parts:
-                omega = _r32(omega)
+                res.omega = _r32(res.omega)
             if "state-rel" in parts:
-                omega = _r32(omega - ref) + ref
+                res.omega = _r32(res.omega - ref) + ref
             if "psi" in parts:
-                psi = _r32(psi)
-            return commit(omega, psi, f, *rest)
+                res.psi = _r32(res.psi)
+            return commit(res)
 
         solver._commit = rounded_commit
     if "if" in parts:
@@ -108,7 +108,7 @@ def rounded_plant(pivot: str, mode: str) -> IBPMPlant:
         for name in ("forward", "inverse", "solve"):
             _wrap(solver.poisson, name, _r32)
     if "rates" in parts:
-        _wrap(solver, "_rates", lambda out: (_r32(out[0]), out[1]))
+        _wrap(solver, "rates", lambda out: (_r32(out[0]), out[1]))
     return plant
 
 
@@ -130,43 +130,44 @@ def mixed_plant(pivot: str, mode: str) -> IBPMPlant:
         u, v = solver.grid.velocity(LGFPoisson(solver.grid).solve(omega))
         wide = {"_y_xf": solver._y_xf.double(), "_x_yf": solver._x_yf.double()}
         uv64 = (torch.as_tensor(u), torch.as_tensor(v))
-        rates = type(solver)._rates
+        rates = type(solver).rates
 
         def rates64(omega, psi, t, kin, check=False):
             # swap the solver's float32 constants for float64 ones for the call
             narrow = {k: getattr(solver, k) for k in wide}
-            uv32 = solver._ref["u"], solver._ref["v"]
+            uv32 = solver.ref.u, solver.ref.v
             for k, x in wide.items():
                 setattr(solver, k, x)
-            solver._ref["u"], solver._ref["v"] = uv64
+            solver.ref.u, solver.ref.v = uv64
             try:
                 out, speed = rates(solver, omega.double(), psi.double(), t, kin, check)
             finally:
                 for k, x in narrow.items():
                     setattr(solver, k, x)
-                solver._ref["u"], solver._ref["v"] = uv32
+                solver.ref.u, solver.ref.v = uv32
             return out.float(), speed
 
-        solver._rates = rates64
+        solver.rates = rates64
     if "slip" in parts:
-        if solver._psi_table is not None:
+        ops, proj = solver.constraint, solver.projection
+        if ops.psi_table is not None:
             raise SystemExit("f64-slip: written for the windowed-transform path (one plate)")
-        window64 = p64.window_inverse(*solver._read_win)
-        ec64 = torch.as_tensor(solver._ec[:, _window_indices(solver.grid, solver._read_win)]
+        window64 = p64.window_inverse(*ops.read_win)
+        ec64 = torch.as_tensor(ops.ec[:, window_indices(solver.grid, ops.read_win)]
                                .toarray().T)
 
-        def project64(y, kin, stage):
-            # `BatchedFlowSolver._project` with the slip computed in float64
-            s_inv_t, corr_op = solver._stage_ops[stage]
-            psi_hat = p64.forward((y - solver._ref["omega"]).double())
-            slip = window64(psi_hat).reshape(y.shape[0], -1) @ ec64 + solver._ref["slip"]
-            z = (solver._constraint_rhs(*kin) - slip) @ s_inv_t
-            corr = solver._correction(z, corr_op)
-            y[(slice(None), *solver._corr_win)] += corr
-            psi_hat = psi_hat.to(torch.complex64) + solver._corr_forward(corr)
+        def project64(y, kin, stage, ref):
+            # `Projection.project` with the slip computed in float64
+            s_inv_t, corr_op = ops.stage_ops[stage]
+            psi_hat = p64.forward((y - ref.omega).double())
+            slip = window64(psi_hat).reshape(y.shape[0], -1) @ ec64 + ref.slip
+            z = (proj.rhs(*kin) - slip) @ s_inv_t
+            corr = proj.correction(z, corr_op)
+            y[(slice(None), *ops.corr_win)] += corr
+            psi_hat = psi_hat.to(torch.complex64) + ops.corr_forward(corr)
             return z, corr, solver.poisson.inverse(psi_hat)
 
-        solver._project = project64
+        proj.project = project64
     return plant
 
 

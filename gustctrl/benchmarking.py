@@ -101,10 +101,11 @@ def profile_step(steps: int = 100) -> list[tuple[str, float]]:
 
     solver.poisson.forward = timed("LGF transforms (forward)", solver.poisson.forward)
     solver.poisson.inverse = timed("LGF transforms (inverse)", solver.poisson.inverse)
-    solver._psi_window = timed("slip at the body (partial inverse)", solver._psi_window)
-    solver._corr_forward = timed("correction transform (windowed)", solver._corr_forward)
+    ops = solver.constraint
+    ops.psi_window = timed("slip at the body (partial inverse)", ops.psi_window)
+    ops.corr_forward = timed("correction transform (windowed)", ops.corr_forward)
     solver.half_if.apply = timed("integrating factor", solver.half_if.apply)
-    solver._rates = timed("nonlinear term + forcing", solver._rates)
+    solver.rates = timed("nonlinear term + forcing", solver.rates)
     start = time.perf_counter()
     solver.step(steps)
     total = time.perf_counter() - start

@@ -45,7 +45,7 @@ def test_each_plate_of_a_batch_is_the_single_plate_solver(batch):
     singles = []
     for m, f in zip(*_plates(batch), strict=True):
         singles.append(FlowSolver(COARSE, dt=0.012, motion=m, pivot=-0.25, forcing=f))
-    assert (bat._psi_table is not None) == (batch >= 6)
+    assert (bat.constraint.psi_table is not None) == (batch >= 6)
     bat.step(15)
     loads = bat.loads()
     cdp = bat.pressure_jumps([-0.3, 0.1])
@@ -88,7 +88,7 @@ def test_float32_follows_float64():
         for _ in range(40):
             s.step()
             cl.append(s.loads()["cl"])
-        assert s._omega.dtype == resolve_dtype(dtype)
+        assert s.state.omega.dtype == resolve_dtype(dtype)
         runs[dtype] = np.array(cl)
     a, b = runs["float64"], runs["float32"]
     assert np.linalg.norm(a - b) / np.linalg.norm(a) < 1e-4
@@ -213,9 +213,9 @@ def test_precision_block_sets_the_default_and_the_plate_case_passes_in_float32()
     from gustctrl.studies.validation import case_plate
 
     with precision("float32"):
-        assert FlowSolver(COARSE, dt=0.012)._omega.dtype is torch.float32
+        assert FlowSolver(COARSE, dt=0.012).state.omega.dtype is torch.float32
         rows = case_plate("coarse")
-    assert FlowSolver(COARSE, dt=0.012)._omega.dtype is torch.float64
+    assert FlowSolver(COARSE, dt=0.012).state.omega.dtype is torch.float64
     assert rows and all(r.passed for r in rows), [r for r in rows if not r.passed]
 
 

@@ -38,7 +38,7 @@ def test_lamb_oseen_viscous_decay():
 
 def test_schur_complement_is_well_conditioned():
     s = FlowSolver(COARSE, dt=0.012)
-    assert s.schur_cond < 1e3
+    assert s.constraint.schur_cond < 1e3
 
 
 def test_no_slip_holds_at_the_body_points():
@@ -46,7 +46,7 @@ def test_no_slip_holds_at_the_body_points():
     s = FlowSolver(COARSE, dt=0.012, motion=motion, pivot=-0.25)
     motion.hold(0.0, 3.0)
     s.step(20)
-    rhs = s._constraint_rhs(*s.angles()).numpy()
+    rhs = s.projection.rhs(*s.angles()).numpy()
     assert np.abs(s.slip()).max() < 1e-10 * np.abs(rhs).max()
     # the streamfunction the step carries is that of its vorticity
     np.testing.assert_allclose(s.psi, s.poisson.solve(s.omega), atol=1e-12)
@@ -127,7 +127,7 @@ def test_gust_impulse_is_applied_in_the_inertial_frame():
     g = Gust(Dx=1.2, Dy=-0.7, x0=-0.6, y0=0.1, sigma_x=0.08, sigma_y=0.08, t0=0.0, strength=1.0)
     for alpha in (0.0, 0.4):
         s = FlowSolver(COARSE, dt=0.012, motion=FixedAngle(alpha), pivot=-0.25, forcing=[g])
-        src = s._forcing_curl(np.array([0.0]), np.array([alpha]))[0].numpy()
+        src = s.gust_forcing.curl(s.forcings, np.array([0.0]), np.array([alpha]))[0].numpy()
         xb, yb = COARSE.node_coords()
         area = COARSE.dx**2
         pb = np.array([(yb * src).sum() * area, -((xb - s.pivot) * src).sum() * area])
@@ -218,11 +218,12 @@ def test_windowed_schur_complements_equal_a_dense_build():
     n_u = g.xface_shape[0] * g.xface_shape[1]
     zero, half = [], []
     for k in range(2 * nb):
-        faces = s.interp.T[:, [k]].toarray().ravel() * ds2[k] / dx**2  # R e_k
+        faces = s.constraint.interp.T[:, [k]].toarray().ravel() * ds2[k] / dx**2  # R e_k
         source = g.curl(faces[:n_u].reshape(g.xface_shape), faces[n_u:].reshape(g.yface_shape))
-        zero.append(s._ec @ s.poisson.solve(source).ravel())
-        half.append(s._ec @ s.poisson.solve(s.half_if.apply(source)).ravel())
-    for dense, windowed in ((np.array(zero).T, s.s_zero_inv), (np.array(half).T, s.s_half_inv)):
+        zero.append(s.constraint.ec @ s.poisson.solve(source).ravel())
+        half.append(s.constraint.ec @ s.poisson.solve(s.half_if.apply(source)).ravel())
+    for dense, windowed in ((np.array(zero).T, s.constraint.s_zero_inv),
+                             (np.array(half).T, s.constraint.s_half_inv)):
         inv = np.linalg.pinv(dense, rcond=1e-12)
         assert np.abs(inv - windowed).max() < 1e-10 * np.abs(windowed).max()
 

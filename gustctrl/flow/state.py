@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FlowState"]
+__all__ = ["STATE_KEYS", "FlowState", "check_description"]
 
 FORMAT_VERSION = 1
 
@@ -113,3 +113,17 @@ class FlowState:
             # zipfile.BadZipFile is what a truncated or bit-flipped .npz raises
             raise ValueError(f"{source}: not a readable gustctrl flow state "
                              f"({type(exc).__name__}: {exc})") from None
+
+
+#: The parts of a solver's description (`BatchedFlowSolver.describe`) a stored flow state
+#: must share with the solver that takes it up (freestream and kernel may differ: the
+#: state is the vorticity).
+STATE_KEYS = ("grid", "Re", "dt", "body", "pivot", "sponge")
+
+
+def check_description(saved: dict, expected: dict) -> None:
+    """Refuse a flow state whose description ``saved`` differs from ``expected`` in any
+    key of ``expected`` that it records (files older than a key pass on it)."""
+    for key, value in expected.items():
+        if key in saved and saved[key] != value:
+            raise ValueError(f"state was saved with {key} = {saved[key]}, solver has {value}")

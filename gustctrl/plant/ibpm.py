@@ -6,14 +6,14 @@ pressure taps, lift, drag and pitch state at the end of the step. Every run star
 the fully developed undisturbed flow at alpha = alpha_dot = 0, computed once per
 (grid, Re, dt, kernel) by a warm-up from an impulsive start and cached on disk
 (`gustctrl.cache`, subfolder ``developed``; a damaged entry is recomputed with a warning).
-Gusts are body forces fixed in the inertial frame.
+Gusts are body forces fixed in the inertial frame. The settings are one `IBPMConfig`
+(`gustctrl.plant.ibpm_config`), which hands the solver its `FlowConfig`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,24 +25,12 @@ import torch
 from gustctrl import __version__, cache
 from gustctrl.flow import FlowSolver, FlowState, Grid, ZeroOrderHoldPitch
 from gustctrl.flow.grid import PAPER_GRID
-from gustctrl.flow.solver import (
-    SOLVER_REVISION,
-    BatchedFlowSolver,
-    resolve_device,
-    resolve_dtype,
-)
+from gustctrl.flow.solver import SOLVER_REVISION, BatchedFlowSolver
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
-from gustctrl.plant.base import (
-    DEFAULT_SENSORS,
-    BatchStep,
-    Measurement,
-    PitchLimitReached,
-    Plant,
-    PlantBatch,
-    pivot_offset,
-)
+from gustctrl.plant.base import BatchStep, Measurement, PitchLimitReached, Plant, PlantBatch
+from gustctrl.plant.ibpm_config import IBPMConfig
 
-__all__ = ["BatchedIBPMPlant", "IBPMPlant", "IBPMPlantState", "developed_flow"]
+__all__ = ["BatchedIBPMPlant", "IBPMConfig", "IBPMPlant", "IBPMPlantState", "developed_flow"]
 
 _REST = {"type": "zoh", "t0": 0.0, "alpha0": 0.0, "alpha_dot0": 0.0, "alpha_ddot": 0.0}
 
@@ -137,65 +125,36 @@ class BatchedIBPMPlant(PlantBatch):
     ----------
     batch : int
         Number of slots.
-    pivot, grid, Re, dt, substeps, action_limits, sensor_positions, alpha_limit, kernel,
-    warmup_time, use_cache
-        As for `IBPMPlant`.
-    dtype : "float64" or "float32"
-        Precision of the flow fields (see `BatchedFlowSolver`).
-    device : "cpu", "cuda" or "cuda:N"
-        Where the flow fields live; CUDA only when asked for and present.
+    config : IBPMConfig, optional
+        The plant's settings (default `IBPMConfig()`: the paper's grid, Re and dt, a
+        mid-chord pivot, float64 on the CPU).
+    **settings
+        Fields of `IBPMConfig` replacing those of ``config`` (``pivot``, ``grid``,
+        ``Re``, ``dt``, ``substeps``, ``action_limits``, ``sensor_positions``,
+        ``alpha_limit``, ``kernel``, ``warmup_time``, ``use_cache``, ``dtype``,
+        ``device``), as a config file's ``plant_kwargs`` gives them.
     """
 
-    def __init__(
-        self,
-        batch: int = 1,
-        pivot: str | float = "mid",
-        grid: Grid = PAPER_GRID,
-        Re: float = 200.0,
-        dt: float = 0.006,
-        substeps: int = 5,
-        action_limits: tuple[float, float] = (-10.0, 10.0),
-        sensor_positions: Sequence[float] | None = None,
-        alpha_limit: float = math.pi / 4,
-        kernel: str = "roma3",
-        warmup_time: float = 8.0,
-        use_cache: bool = True,
-        dtype: str = "float64",
-        device: str = "cpu",
-        _single: bool = False,
-    ):
-        if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
-            raise ValueError(f"substeps must be a positive integer, got {substeps!r}")
-        lo, hi = (float(v) for v in action_limits)
-        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
-            raise ValueError(f"action_limits must be finite with low < high, got {action_limits}")
-        if not (0 < alpha_limit < math.pi / 2):
-            raise ValueError(f"alpha_limit must lie in (0, pi/2), got {alpha_limit}")
-        sensors = DEFAULT_SENSORS if sensor_positions is None else sensor_positions
-        self.sensor_positions = np.asarray(sensors, dtype=float)
-        if self.sensor_positions.ndim != 1 or np.any(np.abs(self.sensor_positions) > 0.5):
-            raise ValueError("sensor_positions must be chord positions within [-0.5, 0.5]")
-        self.pivot = pivot_offset(pivot)
-        self.substeps = substeps
-        self.action_limits = (lo, hi)
-        self.alpha_limit = float(alpha_limit)
-        self.dt_control = substeps * dt
-        resolve_dtype(dtype)  # refuse a bad precision before the expensive set-up
-        resolve_device(device)
-        self.dtype, self.device = str(dtype), str(device)
-        options = {"Re": Re, "dt": dt, "pivot": self.pivot, "kernel": kernel,
-                   "use_cache": use_cache, "dtype": dtype, "device": device}
+    def __init__(self, batch: int = 1, config: IBPMConfig | None = None, *,
+                 _single: bool = False, **settings: Any) -> None:
+        self.settings = cfg = IBPMConfig.build(config, **settings)
+        self.sensor_positions = cfg.taps
+        self.pivot = cfg.pivot_offset
+        self.substeps = cfg.substeps
+        self.action_limits = cfg.action_limits
+        self.alpha_limit = cfg.alpha_limit
+        self.dt_control = cfg.dt_control
+        self.dtype, self.device = cfg.dtype, cfg.device
+        flow = cfg.flow()
         if _single:
             self._motions = [ZeroOrderHoldPitch()]
-            self.solver: BatchedFlowSolver = FlowSolver(grid, motion=self._motions[0],
-                                                        **options)
+            self.solver: BatchedFlowSolver = FlowSolver(flow, motion=self._motions[0])
         else:
             self._motions = [ZeroOrderHoldPitch() for _ in range(int(batch))]
-            self.solver = BatchedFlowSolver(grid, batch=batch, motions=self._motions,
-                                            **options)
+            self.solver = BatchedFlowSolver(flow, batch=batch, motions=self._motions)
         self.batch = self.solver.batch
         self._initial, self.warmup_report = developed_flow(
-            grid, Re, dt, kernel, warmup_time, use_cache=use_cache
+            cfg.grid, cfg.Re, cfg.dt, cfg.kernel, cfg.warmup_time, use_cache=cfg.use_cache
         )
         if self.solver.dtype != torch.float64:
             # float32 keeps only the perturbation of the developed flow in its round-off
@@ -204,7 +163,8 @@ class BatchedIBPMPlant(PlantBatch):
         self._ended = np.ones(self.batch, dtype=bool)
         self._steps = np.zeros(self.batch, dtype=np.int64)
         self._last: list[Measurement | None] = [None] * self.batch
-        self._settings = {"Re": Re, "dt": dt, "kernel": kernel, "warmup_time": warmup_time}
+        self._settings = {"Re": cfg.Re, "dt": cfg.dt, "kernel": cfg.kernel,
+                          "warmup_time": cfg.warmup_time}
 
     # -- the batch ------------------------------------------------------------------------
     def reset(self, gusts: Sequence[GustSequence | Sequence[Gust] | None],
@@ -333,45 +293,27 @@ class IBPMPlant(Plant):
 
     Parameters
     ----------
-    pivot : "mid", "quarter" or float
-        Pivot position (distance from mid-chord, positive downstream).
-    grid, Re, dt, kernel
-        Solver settings (defaults: the paper's box, dx = 0.015, Re = 200, dt = 0.006).
-    substeps : int
-        Solver steps per control step (zero-order hold); dt_control = substeps * dt.
-    action_limits : (float, float)
-        Saturation of the pitch acceleration.
-    sensor_positions : sequence of float, optional
-        Pressure-tap positions along the chord, from mid-chord (default `DEFAULT_SENSORS`).
-    alpha_limit : float
-        The run ends when |alpha| exceeds it.
-    warmup_time : float
-        Length of the warm-up that develops the undisturbed flow.
-    dtype, device
-        Precision and place of the flow fields (default float64 on the CPU).
+    config : IBPMConfig, "mid", "quarter" or float, optional
+        The plant's settings (default `IBPMConfig()`), or the pivot alone.
+    **settings
+        Fields of `IBPMConfig` replacing those of ``config``: ``pivot`` ("mid",
+        "quarter" or the distance from mid-chord, positive downstream); the solver's
+        ``grid``, ``Re``, ``dt`` and ``kernel``; ``substeps`` (solver steps per control
+        step, dt_control = substeps * dt); ``action_limits`` (saturation of the pitch
+        acceleration); ``sensor_positions`` (pressure taps from mid-chord, default
+        `DEFAULT_SENSORS`); ``alpha_limit`` (the run ends when |alpha| exceeds it);
+        ``warmup_time`` (of the developed flow); ``use_cache``; ``dtype`` and ``device``
+        of the flow fields (default float64 on the CPU).
     """
 
-    def __init__(
-        self,
-        pivot: str | float = "mid",
-        grid: Grid = PAPER_GRID,
-        Re: float = 200.0,
-        dt: float = 0.006,
-        substeps: int = 5,
-        action_limits: tuple[float, float] = (-10.0, 10.0),
-        sensor_positions: Sequence[float] | None = None,
-        alpha_limit: float = math.pi / 4,
-        kernel: str = "roma3",
-        warmup_time: float = 8.0,
-        use_cache: bool = True,
-        dtype: str = "float64",
-        device: str = "cpu",
-    ):
-        self._batch = BatchedIBPMPlant(
-            1, pivot, grid, Re, dt, substeps, action_limits, sensor_positions, alpha_limit,
-            kernel, warmup_time, use_cache, dtype, device, _single=True)
+    def __init__(self, config: IBPMConfig | str | float | None = None,
+                 **settings: Any) -> None:
+        if config is not None and not isinstance(config, IBPMConfig):
+            config, settings = None, {"pivot": config, **settings}
+        self._batch = BatchedIBPMPlant(1, config, _single=True, **settings)
         b = self._batch
-        self.sensor_positions, self.pivot, self.substeps = b.sensor_positions, b.pivot, substeps
+        self.settings = b.settings
+        self.sensor_positions, self.pivot, self.substeps = b.sensor_positions, b.pivot, b.substeps
         self.action_limits, self.alpha_limit = b.action_limits, b.alpha_limit
         self.dt_control, self.warmup_report = b.dt_control, b.warmup_report
         self.solver: FlowSolver = b.solver
