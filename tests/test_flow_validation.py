@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from gustctrl.flow import FlowSolver, Grid
-from gustctrl.flow import solver as solver_module
 from gustctrl.flow.bodies import cylinder
 from gustctrl.studies.validation import (
     CYLINDER100,
@@ -55,8 +54,7 @@ def test_the_recorded_full_re100_run_is_the_full_level_and_passes():
 def test_the_last_stage_multiplier_alone_misses_the_momentum_balance():
     # what the force was before SOLVER_REVISION 2: short by ~1 % at nu dt/dx^2 = 0.2
     class LastStage(FlowSolver):
-        def _step_force(self, z1, z2, z3, t):
-            return z3 / (self.dt * solver_module._A33)
+        force_definition = "last-stage"
 
     def gap(cls):
         dx = 0.05
@@ -73,17 +71,17 @@ def test_a_pitching_plate_needs_the_stage_force_in_its_own_frame():
     # lab-frame momentum balance is four times worse than the scheme's own O(dt^2) gap
     from gustctrl.flow.motion import PitchRamp
 
-    class Unrotated(FlowSolver):
-        def _stage1_in_end_frame(self, z1, t):
-            return z1
-
-    def gap(cls):
+    def gap(rotate):
         dx = 0.03
-        s = cls(Grid((-1.44, 2.16), (-0.96, 0.96), dx), Re=200.0, dt=0.4 * dx, pivot=-0.25,
-                motion=PitchRamp(2.0, t_start=0.0))
+        s = FlowSolver(Grid((-1.44, 2.16), (-0.96, 0.96), dx), Re=200.0, dt=0.4 * dx,
+                       pivot=-0.25, motion=PitchRamp(2.0, t_start=0.0))
+        if not rotate:  # stage 1's multiplier taken as if it acted at the end's angle
+            combine = s.scheme.step_force
+            s.scheme.step_force = lambda z1, z2, z3, angles, definition: combine(
+                z1, z2, z3, (angles[1], angles[1]), definition)
         return impulse_balance(s, 40)
 
-    assert gap(FlowSolver) < 1e-3 < gap(Unrotated)
+    assert gap(True) < 1e-3 < gap(False)
 
 
 def test_shedding_stats_recovers_a_known_signal():

@@ -182,3 +182,15 @@ def test_render_and_animation_are_written(plants, tmp_path):
     animate(rec, tmp_path / "a.gif", fps=4)
     assert (tmp_path / "w.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (tmp_path / "a.gif").read_bytes()[:6] in (b"GIF89a", b"GIF87a")
+
+
+def test_a_plant_from_its_config_is_the_plant_from_keywords(plants):
+    from gustctrl.plant.ibpm import IBPMConfig
+
+    cfg = IBPMConfig(pivot="quarter", grid=COARSE)
+    plant = IBPMPlant(cfg)
+    assert plant.settings == plants["quarter"].settings == cfg
+    assert plant.config() == plants["quarter"].config()
+    assert plant.solver.config == cfg.flow()
+    with pytest.raises(TypeError, match="'substep'"):
+        IBPMPlant(pivot="mid", grid=COARSE, substep=3)

@@ -1,5 +1,7 @@
 """The flow solver: grid operators and lattice Green's functions, integrating-factor
-time marching, immersed bodies, and the IBPM solver that ties them together.
+time marching, immersed bodies, and the IBPM solver that ties them together (its parts
+one a module: `config`, `precision`, `frames`, `operators`, `forcing`, `projection`,
+`scheme`, `reference`, `loads`, `batch_state`; `solver` puts them together).
 
 The names below load their modules on first use, so that importing a light part
 (``gustctrl.flow.grid`` for the paper's box, ``gustctrl.flow.errors``) does not bring in
@@ -15,6 +17,7 @@ _EXPORTS = {
     "PAPER_GRID": "grid",
     "Body": "bodies",
     "FixedAngle": "motion",
+    "FlowConfig": "config",
     "FlowSolver": "solver",
     "BatchedFlowSolver": "solver",
     "FlowState": "state",

@@ -3,7 +3,8 @@
 What a solver is built from besides the per-plate kinematics and forcing: the grid, the
 body, Re, dt, the pivot, the free stream, the regularised delta function, the Courant
 limit, the sponge and the precision. It checks itself when made, and goes to and from a
-plain dict (`to_dict` / `from_dict`) for checkpoint and ONNX metadata.
+plain dict (`to_dict` / `from_dict`) for checkpoint and ONNX metadata; it imports
+without torch.
 """
 
 from __future__ import annotations
@@ -12,21 +13,41 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
-
-import torch
+from typing import TYPE_CHECKING, Any
 
 from gustctrl.flow.bodies import Body, cylinder, plate
 from gustctrl.flow.errors import StabilityError
 from gustctrl.flow.grid import PAPER_GRID, Grid
-from gustctrl.flow.sponge import OutflowSponge
 
-__all__ = ["CFL_LIMIT", "FlowConfig"]
+if TYPE_CHECKING:
+    from gustctrl.flow.sponge import OutflowSponge
+
+__all__ = ["CFL_LIMIT", "DTYPE_NAMES", "FlowConfig", "check_placement_names"]
 
 #: Largest free-stream Courant number U dt/dx accepted. The scheme's stability
 #: polynomial is that of RK3 (imaginary-axis bound sqrt(3) on the local speed), and the
 #: local speed near plate edges and in a pitching frame reaches ~3 U.
 CFL_LIMIT = 0.5
+#: Names of the field precisions (`gustctrl.flow.precision.DTYPES` maps them to torch's).
+DTYPE_NAMES = ("float64", "float32")
+
+
+def _name(value: Any) -> str | None:
+    """A precision or device by name (torch prints its dtypes as "torch.float32")."""
+    return None if value is None else str(value).removeprefix("torch.")
+
+
+def check_placement_names(dtype: Any, device: Any) -> tuple[str | None, str | None]:
+    """``dtype`` and ``device`` by name, checked without importing torch (whether a
+    CUDA device is present is checked when the fields are made); ValueError naming the
+    argument otherwise."""
+    dtype, device = _name(dtype), _name(device)
+    if dtype is not None and dtype not in DTYPE_NAMES:
+        raise ValueError(f"dtype must be one of {sorted(DTYPE_NAMES)}, got {dtype!r}")
+    kind, _, index = (device or "cpu").partition(":")
+    if not ((kind == "cpu" and not index) or (kind == "cuda" and (not index or index.isdigit()))):
+        raise ValueError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {device!r}")
+    return dtype, device
 
 
 @dataclass(frozen=True)
@@ -94,14 +115,14 @@ class FlowConfig:
             )
         if not (self.body is None or isinstance(self.body, Body) or self.body == "plate"):
             raise TypeError(f"body must be a Body, 'plate' or None, got {self.body!r}")
-        if self.sponge is not None and not isinstance(self.sponge, OutflowSponge):
+        if self.sponge is not None and not _is_sponge(self.sponge):
             raise TypeError(f"sponge must be an OutflowSponge or None, got {self.sponge!r}")
         for name in ("Re", "dt", "pivot", "freestream", "cfl_limit"):
             object.__setattr__(self, name, float(getattr(self, name)))
-        if isinstance(self.dtype, torch.dtype):  # kept by name, so that it serialises
-            object.__setattr__(self, "dtype", str(self.dtype).removeprefix("torch."))
-        if isinstance(self.device, torch.device):
-            object.__setattr__(self, "device", str(self.device))
+        # kept by name, so that it serialises
+        dtype, device = check_placement_names(self.dtype, self.device)
+        object.__setattr__(self, "dtype", dtype)
+        object.__setattr__(self, "device", device)
 
     @classmethod
     def build(cls, config: FlowConfig | Grid | None = None, **settings: Any) -> FlowConfig:
@@ -149,8 +170,17 @@ class FlowConfig:
         if isinstance(d.get("body"), Mapping):
             d["body"] = _body_from_dict(d["body"])
         if isinstance(d.get("sponge"), Mapping):
+            from gustctrl.flow.sponge import OutflowSponge
+
             d["sponge"] = OutflowSponge(**d["sponge"])
         return cls.build(None, **d)
+
+
+def _is_sponge(value: Any) -> bool:
+    # the sponge's module brings in torch; a configuration is read without it
+    from gustctrl.flow.sponge import OutflowSponge
+
+    return isinstance(value, OutflowSponge)
 
 
 def _body_from_dict(d: Mapping[str, Any]) -> Body:

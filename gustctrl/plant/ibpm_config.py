@@ -19,9 +19,8 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl.flow.config import FlowConfig
+from gustctrl.flow.config import FlowConfig, check_placement_names
 from gustctrl.flow.grid import PAPER_GRID, Grid
-from gustctrl.flow.precision import resolve_device, resolve_dtype
 from gustctrl.plant.base import DEFAULT_SENSORS, pivot_offset
 
 __all__ = ["IBPMConfig"]
@@ -86,16 +85,16 @@ class IBPMConfig:
         if taps.ndim != 1 or np.any(np.abs(taps) > 0.5):
             raise ValueError("sensor_positions must be chord positions within [-0.5, 0.5]")
         pivot_offset(self.pivot)
-        resolve_dtype(self.dtype)  # refuse a bad precision before the expensive set-up
-        resolve_device(self.device)
+        # a bad precision is refused here, before the expensive set-up (and without torch)
+        dtype, device = check_placement_names(self.dtype, self.device)
         set_ = object.__setattr__
         set_(self, "substeps", int(s))
         set_(self, "action_limits", (lo, hi))
         set_(self, "alpha_limit", float(self.alpha_limit))
         if self.sensor_positions is not None:
             set_(self, "sensor_positions", tuple(float(v) for v in taps))
-        set_(self, "dtype", str(self.dtype).removeprefix("torch."))
-        set_(self, "device", str(self.device))
+        set_(self, "dtype", dtype)
+        set_(self, "device", device)
 
     @classmethod
     def build(cls, config: IBPMConfig | None = None, **settings: Any) -> IBPMConfig:
