@@ -91,3 +91,10 @@ def test_the_configurations_import_and_round_trip_without_torch():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
     assert json.loads(res.stdout) == {"torch": False, "pivot": -0.25}
+
+
+def test_a_grid_may_come_as_its_dict_and_nothing_else():
+    assert FlowConfig(grid=COARSE.to_dict()).grid == COARSE
+    assert IBPMConfig(grid=COARSE.to_dict()).flow().grid == COARSE
+    with pytest.raises(TypeError, match="grid must be"):
+        FlowConfig(grid=0.03)

@@ -22,7 +22,7 @@ from gustctrl.flow.grid import PAPER_GRID, Grid
 if TYPE_CHECKING:
     from gustctrl.flow.sponge import OutflowSponge
 
-__all__ = ["CFL_LIMIT", "DTYPE_NAMES", "FlowConfig", "check_placement_names"]
+__all__ = ["CFL_LIMIT", "DTYPE_NAMES", "FlowConfig", "as_grid", "check_placement_names"]
 
 #: Largest free-stream Courant number U dt/dx accepted. The scheme's stability
 #: polynomial is that of RK3 (imaginary-axis bound sqrt(3) on the local speed), and the
@@ -35,6 +35,15 @@ DTYPE_NAMES = ("float64", "float32")
 def _name(value: Any) -> str | None:
     """A precision or device by name (torch prints its dtypes as "torch.float32")."""
     return None if value is None else str(value).removeprefix("torch.")
+
+
+def as_grid(value: Grid | Mapping[str, Any]) -> Grid:
+    """A `Grid`, or one from its `Grid.to_dict` form (as a config file holds it)."""
+    if isinstance(value, Grid):
+        return value
+    if isinstance(value, Mapping) and {"xlim", "ylim", "dx"} <= set(value):
+        return Grid(tuple(value["xlim"]), tuple(value["ylim"]), float(value["dx"]))
+    raise TypeError(f"grid must be a Grid or a dict with xlim, ylim and dx, got {value!r}")
 
 
 def check_placement_names(dtype: Any, device: Any) -> tuple[str | None, str | None]:
@@ -57,7 +66,8 @@ class FlowConfig:
     Parameters
     ----------
     grid : Grid
-        Body-frame grid (default: the paper's box, dx = 0.015).
+        Body-frame grid (default: the paper's box, dx = 0.015); its `Grid.to_dict` form
+        is taken too.
     body : Body, "plate" or None
         Surface points (default: a unit-chord flat plate, mid-chord at the origin, with
         points spaced 1.4 dx); None for unbounded flow with no body.
@@ -99,6 +109,7 @@ class FlowConfig:
     device: str | None = None
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "grid", as_grid(self.grid))
         if not (math.isfinite(self.Re) and self.Re > 0):
             raise ValueError(f"Re must be a positive number, got {self.Re!r}")
         if not (math.isfinite(self.dt) and self.dt > 0):
@@ -163,10 +174,6 @@ class FlowConfig:
     def from_dict(cls, d: Mapping[str, Any]) -> FlowConfig:
         """The configuration `to_dict` wrote; ValueError naming what it cannot rebuild."""
         d = dict(d)
-        if "grid" in d:
-            g = d["grid"]
-            d["grid"] = g if isinstance(g, Grid) else Grid(tuple(g["xlim"]), tuple(g["ylim"]),
-                                                           float(g["dx"]))
         if isinstance(d.get("body"), Mapping):
             d["body"] = _body_from_dict(d["body"])
         if isinstance(d.get("sponge"), Mapping):

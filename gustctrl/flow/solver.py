@@ -409,6 +409,7 @@ class FlowSolver(BatchedFlowSolver):
     # -- the single plate's state as attributes -------------------------------------------
     @property
     def motion(self) -> Motion:
+        """The plate's pitch kinematics."""
         return self.motions[0]
 
     @motion.setter
@@ -417,6 +418,7 @@ class FlowSolver(BatchedFlowSolver):
 
     @property
     def forcing(self) -> list:
+        """The plate's force fields (flattened)."""
         return self.forcings[0]
 
     @forcing.setter
@@ -425,28 +427,34 @@ class FlowSolver(BatchedFlowSolver):
 
     @property
     def omega(self) -> np.ndarray:
+        """Node vorticity (body frame), a view of the field on the CPU."""
         return self.state.omega[0].cpu().numpy()
 
     @property
     def psi(self) -> np.ndarray:
+        """Node streamfunction (absolute, whatever the reference flow)."""
         if self.ref is None:
             return self.state.psi[0].cpu().numpy()
         return absolute_psi(self.state.psi, self.ref)[0].cpu().numpy()
 
     @property
     def f(self) -> np.ndarray:
+        """Constraint force on the fluid at the body points, [fx..., fy...]."""
         return self.state.f[0].cpu().numpy()
 
     @property
     def t(self) -> float:
+        """Time."""
         return float(self.times[0])
 
     @property
     def step_count(self) -> int:
+        """Steps taken."""
         return int(self.step_counts[0])
 
     @property
     def removed_circulation(self) -> float:
+        """Circulation the sponge has removed."""
         return float(self.removed[0])
 
     # -- time marching --------------------------------------------------------------------
@@ -488,6 +496,7 @@ class FlowSolver(BatchedFlowSolver):
         return self.body_forces()[0]
 
     def output(self) -> StepOutput:
+        """The loads now."""
         loads = self.loads()
         return StepOutput(*(float(loads[k][0]) for k in
                             ("t", "cl", "cd", "alpha", "alpha_dot", "circulation")))

@@ -133,6 +133,11 @@ class BatchedIBPMPlant(PlantBatch):
         ``Re``, ``dt``, ``substeps``, ``action_limits``, ``sensor_positions``,
         ``alpha_limit``, ``kernel``, ``warmup_time``, ``use_cache``, ``dtype``,
         ``device``), as a config file's ``plant_kwargs`` gives them.
+
+    Attributes
+    ----------
+    settings : IBPMConfig
+        The settings it was built with (`IBPMConfig.flow` is its solver's).
     """
 
     def __init__(self, batch: int = 1, config: IBPMConfig | None = None, *,
@@ -163,8 +168,6 @@ class BatchedIBPMPlant(PlantBatch):
         self._ended = np.ones(self.batch, dtype=bool)
         self._steps = np.zeros(self.batch, dtype=np.int64)
         self._last: list[Measurement | None] = [None] * self.batch
-        self._settings = {"Re": cfg.Re, "dt": cfg.dt, "kernel": cfg.kernel,
-                          "warmup_time": cfg.warmup_time}
 
     # -- the batch ------------------------------------------------------------------------
     def reset(self, gusts: Sequence[GustSequence | Sequence[Gust] | None],
@@ -270,11 +273,16 @@ class BatchedIBPMPlant(PlantBatch):
         self._steps[index], self._last[index] = state.steps, state.last
 
     def config(self) -> dict[str, Any]:
+        """The plant's description, JSON-ready (part of the keys of cached evaluations,
+        so its form stays as it was)."""
         return {
             "kind": "ibpm",
             "pivot": self.pivot,
             "grid": self.solver.grid.to_dict(),
-            **self._settings,
+            "Re": self.settings.Re,
+            "dt": self.settings.dt,
+            "kernel": self.settings.kernel,
+            "warmup_time": self.settings.warmup_time,
             "substeps": self.substeps,
             "dt_control": self.dt_control,
             "action_limits": list(self.action_limits),

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl.flow.config import FlowConfig, check_placement_names
+from gustctrl.flow.config import FlowConfig, as_grid, check_placement_names
 from gustctrl.flow.grid import PAPER_GRID, Grid
 from gustctrl.plant.base import DEFAULT_SENSORS, pivot_offset
 
@@ -36,7 +36,7 @@ class IBPMConfig:
         Pivot position (distance from mid-chord, positive downstream).
     grid, Re, dt, kernel
         Solver settings (defaults: the paper's box, dx = 0.015, Re = 200, dt = 0.006,
-        the "roma3" kernel; see `FlowConfig`).
+        the "roma3" kernel; see `FlowConfig`); the grid also in its `Grid.to_dict` form.
     substeps : int
         Solver steps per control step (zero-order hold); dt_control = substeps * dt.
     action_limits : (float, float)
@@ -71,6 +71,7 @@ class IBPMConfig:
     device: str = "cpu"
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "grid", as_grid(self.grid))
         s = self.substeps
         if isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 1:
             raise ValueError(f"substeps must be a positive integer, got {s!r}")
@@ -146,8 +147,6 @@ class IBPMConfig:
     def from_dict(cls, d: Mapping[str, Any]) -> IBPMConfig:
         """The configuration `to_dict` wrote (or a config file's ``plant_kwargs``)."""
         d = dict(d)
-        if isinstance(d.get("grid"), Mapping):
-            d["grid"] = FlowConfig.from_dict({"grid": d["grid"]}).grid
         if d.get("action_limits") is not None:
             d["action_limits"] = tuple(d["action_limits"])
         if d.get("sensor_positions") is not None:
