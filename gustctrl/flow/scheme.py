@@ -153,11 +153,11 @@ class IFHERK:
         1.6 % at nu dt/dx^2 = 0.27 (benchmarks/force_balance.py), an error that grows
         under refinement at fixed dt/dx.
         """
+        if definition not in FORCE_DEFINITIONS:
+            raise ValueError(f"force_definition must be one of {FORCE_DEFINITIONS}, got "
+                             f"{definition!r}")
         if definition == "last-stage":
             return z3 * (1.0 / (self.dt * _A33))
-        if definition != "step":
-            raise ValueError(f"force_definition must be 'step' or 'last-stage', got "
-                             f"{definition!r}")
         a1, a3 = angles
         if not np.array_equal(a1, a3):
             z1 = self.frame.rotate_multipliers(z1, a1 - a3)
