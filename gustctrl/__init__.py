@@ -58,6 +58,7 @@ _API = {
     "replay": "gustctrl.sim",
     "simulate": "gustctrl.sim",
     "simulate_batch": "gustctrl.sim",
+    "compare": "gustctrl.comparison",
     "Trajectory": "gustctrl.sim",
     "RewardConfig": "gustctrl.reward",
     "case_set": "gustctrl.evaluation",

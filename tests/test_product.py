@@ -17,7 +17,7 @@ import pytest
 
 import gustctrl
 from gustctrl.cli import main
-from gustctrl.cli.compare import SATURATION_FLAG, summarize
+from gustctrl.comparison import SATURATION_FLAG, compare, summarize
 from gustctrl.deploy.registry import LINEUP_LIMIT, comparison_lineup, load_registry
 
 REPO = Path(__file__).resolve().parents[1]
@@ -190,6 +190,21 @@ def test_a_plain_controller_object_evaluates_like_the_builtin(cls, tmp_path):
                               progress=False, cache_dir=tmp_path)
     # a picklable object is cached by its content; one known by reference never is
     assert again.n_simulated == (0 if cls is PlainP else 2)
+
+
+def test_compare_takes_plain_objects_beside_specs(tmp_path):
+    result = compare({"mine": PlainP(20.0), "P20": "p:kp=20", "none": "none"},
+                     "single-15:0,1", plant="linear", reference="P20", out=tmp_path)
+    mine = result.trajectories["single-15:0"]["mine"]
+    builtin = result.trajectories["single-15:0"]["P20"]
+    np.testing.assert_array_equal(mine.cl, builtin.cl)
+    ranked = {r["label"]: r for r in result.summary}
+    assert ranked["mine"]["vs_classical"] == {"mean": 0.0, "wins": 0, "of": 2}
+    assert ranked["P20"]["role"] == "best classical"
+    assert (tmp_path / "single-15_1" / "compare.png").is_file()
+    assert "| mine |" in (tmp_path / "summary.md").read_text()
+    with pytest.raises(ValueError, match="reference"):
+        compare(["none"], "single-15:0", plant="linear", reference="nope")
 
 
 def test_object_specs_are_refused_from_text():

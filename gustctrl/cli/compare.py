@@ -38,7 +38,7 @@ from gustctrl.errors import UsageError
 if TYPE_CHECKING:
     from gustctrl.sim import Trajectory
 
-__all__ = ["DEFAULT_CASES", "SATURATION_FLAG", "register", "split_pivot", "summarize"]
+__all__ = ["DEFAULT_CASES", "register", "split_pivot"]
 
 #: Cases of the built-in comparison: two single-gust, one three-gust and one eight-gust
 #: evaluation case (eight-15:11, whose no-control reward, -800, is the set's nearest to the
@@ -125,6 +125,8 @@ def run(args: argparse.Namespace) -> int:
         rows.extend({"case": case.name, "index": i, **r}
                     for i, r in enumerate(_write_case(args, case, runs, out)))
     _write_tables(rows, args.out, args.json, args.plant)
+    from gustctrl.comparison import summarize
+
     _write_summary(summarize(rows, roles), args.out, quiet=args.json)
     return 0
 
@@ -272,63 +274,13 @@ def _write_tables(rows: list[dict], out: Path, as_json: bool, plant: str) -> Non
         print(f"wrote {out}/compare.csv, compare.md, the figures and the trajectories")
 
 
-#: A run is flagged when it sits at an actuation limit on more than this share of its
-#: steps (a chattering policy, or a loop at its stability edge); 1.0 means every step.
-SATURATION_FLAG = 0.10
-
-
-def summarize(rows: list[dict], roles: list[str] | None = None) -> list[dict]:
-    """One row per controller over all cases of a comparison, sorted by mean reward.
-
-    Each row has the controller's ``label``, ``mean_reward``, ``min_reward``, the number
-    of ``cases``, the largest ``saturated_fraction``, ``flags`` (text; empty when none)
-    and, when a best classical controller is among the runs (``roles``), ``vs_classical``:
-    the mean of its case-by-case reward differences and the number of cases it wins.
-    """
-    import numpy as np
-
-    by_index: dict[int, list[dict]] = {}
-    for r in rows:
-        by_index.setdefault(r["index"], []).append(r)
-    reference = None
-    if roles and "best classical" in roles:
-        ref_runs = by_index.get(roles.index("best classical"), [])
-        reference = {r["case"]: r["reward"] for r in ref_runs}
-    out = []
-    for i, runs in by_index.items():
-        rewards = [r["reward"] for r in runs]
-        sat = max(r["saturated_fraction"] for r in runs)
-        flags = []
-        if any(r["cut"] for r in runs):
-            flags.append("pitch runaway (" + ", ".join(r["case"] for r in runs if r["cut"]) + ")")
-        if sat >= 1.0 - 1e-12:
-            flags.append("saturated at every step")
-        elif sat > SATURATION_FLAG:
-            worst = max(runs, key=lambda r: r["saturated_fraction"])
-            flags.append(f"at a limit on {100 * sat:.0f}% of steps ({worst['case']})")
-        row = {"label": runs[0]["label"], "role": roles[i] if roles else "",
-               "mean_reward": float(np.mean(rewards)), "min_reward": float(min(rewards)),
-               "cases": len(runs), "saturated_fraction": sat, "flags": "; ".join(flags)}
-        if reference is not None and roles[i] != "best classical":
-            diffs = [r["reward"] - reference[r["case"]] for r in runs if r["case"] in reference]
-            row["vs_classical"] = {"mean": float(np.mean(diffs)),
-                                   "wins": int(sum(d > 0 for d in diffs)), "of": len(diffs)}
-        out.append(row)
-    return sorted(out, key=lambda r: -r["mean_reward"])
-
-
 def _write_summary(summary: list[dict], out: Path, quiet: bool) -> None:
-    md = ["| controller | mean sum r_t | worst case | against the best classical | "
-          "most saturated | flags |", "|---|---|---|---|---|---|"]
-    for r in summary:
-        vs = r.get("vs_classical")
-        vs_text = ("(reference)" if r["role"] == "best classical" else
-                   f"{vs['mean']:+.2f} (better on {vs['wins']} of {vs['of']})" if vs else "")
-        md.append(f"| {r['label']} | {r['mean_reward']:.2f} | {r['min_reward']:.2f} | {vs_text} | "
-                  f"{100 * r['saturated_fraction']:.0f}% | {r['flags'] or '-'} |")
-    (out / "summary.md").write_text("\n".join(md) + "\n")
+    from gustctrl.comparison import summary_table
+
+    md = summary_table(summary)
+    (out / "summary.md").write_text(md + "\n")
     (out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     if not quiet:
         print(f"summary over {summary[0]['cases'] if summary else 0} cases, sorted by mean "
               "reward (differences are case by case, against the best classical controller):")
-        print("\n".join(md))
+        print(md)

@@ -48,7 +48,7 @@ def _options(sensor_positions: Sequence[float] | None, options: dict[str, Any]
     return options
 
 
-def make_plant(plant: str | Callable[..., Plant] = "linear", pivot: str | float = "mid", *,
+def make_plant(plant: str | Callable[..., Plant] = "ibpm", pivot: str | float = "mid", *,
                sensor_positions: Sequence[float] | None = None, **options: Any) -> Plant:
     """Build one plant.
 
