@@ -20,6 +20,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from gustctrl.limits import check_limit
+
 __all__ = [
     "EDGE_FORCE_FRACTION",
     "PAPER_GUST_STRENGTH",
@@ -168,6 +170,7 @@ class GustSequence:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "gusts", tuple(self.gusts))
+        check_limit("gusts", len(self.gusts), "gust sequence")
         for g in self.gusts:
             if not isinstance(g, Gust):
                 raise TypeError(f"GustSequence holds Gust objects, got {type(g).__name__}")
@@ -258,6 +261,7 @@ def sample_gusts(n: int, rng: np.random.Generator, strength: float | None = None
     strength = PAPER_GUST_STRENGTH if strength is None else float(strength)
     if not isinstance(n, int | np.integer) or n < 0:
         raise ValueError(f"number of gusts n must be a non-negative integer, got {n!r}")
+    check_limit("gusts", int(n), "number of gusts n")
     p = TABLE_I
     gusts = []
     for k in range(1, n + 1):

@@ -38,6 +38,7 @@ import numpy as np
 
 from gustctrl.controllers.base import Controller, Reference
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
+from gustctrl.limits import check_limit
 from gustctrl.plant.base import Measurement, Plant, PlantBatch
 from gustctrl.reward import RewardConfig, episode_rewards
 
@@ -63,12 +64,15 @@ def resolve_steps(dt_control: float, n_gusts: int = 0, duration: float | None = 
     if n_steps is not None:
         if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 1:
             raise ValueError(f"n_steps must be a positive integer, got {n_steps!r}")
-        return int(n_steps)
+        return int(check_limit("episode_steps", int(n_steps), "n_steps"))
     if duration is None:
         duration = episode_duration(n_gusts)
     duration = float(duration)
     if not math.isfinite(duration) or duration <= 0:
         raise ValueError(f"duration must be a positive number of time units, got {duration!r}")
+    check_limit("duration", duration, "duration")
+    check_limit("episode_steps", duration / dt_control, "duration",
+                detail=f"{duration:g} / dt_control {dt_control:g} control steps")
     n = round(duration / dt_control)
     if n < 1 or abs(n * dt_control - duration) > 1e-9 * max(1.0, duration):
         raise ValueError(f"duration = {duration} must be a whole number of control steps "

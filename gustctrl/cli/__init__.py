@@ -5,7 +5,12 @@ missing or damaged file, a diverging flow, see `EXPECTED_ERRORS`) is printed as 
 ``gustctrl <command>: error: <what, naming the option or file>``, and the exit status is
 2, as for argparse's own errors. ``--debug`` (anywhere on the command line) or the
 environment variable ``GUSTCTRL_DEBUG=1`` shows the traceback instead. Warnings are
-printed as one line ``gustctrl <command>: warning: <message>``.
+printed as one line ``gustctrl <command>: warning: <message>``, also those of the worker
+processes a command spawns (they read the command's name from ``$GUSTCTRL_PROG``).
+
+``--trust-unsigned`` (anywhere on the command line, like ``--debug``) lets the command
+load exported ONNX controllers that carry no graph digest (`gustctrl.deploy.runtime`);
+it sets ``GUSTCTRL_TRUST_UNSIGNED=1`` for this process and its workers.
 
 Threads: the numerical libraries run on ``GUSTCTRL_THREADS`` threads (default 1) unless
 ``OMP_NUM_THREADS`` says otherwise; evaluations and async training parallelise over
@@ -21,9 +26,8 @@ import os
 import pkgutil
 import sys
 import warnings
-from typing import TextIO
 
-from gustctrl.errors import GustctrlError
+from gustctrl.errors import PROG_ENV, GustctrlError, one_line_warnings
 
 #: Exceptions reported in one line; anything else is a bug and keeps its traceback.
 EXPECTED_ERRORS: tuple[type[BaseException], ...] = (GustctrlError, ValueError, TypeError,
@@ -33,6 +37,8 @@ EXPECTED_ERRORS: tuple[type[BaseException], ...] = (GustctrlError, ValueError, T
 _BUGS: tuple[type[BaseException], ...] = (NotImplementedError, RecursionError)
 
 DEBUG_ENV = "GUSTCTRL_DEBUG"
+#: Set by ``--trust-unsigned``; read by `gustctrl.deploy.runtime.OnnxController`.
+TRUST_ENV = "GUSTCTRL_TRUST_UNSIGNED"
 
 
 def _command_modules() -> list[str]:
@@ -52,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true",
                         help=f"show tracebacks of errors (also: {DEBUG_ENV}=1); may be given "
                         "anywhere on the command line")
+    parser.add_argument("--trust-unsigned", action="store_true",
+                        help="load exported ONNX controllers that carry no graph digest "
+                        f"(also: {TRUST_ENV}=1); may be given anywhere on the command line")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _command_modules():
         module = importlib.import_module(f"gustctrl.cli.{name}")
@@ -94,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
     # --debug is taken from anywhere, so it can follow the sub-command's own options.
     debug = "--debug" in argv or os.environ.get(DEBUG_ENV, "") not in ("", "0")
     argv = [a for a in argv if a != "--debug"]
+    trust = "--trust-unsigned" in argv
+    argv = [a for a in argv if a != "--trust-unsigned"]
     parser = build_parser()
     args = parser.parse_args(argv)
     args.debug = debug  # for commands that add advice to an error they catch themselves
@@ -102,8 +113,12 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     prog = f"gustctrl {args.command}"
     shown = warnings.showwarning
+    saved = {var: os.environ.get(var) for var in (PROG_ENV, TRUST_ENV)}
+    if trust:
+        os.environ[TRUST_ENV] = "1"  # before any worker is spawned, so that they inherit it
     if not debug:
-        _one_line_warnings(prog)
+        os.environ[PROG_ENV] = prog  # spawned workers format their warnings alike
+        one_line_warnings(prog)
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
@@ -118,15 +133,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     finally:
         warnings.showwarning = shown  # main() may be called in-process (tests, notebooks)
-
-
-def _one_line_warnings(prog: str) -> None:
-    def show(message: Warning | str, category: type[Warning], filename: str, lineno: int,
-             file: TextIO | None = None, line: str | None = None) -> None:
-        print(f"{prog}: warning: {' '.join(str(message).split())}",
-              file=sys.stderr if file is None else file)
-
-    warnings.showwarning = show
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 if __name__ == "__main__":

@@ -10,13 +10,17 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from gustctrl.errors import UsageError
+from gustctrl.errors import UsageError, file_problem
+from gustctrl.limits import exceeds
 
 __all__ = [
     "existing_file",
     "finite_float",
+    "limited",
     "non_negative_int",
     "output_dir",
     "output_file",
@@ -101,12 +105,28 @@ def _pivot_number(text: str) -> float:
             f"{text!r}") from None
 
 
+def limited(kind: str, base: Callable[[str], Any] | None = None) -> Callable[[str], Any]:
+    """``base`` (default `positive_int`) as an argparse type that also refuses a value above
+    the limit ``kind`` of `gustctrl.limits.LIMITS` (argparse names the option)."""
+    base = base or positive_int
+
+    def convert(text: str) -> Any:
+        value = base(text)
+        problem = exceeds(kind, value)
+        if problem:
+            raise argparse.ArgumentTypeError(problem)
+        return value
+
+    convert.__name__ = getattr(base, "__name__", kind)
+    return convert
+
+
 def existing_file(text: str) -> Path:
-    """A path that names an existing file."""
-    path = Path(text)
-    if not path.is_file():
-        raise argparse.ArgumentTypeError(f"no such file: {text!r}")
-    return path
+    """A path that names a readable regular file (the error says why it is not one)."""
+    problem = file_problem(text)
+    if problem:
+        raise argparse.ArgumentTypeError(f"{text!r} {problem}")
+    return Path(text)
 
 
 def output_dir(path: str | os.PathLike, option: str) -> Path:

@@ -26,8 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "for a fixed and a pitching plate, set-up time and peak memory, "
         f"against the bar of {BAR_MS} ms per step for the pitching plate.",
     )
-    s.add_argument("--steps", type=int, default=200, help="steps per timed block")
-    s.add_argument("--repeats", type=int, default=5, help="alternating blocks per configuration")
+    s.add_argument("--steps", type=_args.limited("bench_steps"), default=200,
+                   help="steps per timed block")
+    s.add_argument("--repeats", type=_args.limited("repeats"), default=5,
+                   help="alternating blocks per configuration")
     s.add_argument("--profile", action="store_true", help="also break a step down by component")
     s.add_argument("--json", action="store_true", help="print the result as JSON")
     s.set_defaults(func=run_solver)
@@ -39,14 +41,15 @@ def register(sub: argparse._SubParsersAction) -> None:
                             "With --batch: plate-steps per second of the batched plant for "
                             "each batch size, beside the float64 single-plate plant timed in "
                             "alternating blocks of the same run.")
-    pl.add_argument("--repeats", type=int, default=5, help="timed blocks per configuration")
+    pl.add_argument("--repeats", type=_args.limited("repeats"), default=5,
+                    help="timed blocks per configuration")
     pl.add_argument("--batch", type=_batches, default=None, metavar="B[,B...]",
                     help="batch sizes of the batched plant, e.g. 24 or 24,72,256")
     pl.add_argument("--dtype", choices=["float32", "float64"], default="float32",
                     help="precision of the batched plant (default float32)")
     pl.add_argument("--device", type=_args.torch_device, default="cpu",
                     help="cpu (default), cuda or cuda:N")
-    pl.add_argument("--steps", type=_args.positive_int, default=20,
+    pl.add_argument("--steps", type=_args.limited("bench_steps"), default=20,
                     help="control steps per timed block (default 20)")
     pl.add_argument("--json", action="store_true", help="print the result as JSON")
     pl.set_defaults(func=run_plant)
@@ -83,7 +86,8 @@ def run_solver(args: argparse.Namespace) -> int:
 
 
 def _batches(text: str) -> tuple[int, ...]:
-    return tuple(_args.positive_int(v) for v in text.split(","))
+    limited = _args.limited("batch")
+    return tuple(limited(v) for v in text.split(","))
 
 
 def run_batched_plant(args: argparse.Namespace) -> int:
@@ -139,8 +143,9 @@ def _register_controller(targets: argparse._SubParsersAction) -> None:
                    "first shipped one)")
     c.add_argument("--checkpoint", type=Path, default=None,
                    help="the checkpoint the ONNX file came from (for the torch timing)")
-    c.add_argument("--decisions", type=int, default=5000, help="timed decisions per controller")
-    c.add_argument("--threads", type=int, default=1)
+    c.add_argument("--decisions", type=_args.limited("decisions"), default=5000,
+                   help="timed decisions per controller")
+    c.add_argument("--threads", type=_args.limited("threads"), default=1)
     c.add_argument("--json", action="store_true", help="print the result as JSON")
     c.set_defaults(func=run_controller)
 

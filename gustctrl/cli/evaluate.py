@@ -41,11 +41,11 @@ def add_common_args(p: argparse.ArgumentParser,
     g.add_argument("--pivot", default="mid", type=pivot_type, help=pivot_help)
     g.add_argument("--plant-opt", action="append", default=[], metavar="KEY=VALUE",
                    help="extra plant constructor option (repeatable), e.g. model=br")
-    g.add_argument("--steps", type=_args.positive_int, default=None,
+    g.add_argument("--steps", type=_args.limited("episode_steps"), default=None,
                    help="control steps per episode (default: 100 up to 3 gusts, 200 for 8)")
-    g.add_argument("--workers", type=_args.positive_int, default=2,
+    g.add_argument("--workers", type=_args.limited("workers"), default=2,
                    help="worker processes (default 2)")
-    g.add_argument("--batch", type=_args.positive_int, default=1, metavar="B",
+    g.add_argument("--batch", type=_args.limited("batch"), default=1, metavar="B",
                    help="march B cases together on one batched plant per worker (IBPM: one "
                    "batched solver call per step; with --plant-opt dtype=float32 about 0.4 "
                    "of the per-case time); default 1, each case on its own plant")

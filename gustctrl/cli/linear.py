@@ -10,15 +10,25 @@ import sys
 import numpy as np
 
 from gustctrl.aero.models import PRESETS
+from gustctrl.cli import _args
 from gustctrl.linear import analysis
 
 
 def _gains(text: str) -> list[float]:
+    """``--gains``: comma-separated finite numbers (at most the sweep-values limit)."""
+    from gustctrl.limits import exceeds
+
     try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
+        gains = [_args.finite_float(v.strip()) for v in text.split(",") if v.strip()]
+    except argparse.ArgumentTypeError:
         raise argparse.ArgumentTypeError(
-            f"--gains must be comma-separated numbers, got {text!r}") from None
+            f"expected comma-separated finite numbers, got {text!r}") from None
+    if not gains:
+        raise argparse.ArgumentTypeError(f"expected at least one gain, got {text!r}")
+    problem = exceeds("sweep_values", len(gains))
+    if problem:
+        raise argparse.ArgumentTypeError(f"{len(gains)} gains: {problem}")
+    return gains
 
 
 def _pole_entry(z: np.ndarray) -> dict:
@@ -153,13 +163,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     def common(q: argparse.ArgumentParser) -> None:
         q.add_argument("--pivot", choices=["mid", "quarter"], default="mid")
         q.add_argument("--model", choices=sorted(PRESETS), default="classical")
-        q.add_argument("--dt", type=float, default=0.03, help="control step (default 0.03)")
+        q.add_argument("--dt", type=_args.positive_float, default=0.03,
+                       help="control step (default 0.03)")
 
     s = sub.add_parser("stability", help="stable Kp range of the sampled P loop")
     common(s)
     s.add_argument("--gains", type=_gains, default=[1.0, 2.0, 3.0],
                    help="comma-separated gains at which to print closed-loop poles")
-    s.add_argument("--kp-max", type=float, default=1000.0, help="search |Kp| up to this")
+    s.add_argument("--kp-max", type=_args.positive_float, default=1000.0,
+                   help="search |Kp| up to this")
     s.add_argument("--controller", action="append", metavar="SPEC",
                    help="also print the linearised loop poles of this P or PID spec (off "
                    "saturation; repeatable), e.g. pid:kp=30,ki=1900,kd=2")
@@ -183,7 +195,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     c.add_argument("--models", type=_models,
                    default=[m for m in ("classical", "fitted") if m in PRESETS],
                    help="comma-separated linear models (default classical,fitted)")
-    c.add_argument("--weak-strength", type=float, default=0.03,
+    c.add_argument("--weak-strength", type=_args.positive_float, default=0.03,
                    help="gust strength of the weak input (eq. 1 = 1; default 0.03)")
     c.add_argument("--coarse", action="store_true",
                    help="IBPM on the coarse test grid (dx = 0.03) instead of the paper grid")

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from gustctrl.cli import _args
 from gustctrl.errors import UsageError
+from gustctrl.limits import check_limit
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", default="none", metavar="SPEC",
                    help="controller spec, e.g. 'none', 'p:kp=60', 'pid:kp=40,ki=5,kd=1' or a "
                    "JSON file (episode mode)")
-    p.add_argument("--gusts", type=_args.non_negative_int, default=1, metavar="N",
+    p.add_argument("--gusts", type=_args.limited("gusts", _args.non_negative_int), default=1,
+                   metavar="N",
                    help="number of Table I gusts to draw (episode mode; default 1)")
     p.add_argument("--seed", type=_args.non_negative_int, default=0,
                    help="seed of the gust draw")
@@ -47,13 +49,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--gust", action="append", default=[], metavar="K=V,...",
                    help="one explicit gust as comma-separated parameters (repeatable), e.g. "
                    "'Dy=0.5,y0=0.1,sigma_x=0.07,sigma_y=0.07'")
-    p.add_argument("--duration", type=_args.positive_float, default=None,
+    p.add_argument("--duration", type=_args.limited("duration", _args.positive_float),
+                   default=None,
                    help="episode length (default: max(3, 0.75 n) time units for n gusts: 3 up to "
                    "four, 6 for eight)")
     p.add_argument("--animate", action="store_true", help="also write animation.gif (ibpm)")
     p.add_argument("--flow", action="store_true",
                    help="raw flow mode: prescribed kinematics instead of a control loop")
-    p.add_argument("--time", type=_args.positive_float, default=3.0,
+    p.add_argument("--time", type=_args.limited("duration", _args.positive_float), default=3.0,
                    help="flow mode: simulated time")
     p.add_argument("--alpha", type=_args.finite_float, default=0.0,
                    help="flow mode: fixed angle in degrees (positive counter-clockwise = nose "
@@ -125,6 +128,8 @@ def _grid(dx: float):
     from gustctrl.flow import Grid
 
     base = Grid()
+    cells = ((base.xlim[1] - base.xlim[0]) / dx) * ((base.ylim[1] - base.ylim[0]) / dx)
+    check_limit("grid_cells", cells, "--dx", detail=f"--dx {dx:g} on the paper box")
     if abs(dx - base.dx) < 1e-12:
         return base
     snap = [round(v / dx) * dx for v in (*base.xlim, *base.ylim)]
@@ -216,7 +221,10 @@ def run_flow(args: argparse.Namespace) -> int:
     seq = _explicit_gusts(args) or GustSequence()
     grid = _grid(args.dx)
     seq.validate_in_box(grid.xlim, grid.ylim)
-    solver = FlowSolver(grid, Re=args.Re, dt=args.dt or 0.4 * args.dx, motion=motion,
+    dt = args.dt or 0.4 * args.dx
+    check_limit("solver_steps", round(args.time / dt), "--time",
+                detail=f"--time {args.time:g} / dt {dt:g}")  # before the solver is set up
+    solver = FlowSolver(grid, Re=args.Re, dt=dt, motion=motion,
                         pivot=pivot_offset(args.pivot), forcing=seq)
     if args.initial_state:
         solver.set_state(FlowState.load(args.initial_state))

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from collections.abc import Callable
 from pathlib import Path
-
-import numpy as np
 
 from gustctrl.cli import _args
 from gustctrl.cli.evaluate import (
@@ -22,6 +21,7 @@ from gustctrl.cli.evaluate import (
     evaluator_options,
     plant_from_args,
 )
+from gustctrl.limits import exceeds
 
 __all__ = ["parse_values", "register"]
 
@@ -36,12 +36,24 @@ def parse_values(text: str) -> list[float]:
                 start, stop, step = (float(v) for v in part.split(":"))
             except ValueError:
                 raise ValueError(f"range {part!r}: expected start:stop:step") from None
+            if not all(map(math.isfinite, (start, stop, step))):
+                raise ValueError(f"range {part!r}: start, stop and step must be finite")
             if step <= 0 or stop < start:
                 raise ValueError(f"range {part!r}: need step > 0 and stop >= start")
-            n = int(np.floor((stop - start) / step + 1e-9)) + 1
-            out.extend(float(start + i * step) for i in range(n))
+            count = math.floor((stop - start) / step + 1e-9) + 1
+            # counted before it is expanded: 0:1e9:1e-9 would be 1e18 values
+            problem = exceeds("sweep_values", len(out) + count)
+            if problem:
+                raise ValueError(f"range {part!r}: {problem}")
+            out.extend(float(start + i * step) for i in range(count))
         else:
-            out.append(float(part))
+            value = float(part)
+            if not math.isfinite(value):
+                raise ValueError(f"value {part!r} is not a finite number")
+            out.append(value)
+            problem = exceeds("sweep_values", len(out))
+            if problem:
+                raise ValueError(f"{len(out)} values: {problem}")
     if not out:
         raise ValueError(f"no values in {text!r}")
     return sorted(set(out))  # overlapping ranges (a zoom such as 55:75:5) merge cleanly
@@ -97,7 +109,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                      help="TRAINING case set the gains are tuned on")
     pid.add_argument("--eval-cases", default="single-15",
                      help="evaluation set to report the tuned PID on ('' to skip)")
-    pid.add_argument("--budget", type=_args.positive_int, default=60,
+    pid.add_argument("--budget", type=_args.limited("epochs"), default=60,
                      help="objective evaluations")
     pid.add_argument("--method", choices=("nelder-mead", "random"), default="nelder-mead")
     pid.add_argument("--x0", default=None, type=_arg_type(_gains), metavar="KP,KI,KD",

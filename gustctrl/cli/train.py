@@ -152,7 +152,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "with CONFIG and no run there yet, start it")
     p.add_argument("--from", dest="from_checkpoint", default=None, metavar="CHECKPOINT",
                    help="start from this checkpoint's policy (transfer; see the config's init)")
-    p.add_argument("--iterations", type=_args.positive_int, default=None, metavar="N",
+    p.add_argument("--iterations", type=_args.limited("iterations"), default=None, metavar="N",
                    help="stop when the run has done N iterations in all (default: the "
                    "config's ppo.iterations; the run's config is not changed)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
@@ -174,9 +174,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "pretrained.pt for `gustctrl train --from`.")
     p.add_argument("config", help="JSON or TOML training config")
     p.add_argument("--expert", default=None, metavar="SPEC", help="expert controller, e.g. p:kp=80")
-    p.add_argument("--episodes", type=_args.positive_int, default=None,
+    p.add_argument("--episodes", type=_args.limited("episodes"), default=None,
                    help="expert episodes to collect")
-    p.add_argument("--eval-episodes", type=_args.positive_int, default=16,
+    p.add_argument("--eval-episodes", type=_args.limited("episodes"), default=16,
                    help="episodes to compare the imitation with the expert on (default 16)")
     p.add_argument("--out", default=None, metavar="DIR", help="output directory")
     p.add_argument("--seed", type=_args.non_negative_int, default=None,
@@ -189,7 +189,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, metavar="PNG")
     p.add_argument("--label", action="append", default=None,
                    help="label per CSV, in order; equal labels are averaged as seeds")
-    p.add_argument("--window", type=_args.positive_int, default=50,
+    p.add_argument("--window", type=_args.limited("curve_window"), default=50,
                    help="moving-average window (default 50)")
     p.add_argument("--title", default=None)
     p.add_argument("--ylim", type=_args.range_pair, default=None, metavar="LO,HI",

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from gustctrl.gusts import GustSequence, sample_gusts
+from gustctrl.limits import check_limit
 
 #: Root entropy of every evaluation case set ("gustctrl-eval-v1" in ASCII). Training code
 #: must never seed with it; use `training_rng`.
@@ -90,6 +91,8 @@ def case_set(name: str, split: str = "eval", seed: int = 0) -> list[Case]:
     k, count = _n_gusts(match["name"]), int(match["count"])
     if count < 1:
         raise ValueError(f"case set {name!r}: count must be >= 1")
+    check_limit("gusts", k, f"case set {name!r}: its gust count")
+    check_limit("cases", count, f"case set {name!r}: its case count")
     if split == "eval":
         rngs = (case_rng(k, i) for i in range(count))
         prefix = f"{match['name']}-{count}"
@@ -128,7 +131,9 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
                                 f"{type(c).__name__}")
         return out
     if "+" in text:
-        return [c for part in text.split("+") for c in parse_cases(part)]
+        cases = [c for part in text.split("+") for c in parse_cases(part)]
+        check_limit("cases", len(cases), f"cases {text!r}")
+        return cases
     spec = text.strip().lower()
     split, seed = "eval", 0
     head, sep, rest = spec.partition(":")
@@ -169,6 +174,7 @@ def _cases_from_json(path: Path) -> list[Case]:
         data = data["cases"] if "cases" in data else [data]
     if not isinstance(data, list) or not data:
         raise ValueError(f"{path}: {_CASES_FORMAT}")
+    check_limit("cases", len(data), str(path))
     if all(isinstance(item, Mapping) and "gusts" not in item for item in data):
         data = [data]  # one case given as its list of gusts
 

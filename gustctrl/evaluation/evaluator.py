@@ -33,6 +33,7 @@ from gustctrl.controllers.spec import (
 from gustctrl.evaluation.cases import parse_cases
 from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import GustSequence
+from gustctrl.limits import check_limit
 from gustctrl.plant.base import Plant, PlantBatch, PlantList
 from gustctrl.plant.factory import make_plant, make_plant_batch
 from gustctrl.reward import RewardConfig
@@ -303,6 +304,8 @@ class Evaluator:
             raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
         if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
             raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        check_limit("workers", n_workers, "n_workers")
+        check_limit("batch", batch, "batch")
         if batch > 1 and runner is not None:
             raise ValueError("batch > 1 runs the cases on batched plants here or in worker "
                              "processes; it cannot be combined with a runner")

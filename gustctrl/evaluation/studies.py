@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -13,6 +14,7 @@ import numpy as np
 from gustctrl.controllers.spec import format_spec
 from gustctrl.evaluation.cases import parse_cases
 from gustctrl.evaluation.evaluator import EvaluationResult, Evaluator, PlantLike
+from gustctrl.limits import LIMITS, check_limit
 
 
 @dataclass
@@ -66,9 +68,12 @@ def sweep(make_spec: Callable[[float], Any], values: Iterable[float], cases: Any
           plant: PlantLike = "linear", *, parameter: str = "value",
           evaluator: Evaluator | None = None, **kw: Any) -> SweepResult:
     """Evaluate ``make_spec(v)`` for every value ``v``, all in one parallel batch."""
-    values = np.asarray(list(values), dtype=float)
+    most = int(LIMITS["sweep_values"].maximum)
+    values = np.asarray(list(itertools.islice(values, most + 1)), dtype=float)
     if values.size == 0:
         raise ValueError("sweep needs at least one value")
+    check_limit("sweep_values", values.size, "values",
+                detail="counted up to the limit + 1" if values.size > most else "")
     own = evaluator is None
     ev = Evaluator(plant, **kw) if own else evaluator
     try:
@@ -168,6 +173,7 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "linear", *,
         raise ValueError(f"method must be 'nelder-mead' or 'random', got {method!r}")
     if isinstance(max_evals, bool) or not isinstance(max_evals, int) or max_evals < 1:
         raise ValueError(f"max_evals must be a positive integer, got {max_evals!r}")
+    check_limit("epochs", max_evals, "max_evals")
     t_start = time.perf_counter()
     own = evaluator is None
     ev = Evaluator(plant, **kw) if own else evaluator

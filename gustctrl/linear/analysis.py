@@ -66,6 +66,9 @@ def pitch_model(pivot: str | float = "mid", model: str | AeroModel = "classical"
 
 def p_loop_matrix(kp: float, sampled: SampledModel) -> np.ndarray:
     """Closed-loop matrix of the P law acting one step late (module docstring)."""
+    if isinstance(kp, bool) or not isinstance(kp, int | float | np.number) \
+            or not math.isfinite(kp):
+        raise ValueError(f"kp must be a finite number, got {kp!r}")
     c, d = sampled.C[0], sampled.Da[0]
     Ad, Ba = sampled.Ad, sampled.Ba
     n = Ad.shape[0]

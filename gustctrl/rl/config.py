@@ -17,9 +17,13 @@ from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any, get_type_hints
 
+from gustctrl.controllers.base import DT_CONTROL as _PAPER_DT
 from gustctrl.env import GustLiftEnv
+from gustctrl.errors import file_problem
+from gustctrl.limits import check_limit
 from gustctrl.plant.base import check_observation_extras, pivot_offset
 from gustctrl.reward import RewardConfig
+from gustctrl.sim import episode_duration
 
 #: Vector environments `gustctrl.rl.rollout.make_vector_env` builds in one process tree; a
 #: Ray rollout actor builds its own environments with one of these. Absent (None): the
@@ -48,6 +52,11 @@ def _require(ok: bool, message: str) -> None:
 def _positive_int(section: str, name: str, value: Any) -> None:
     _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
              f"{section}.{name} must be an integer >= 1, got {value!r}")
+
+
+def _limited(section: str, name: str, value: Any, kind: str) -> None:
+    """``section.name`` is at most the limit ``kind`` of `gustctrl.limits.LIMITS`."""
+    check_limit(kind, value, f"{section}.{name}")
 
 
 def _in_range(section: str, name: str, value: Any, lo: float, hi: float,
@@ -92,9 +101,12 @@ class EnvConfig:
             raise ValueError(f"env.{exc}") from None
         _require(isinstance(self.n_gusts, int) and self.n_gusts >= 0,
                  f"env.n_gusts must be an integer >= 0, got {self.n_gusts!r}")
+        _limited("env", "n_gusts", self.n_gusts, "gusts")
         if self.episode_steps is not None:
             _positive_int("env", "episode_steps", self.episode_steps)
+            _limited("env", "episode_steps", self.episode_steps, "episode_steps")
         _positive_int("env", "window", self.window)
+        _limited("env", "window", self.window, "window")
         _require(isinstance(self.plant, str), f"env.plant must be a string, got {self.plant!r}")
 
     def env_kwargs(self) -> dict[str, Any]:
@@ -274,6 +286,10 @@ class PPOConfig:
             _positive_int("ppo", name, getattr(self, name))
         if self.num_steps is not None:
             _positive_int("ppo", "num_steps", self.num_steps)
+            _limited("ppo", "num_steps", self.num_steps, "episode_steps")
+        for name, kind in (("iterations", "iterations"), ("num_envs", "num_envs"),
+                           ("update_epochs", "epochs"), ("num_minibatches", "rollout_samples")):
+            _limited("ppo", name, getattr(self, name), kind)
         _require(isinstance(self.critic_warmup_iterations, int)
                  and not isinstance(self.critic_warmup_iterations, bool)
                  and 0 <= self.critic_warmup_iterations < self.iterations,
@@ -334,6 +350,9 @@ class PretrainConfig:
                  f"pretrain.expert must be a controller spec string, got {self.expert!r}")
         for name in ("episodes", "epochs", "batch_size"):
             _positive_int("pretrain", name, getattr(self, name))
+        for name, kind in (("episodes", "episodes"), ("epochs", "epochs"),
+                           ("batch_size", "rollout_samples"), ("dagger_rounds", "epochs")):
+            _limited("pretrain", name, getattr(self, name), kind)
         _require(self.loss in PRETRAIN_LOSSES, f"pretrain.loss must be one of "
                  f"{list(PRETRAIN_LOSSES)}, got {self.loss!r}")
         _require(isinstance(self.dagger_rounds, int) and not isinstance(self.dagger_rounds, bool)
@@ -399,6 +418,7 @@ class RayConfig:
                  f"ray.address must be 'local', 'auto' or a cluster address, got "
                  f"{self.address!r}")
         _positive_int("ray", "actors", self.actors)
+        _limited("ray", "actors", self.actors, "num_envs")
         if self.envs_per_actor is not None:
             _positive_int("ray", "envs_per_actor", self.envs_per_actor)
         _in_range("ray", "num_cpus", self.num_cpus, 0.0, 1e4)
@@ -449,12 +469,19 @@ class TrainConfig:
         _require(isinstance(self.seed, int) and 0 <= self.seed < 2**32,
                  f"seed must be an integer in [0, 2**32), got {self.seed!r}")
         _positive_int("config", "torch_threads", self.torch_threads)
+        _limited("config", "torch_threads", self.torch_threads, "threads")
         _check_flags("config", self)
         for section in ("env", "network", "ppo", "pretrain", "init", "ray"):
             part = getattr(self, section)
             if part is not None:
                 _check_flags(section, part)
                 part.validate()
+        # A rollout keeps a window per sample: bound the samples of one iteration.
+        steps = self.ppo.num_steps or self.env.episode_steps or round(
+            episode_duration(self.env.n_gusts) / _PAPER_DT)
+        check_limit("rollout_samples", self.ppo.num_envs * steps,
+                    "ppo.num_envs x the steps per environment",
+                    detail=f"{self.ppo.num_envs} x {steps}")
         if self.ppo.vector == "ray":
             self.ray.blocks(self.ppo.num_envs)
         return self
@@ -514,8 +541,10 @@ def _build(cls: type, data: Any, where: str) -> Any:
 def load_config(path: str | Path, **overrides: Any) -> TrainConfig:
     """Read a `TrainConfig` from a ``.json`` or ``.toml`` file (dotted ``overrides`` applied)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"config file {path} does not exist")
+    problem = file_problem(path)
+    if problem:
+        raise (FileNotFoundError if "exist" in problem else ValueError)(
+            f"config file {path} {problem}")
     text = path.read_text()
     try:
         if path.suffix == ".toml":
