@@ -4,10 +4,13 @@ A new run starts its policy from, in this order of precedence: a checkpoint give
 ``from_checkpoint`` or ``config.init.checkpoint`` (transfer; ``config.init`` says what to
 keep), expert pretraining when ``config.pretrain`` is set, or a fresh initialisation. A
 resumed run continues from ``out_dir/checkpoint.pt`` with the configuration saved there.
+Both hold the output directory for the whole run (`gustctrl.rl.rundir.own_run_dir`), so
+a second process on the same directory is refused instead of overwriting the first.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 from collections.abc import Callable
 from dataclasses import replace
@@ -36,6 +39,7 @@ from gustctrl.rl.pretrain import (
     make_expert,
     pretrain_policy,
 )
+from gustctrl.rl.rundir import own_run_dir
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
 __all__ = ["PRETRAINED_NAME", "pretrain", "train"]
@@ -60,6 +64,12 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
     cfg = config.validate().pretrain
     if cfg is None:
         raise ValueError("the configuration has no 'pretrain' section")
+    with own_run_dir(out_dir) if out_dir is not None else contextlib.nullcontext():
+        return _pretrain(config, cfg, out_dir, eval_episodes, progress)
+
+
+def _pretrain(config: TrainConfig, cfg: Any, out_dir: str | Path | None, eval_episodes: int,
+              progress: bool) -> tuple[ActorCritic, PretrainReport]:
     torch.set_num_threads(config.torch_threads)
     env = _episode_env(config, cfg.episodes)
     expert = make_expert(cfg.expert)
@@ -123,8 +133,23 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
     and ``env.plant_kwargs.device``, which are taken from it). ``execution`` overrides
     those execution settings (dotted keys, e.g. ``{"ppo.vector": "ray", "ray.address":
     "auto"}``).
+
+    Raises
+    ------
+    gustctrl.rl.rundir.RunDirectoryBusy
+        Another process is running in ``out_dir``.
     """
-    out = Path(out_dir)
+    if resume and not Path(out_dir).is_dir():  # before the lock would create it
+        raise FileNotFoundError(f"nothing to resume: {out_dir} does not exist")
+    with own_run_dir(out_dir):
+        return _train(config, Path(out_dir), resume, from_checkpoint, iterations, progress,
+                      callback, execution)
+
+
+def _train(config: TrainConfig | None, out: Path, resume: bool,
+           from_checkpoint: str | Path | None, iterations: int | None, progress: bool,
+           callback: Callable[[Trainer, dict[str, float]], Any] | None,
+           execution: dict[str, Any] | None) -> Trainer:
     if resume:
         if from_checkpoint is not None:
             raise ValueError("give either resume or from_checkpoint, not both")
