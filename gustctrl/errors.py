@@ -21,8 +21,8 @@ import warnings
 from pathlib import Path
 from typing import TextIO
 
-__all__ = ["PROG_ENV", "DivergenceError", "GustctrlError", "UsageError", "file_problem",
-           "one_line_warnings"]
+__all__ = ["PROG_ENV", "TRUST_ENV", "DivergenceError", "GustctrlError", "UsageError",
+           "file_problem", "one_line_warnings"]
 
 
 class GustctrlError(Exception):
@@ -54,6 +54,10 @@ class DivergenceError(GustctrlError, RuntimeError):
     def __reduce__(self):  # so that it crosses process boundaries with its fields
         return (type(self), (self.what, self.step, self.t, self.reason))
 
+
+#: Set to 1 by the command line's ``--trust-unsigned`` (so spawned workers inherit it); read
+#: by `gustctrl.deploy.runtime.OnnxController` when no ``trust_unsigned`` is given.
+TRUST_ENV = "GUSTCTRL_TRUST_UNSIGNED"
 
 #: Environment variable through which the command line tells the worker processes it
 #: spawns its name (``"gustctrl evaluate"``), so that their warnings are one line too.

@@ -198,13 +198,13 @@ def _flip_a_weight(path: Path) -> None:
     path.write_bytes(bytes(data))
 
 
-def test_shipped_models_carry_a_weights_digest(model):
-    from gustctrl.deploy.metadata import WEIGHTS_KEY, weights_sha256
+def test_shipped_models_carry_a_graph_digest(model):
+    from gustctrl.deploy.metadata import DIGEST_KEY, graph_sha256
 
-    for name in ("linear_mid_single", "ibpm_mid_single_pretrained"):
-        proto = onnx.load(str(REPO / "exported" / f"{name}.onnx"))
+    for path in sorted((REPO / "exported").glob("*.onnx")):
+        proto = onnx.load(str(path))
         meta = {p.key: p.value for p in proto.metadata_props}
-        assert meta[WEIGHTS_KEY] == weights_sha256(proto)
+        assert meta[DIGEST_KEY] == graph_sha256(proto), path.name
 
 
 @pytest.mark.parametrize("damage", ["flip-weight", "truncate"])
@@ -225,17 +225,24 @@ def test_damaged_onnx_is_refused_in_one_line(model, damage, capsys):
     assert "model.onnx" in err
 
 
-def test_onnx_without_a_digest_warns_once_and_runs(model):
-    from gustctrl.deploy.metadata import WEIGHTS_KEY
-    from gustctrl.deploy.runtime import OnnxController
+def test_onnx_without_a_digest_is_refused_unless_trusted(model, monkeypatch):
+    from gustctrl.deploy.metadata import DIGEST_KEY
+    from gustctrl.deploy.runtime import OnnxController, OnnxModelError
 
     proto = onnx.load(str(model))
-    keep = [p for p in proto.metadata_props if p.key != WEIGHTS_KEY]
+    keep = [p for p in proto.metadata_props if p.key != DIGEST_KEY]
     del proto.metadata_props[:]
     proto.metadata_props.extend(keep)
     onnx.save_model(proto, str(model))
-    with pytest.warns(UserWarning, match=f"no {WEIGHTS_KEY}"):
+    monkeypatch.delenv("GUSTCTRL_TRUST_UNSIGNED", raising=False)
+    with pytest.raises(OnnxModelError, match=f"no {DIGEST_KEY}.*--trust-unsigned"):
         OnnxController(model)
+    with pytest.warns(UserWarning, match=f"no {DIGEST_KEY}"):
+        OnnxController(model, trust_unsigned=True)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        OnnxController(model)  # once per file
+        OnnxController(model, trust_unsigned=True)  # once per file
+    monkeypatch.setenv("GUSTCTRL_TRUST_UNSIGNED", "1")  # what --trust-unsigned sets
+    OnnxController(model)
+    with pytest.raises(OnnxModelError, match="no "):
+        OnnxController(model, trust_unsigned=False)  # an explicit False wins

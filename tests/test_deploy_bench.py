@@ -7,6 +7,7 @@ import json
 
 import pytest
 
+from gustctrl.cli import main
 from gustctrl.cli.bench import register
 from gustctrl.deploy.bench import BAR_US, bench_controllers, control_period_s
 
@@ -47,9 +48,9 @@ def test_bench_cli_target_and_bad_arguments(capsys, tmp_path):
     args = parser.parse_args(["bench", "controller", "--decisions", "100", "--json"])
     assert args.func(args) == 0
     assert json.loads(capsys.readouterr().out)["decisions_per_controller"] == 100
-    args = parser.parse_args(["bench", "controller", "--decisions", "0"])
-    assert args.func(args) == 2
-    assert "decisions" in capsys.readouterr().err
-    args = parser.parse_args(["bench", "controller", "--onnx", str(tmp_path / "m.onnx")])
-    assert args.func(args) == 2
-    assert "--checkpoint" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        parser.parse_args(["bench", "controller", "--decisions", "0"])
+    assert "--decisions" in capsys.readouterr().err
+    assert main(["bench", "controller", "--onnx", str(tmp_path / "m.onnx")]) == 2
+    err = capsys.readouterr().err
+    assert "--checkpoint" in err and err.count("\n") == 1 and ": error: " in err

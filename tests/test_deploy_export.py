@@ -270,12 +270,37 @@ def test_unreadable_files_give_clear_errors(exported, tmp_path):
         OnnxController(tmp_path / "junk.onnx")
 
 
-def _edited(path, tmp_path, name, edit) -> str:
+def _edited(path, tmp_path, name, edit, restamp: bool = True) -> str:
+    """``path`` changed by ``edit``; re-stamped with its new digest (default), so that the
+    checks behind the digest are reached, as for a file someone edited and re-signed."""
+    from gustctrl.deploy.metadata import stamp_digest
+
     model = onnx.load(str(path))
     edit(model)
+    if restamp:
+        stamp_digest(model)
     out = tmp_path / name
     onnx.save_model(model, str(out))
     return out
+
+
+def test_any_edit_without_a_new_digest_is_refused_first(exported, tmp_path):
+    path = exported["mlp"][1]
+
+    def rewindow(model):
+        for p in model.metadata_props:
+            if p.key == "window":
+                p.value = str(WINDOW + 2)
+
+    def gemm_alpha(model):  # onnx.checker and onnxruntime take it; the answers change
+        gemm = next(n for n in model.graph.node if n.op_type == "Gemm")
+        kept = [a for a in gemm.attribute if a.name != "alpha"]
+        del gemm.attribute[:]
+        gemm.attribute.extend([*kept, onnx.helper.make_attribute("alpha", 2.0)])
+
+    for edit in (rewindow, gemm_alpha):
+        with pytest.raises(OnnxModelError, match=r"does not match the gustctrl\.graph_sha256"):
+            OnnxController(_edited(path, tmp_path, "e.onnx", edit, restamp=False))
 
 
 def test_missing_or_edited_metadata_gives_clear_errors(exported, tmp_path):
@@ -321,12 +346,15 @@ def test_a_static_batch_or_wrong_output_is_refused(exported, tmp_path):
     meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
     from onnx import TensorProto, helper
 
+    from gustctrl.deploy.metadata import stamp_digest
+
     graph = helper.make_graph(
         [helper.make_node("ReduceMean", [INPUT_NAME], [OUTPUT_NAME], axes=[1], keepdims=0)],
         "g", [helper.make_tensor_value_info(INPUT_NAME, TensorProto.FLOAT, ["b", WINDOW, 12])],
         [helper.make_tensor_value_info(OUTPUT_NAME, TensorProto.FLOAT, ["b", 12])])
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     helper.set_model_props(model, meta)
+    stamp_digest(model)
     onnx.save_model(model, str(tmp_path / "wide.onnx"))
     with pytest.raises(OnnxModelError, match=r"expected float32 \(batch, 1\)"):
         OnnxController(tmp_path / "wide.onnx")

@@ -121,18 +121,23 @@ def test_ship_records_the_task_from_the_checkpoint(root):
     assert sorted(p.name for p in (root / "exported").iterdir()) == ["demo.onnx"]
 
 
-def test_tampered_or_missing_files_are_reported_and_skipped(root):
+def test_tampered_or_missing_files_are_reported_and_refused(root, capsys):
     reg = root / "controllers" / "registry.json"
     ship("demo", root / "controllers" / "run", registry=reg)
     onnx_file = root / "exported" / "demo.onnx"
     onnx_file.write_bytes(onnx_file.read_bytes()[:-10])
     (entry,) = load_registry(reg)
     assert any("sha256" in p for p in entry.verify())
-    with pytest.warns(UserWarning, match="skipping shipped controller 'demo'"):
-        assert default_comparison_specs("mid", registry=reg) == []
+    # the built-in comparison refuses a damaged shipped controller, it does not drop it
+    with pytest.raises(RegistryError, match=r"shipped controller 'demo'.*sha256"):
+        default_comparison_specs("mid", registry=reg)
     with pytest.raises(RegistryError, match="sha256"):
         entry.load()
-    assert main(["controllers", "verify", "--registry", str(reg)]) == 1
+    capsys.readouterr()
+    assert main(["controllers", "verify", "--registry", str(reg)]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "demo" in captured.err and "sha256" in captured.err
+    assert captured.err.strip().splitlines()[-1].startswith("gustctrl controllers: error:")
     onnx_file.unlink()
     assert any("missing" in p for p in entry.verify())
 

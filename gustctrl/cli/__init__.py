@@ -27,7 +27,7 @@ import pkgutil
 import sys
 import warnings
 
-from gustctrl.errors import PROG_ENV, GustctrlError, one_line_warnings
+from gustctrl.errors import PROG_ENV, TRUST_ENV, GustctrlError, one_line_warnings
 
 #: Exceptions reported in one line; anything else is a bug and keeps its traceback.
 EXPECTED_ERRORS: tuple[type[BaseException], ...] = (GustctrlError, ValueError, TypeError,
@@ -37,8 +37,6 @@ EXPECTED_ERRORS: tuple[type[BaseException], ...] = (GustctrlError, ValueError, T
 _BUGS: tuple[type[BaseException], ...] = (NotImplementedError, RecursionError)
 
 DEBUG_ENV = "GUSTCTRL_DEBUG"
-#: Set by ``--trust-unsigned``; read by `gustctrl.deploy.runtime.OnnxController`.
-TRUST_ENV = "GUSTCTRL_TRUST_UNSIGNED"
 
 
 def _command_modules() -> list[str]:

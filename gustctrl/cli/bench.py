@@ -151,16 +151,11 @@ def _register_controller(targets: argparse._SubParsersAction) -> None:
 
 
 def run_controller(args: argparse.Namespace) -> int:
-    import sys
-
     from gustctrl.deploy.bench import bench_controllers
 
-    try:
-        res = bench_controllers(args.onnx, args.checkpoint, decisions=args.decisions,
-                                threads=args.threads)
-    except (ValueError, OSError) as exc:
-        print(f"gustctrl bench controller: {exc}", file=sys.stderr)
-        return 2
+    # a bad pair (missing file, another policy) is the CLI's one-line error, exit 2
+    res = bench_controllers(args.onnx, args.checkpoint, decisions=args.decisions,
+                            threads=args.threads)
     if args.json:
         print(json.dumps(res, indent=2))
         return 0

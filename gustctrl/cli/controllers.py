@@ -3,17 +3,25 @@
     gustctrl controllers list [--pivot P] [--plant K] [--json]
     gustctrl controllers verify
     gustctrl controllers ship NAME CHECKPOINT [--description TEXT] [--file ROLE=PATH ...]
+    gustctrl controllers reexport [NAME ...]
 
 ``list`` names each shipped controller with what it was trained on; ``verify`` checks
-every file against its recorded sha256 and the ONNX metadata against the entry; ``ship``
-exports a checkpoint to ``exported/NAME.onnx`` and records it.
+every file against its recorded sha256 and the ONNX model against its graph digest and
+the entry (an entry that passes is reported on stdout, one that fails on stderr, and
+any failure makes the exit status 2, as for every failure of the command line); ``ship``
+exports a checkpoint to ``exported/NAME.onnx`` and records it; ``reexport`` exports the
+shipped ONNX files again from their recorded checkpoints (after a change of the export
+format).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
+
+from gustctrl.errors import GustctrlError
 
 __all__ = ["register"]
 
@@ -39,7 +47,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="headline results as a JSON object")
     sh.add_argument("--replace", action="store_true", help="replace an entry of that name")
     sh.set_defaults(func=run_ship)
-    for q in (ls, ve, sh):
+    rx = sub.add_parser("reexport", help="export the shipped ONNX files again from their "
+                        "checkpoints and record their new sha256")
+    rx.add_argument("names", nargs="*", metavar="NAME", help="entries (default all)")
+    rx.set_defaults(func=run_reexport)
+    for q in (ls, ve, sh, rx):
         q.add_argument("--registry", type=Path, default=None,
                        help="registry file (default controllers/registry.json)")
     p.set_defaults(func=lambda a: (p.print_help(), 2)[1])
@@ -76,12 +88,27 @@ def run_verify(args: argparse.Namespace) -> int:
     from gustctrl.deploy.registry import load_registry
 
     entries = load_registry(args.registry)
-    bad = 0
+    bad = []
     for e in entries:
         problems = e.verify(deep=True)
-        bad += bool(problems)
-        print(f"{e.name}: " + ("ok" if not problems else "; ".join(problems)))
-    return 1 if bad else 0
+        if problems:
+            bad.append(e.name)
+            print(f"gustctrl controllers: {e.name}: {' '.join('; '.join(problems).split())}",
+                  file=sys.stderr, flush=True)
+        else:
+            print(f"{e.name}: ok", flush=True)
+    if bad:
+        raise GustctrlError(f"{len(bad)} of {len(entries)} shipped controllers fail "
+                            f"verification: {', '.join(bad)}")
+    return 0
+
+
+def run_reexport(args: argparse.Namespace) -> int:
+    from gustctrl.deploy.registry import reexport
+
+    for e in reexport(args.names or None, registry=args.registry):
+        print(f"re-exported {e.name}: {e.onnx} (sha256 {e.sha256['onnx'][:16]}...)")
+    return 0
 
 
 def run_ship(args: argparse.Namespace) -> int:

@@ -20,6 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.limits import check_limit
+
 __all__ = ["BAR_US", "CHORD_M", "SPEED_M_S", "bench_controllers", "control_period_s"]
 
 BAR_US = 100.0
@@ -54,6 +56,9 @@ def bench_controllers(onnx_path: str | Path | None = None,
     for name, value in (("decisions", decisions), ("blocks", blocks)):
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
             raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    check_limit("decisions", decisions, "decisions")
+    check_limit("decisions", warmup, "warmup")
+    check_limit("threads", threads, "threads")
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(f"warmup must be an integer >= 0, got {warmup!r}")
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
@@ -75,6 +80,7 @@ def bench_controllers(onnx_path: str | Path | None = None,
             "p": P(kp=20.0),
         }
         episode = _episode(onnx.pivot)
+        _check_same_policy(onnx, controllers["torch"], episode, onnx_path, checkpoint)
         controllers["onnx_session_run"] = _SessionOnly(onnx, episode)
         per = {name: [] for name in controllers}
         for block in range(-1, blocks):
@@ -127,6 +133,34 @@ def _models(onnx_path, checkpoint, tmp: Path) -> tuple[Path, Path, str]:
     save_checkpoint(tmp / "policy.pt", policy_state(policy, meta, None))
     export_policy(policy, tmp / "policy.onnx", meta)
     return tmp / "policy.onnx", tmp / "policy.pt", "untrained paper transformer"
+
+
+#: Largest |ONNX - torch| action on the same measurements for the two to count as one
+#: policy: ten times the exporter's own check (`gustctrl.deploy.export.VERIFY_ATOL`).
+SAME_POLICY_ATOL = 1e-4
+
+
+def _check_same_policy(onnx, torch_ctrl, episode: list, onnx_path, checkpoint) -> None:
+    """Refuse an ``--onnx``/``--checkpoint`` pair that is not one policy: timing a model
+    against another one's torch copy would compare two different controllers."""
+    ms = episode[: max(onnx.window + 5, 30)]
+    worst = 0.0
+    for ctrl in (onnx, torch_ctrl):
+        ctrl.reset()
+    try:
+        for m in ms:
+            worst = max(worst, abs(float(onnx(m)) - float(torch_ctrl(m))))
+    except ValueError as exc:  # e.g. another window or feature count
+        raise ValueError(f"--onnx {onnx_path} and --checkpoint {checkpoint} are not the same "
+                         f"policy ({exc}); give the checkpoint the ONNX file was exported "
+                         "from") from None
+    if not worst <= SAME_POLICY_ATOL:
+        raise ValueError(f"--onnx {onnx_path} and --checkpoint {checkpoint} are not the same "
+                         f"policy: their actions on the same {len(ms)} measurements differ by "
+                         f"up to {worst:.3g} (> {SAME_POLICY_ATOL:g}); give the checkpoint "
+                         "the ONNX file was exported from")
+    for ctrl in (onnx, torch_ctrl):
+        ctrl.reset()
 
 
 def _episode(pivot: float) -> list:

@@ -4,8 +4,9 @@ The graph is `ActorCritic.forward`, the deployable path: raw observation window 
 observation normalisation -> encoder -> policy mean -> clip to [-1, 1] -> physical
 alpha_ddot. Input ``observation_window`` is ``(batch, N, F)`` float32 with a symbolic
 batch axis, output ``alpha_ddot`` is ``(batch, 1)``. The metadata of
-`gustctrl.deploy.metadata` travels in ``metadata_props``, with the sha256 of the weights
-(``weights_sha256``) that `OnnxController` checks on every load.
+`gustctrl.deploy.metadata` travels in ``metadata_props``, with the digest of the whole
+model (``gustctrl.graph_sha256``, `gustctrl.deploy.metadata.graph_sha256`) that
+`OnnxController` checks on every load.
 
 How: torch's TorchScript exporter (``dynamo=False``). torch 2.x defaults to the dynamo
 exporter, which needs the optional ``onnxscript`` package and may write the weights to an
@@ -31,13 +32,7 @@ import onnx
 import torch
 
 from gustctrl import __version__
-from gustctrl.deploy.metadata import (
-    INPUT_NAME,
-    OUTPUT_NAME,
-    WEIGHTS_KEY,
-    build_metadata,
-    weights_sha256,
-)
+from gustctrl.deploy.metadata import INPUT_NAME, OUTPUT_NAME, build_metadata, stamp_digest
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
 
@@ -95,12 +90,12 @@ def to_onnx(policy: ActorCritic, plant_meta: dict[str, Any],
     model.producer_version = __version__
     model.doc_string = ("gustctrl lift controller: raw observation window (batch, N, F) -> "
                         "alpha_ddot (batch, 1); see metadata_props")
-    # The digest is taken over the weights as exported, so the runtime can refuse a file
-    # whose weights changed afterwards (onnx.checker and onnxruntime both accept those).
-    digest = {WEIGHTS_KEY: weights_sha256(model)}
-    for key, value in {**metadata, **(extra_metadata or {}), **digest}.items():
+    for key, value in {**metadata, **(extra_metadata or {})}.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, str(value)
+    # Last: the digest of the whole model as exported, so the runtime can refuse a file
+    # changed afterwards in any way (onnx.checker and onnxruntime accept most such edits).
+    stamp_digest(model)
     _verify(model, policy)
     return model
 

@@ -4,11 +4,13 @@ An exported ``.onnx`` file is the whole deployable controller, so everything a u
 to wire it to a plate lives in its ``metadata_props`` (string key/value pairs): the input
 layout (window length, feature order and units), the plant it was trained for (pivot,
 control step, action limits, sensor positions) and where it came from (the training
-configuration, its hash, the gustctrl version), and ``weights_sha256``, a digest of the
-weights (`weights_sha256`) that the runtime recomputes on every load, so a file whose weights
-were damaged after export is refused even though it still parses and runs. This module is
-the single definition of those keys; it imports neither torch nor onnx at import time, so
-the runtime can use it.
+configuration, its hash, the gustctrl version), and `DIGEST_KEY`, the digest of the whole
+model (`graph_sha256`: every node with its attributes, every initializer, the inputs and
+outputs, the opset and IR version, and every other metadata entry) that the runtime
+recomputes on every load, so a file changed after export in any way that could change
+what onnxruntime computes (a flipped weight, a Gemm's ``alpha``, an edited ``window``) is
+refused even though it still parses and runs. This module is the single definition of
+those keys; it imports neither torch nor onnx at import time, so the runtime can use it.
 """
 
 from __future__ import annotations
@@ -23,17 +25,18 @@ from typing import Any
 from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
 
 __all__ = [
+    "DIGEST_KEY",
     "FORMAT",
     "INPUT_NAME",
     "OUTPUT_NAME",
     "REQUIRED_KEYS",
-    "WEIGHTS_KEY",
     "MetadataError",
     "ModelInfo",
     "build_metadata",
     "config_hash",
     "feature_table",
-    "weights_sha256",
+    "graph_sha256",
+    "stamp_digest",
 ]
 
 #: Value of the ``gustctrl.format`` key; bumped when the layout below changes.
@@ -60,9 +63,11 @@ REQUIRED_KEYS = (
     "plant_meta",
 )
 
-#: Key of the weights digest. Not in `REQUIRED_KEYS`: files exported before it existed
-#: still load (with a warning).
-WEIGHTS_KEY = "weights_sha256"
+#: Key of the digest of the whole model (`graph_sha256`). Not in `REQUIRED_KEYS`: a file
+#: without it (exported by an older gustctrl, which digested the weights alone under
+#: ``weights_sha256``, or with the key removed) is refused unless the user trusts it
+#: explicitly (``--trust-unsigned``, ``trust_unsigned=True``).
+DIGEST_KEY = "gustctrl.graph_sha256"
 
 _UNITS = ("nondimensional: chord c = free-stream speed U = density rho = 1; time in c/U; "
           "angles in radians, alpha positive counter-clockwise with the flow along +x "
@@ -81,28 +86,38 @@ def config_hash(config: Any) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def weights_sha256(model: Any) -> str:
-    """sha256 of the weights of an ONNX ``ModelProto``, independent of how they are stored.
+def graph_sha256(model: Any) -> str:
+    """sha256 of an ONNX ``ModelProto`` as onnxruntime reads it, less the digest entry.
 
-    Every initializer and every ``Constant`` node's tensor, in name order, contributes its
-    name, element type, shape and values (as little-endian C-order bytes), so the digest
-    does not depend on raw_data versus typed-field storage or on the order of the graph.
+    The model is serialised deterministically (protobuf fields in field-number order)
+    with the `DIGEST_KEY` entry of ``metadata_props`` left out, so the digest covers
+    everything else the file holds: the IR version, the opset imports, every node (its
+    operator, domain, inputs, outputs and every attribute, e.g. a Gemm's ``alpha``), every
+    initializer and ``Constant`` tensor, the graph's inputs, outputs and value infos,
+    local functions, and the other metadata entries, including those the runtime reads
+    (``window``, ``action_limits``, ``pivot``...). It detects damage and edits; it is not a
+    signature against someone who recomputes it.
     """
-    from onnx import numpy_helper  # lazy: the metadata keys themselves need no onnx
+    from onnx import ModelProto  # lazy: the metadata keys themselves need no onnx
 
-    tensors = [(f"init:{t.name}", t) for t in model.graph.initializer]
-    for node in model.graph.node:
-        if node.op_type == "Constant":
-            for attr in node.attribute:
-                if attr.name == "value":
-                    tensors.append((f"const:{','.join(node.output)}", attr.t))
-    digest = hashlib.sha256()
-    for name, tensor in sorted(tensors, key=lambda item: item[0]):
-        values = numpy_helper.to_array(tensor)
-        values = values.astype(values.dtype.newbyteorder("<"), copy=False)
-        digest.update(f"{name}|{tensor.data_type}|{list(values.shape)}|".encode())
-        digest.update(values.tobytes(order="C"))
-    return digest.hexdigest()
+    copy = ModelProto()
+    copy.CopyFrom(model)
+    keep = [p for p in copy.metadata_props if p.key != DIGEST_KEY]
+    del copy.metadata_props[:]
+    copy.metadata_props.extend(keep)
+    return hashlib.sha256(copy.SerializeToString(deterministic=True)).hexdigest()
+
+
+def stamp_digest(model: Any) -> Any:
+    """Set the `DIGEST_KEY` entry of ``model`` (in place) to its `graph_sha256`; the last
+    change to a model before it is written."""
+    keep = [p for p in model.metadata_props if p.key != DIGEST_KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(keep)
+    digest = graph_sha256(model)  # before the entry is added (an empty one would count)
+    entry = model.metadata_props.add()
+    entry.key, entry.value = DIGEST_KEY, digest
+    return model
 
 
 def feature_table(sensor_positions: Sequence[float],

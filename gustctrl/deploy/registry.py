@@ -20,9 +20,8 @@ import json
 import math
 import os
 import tempfile
-import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -41,6 +40,7 @@ __all__ = [
     "default_registry_path",
     "get_shipped",
     "load_registry",
+    "reexport",
     "ship",
     "shipped_controllers",
 ]
@@ -128,7 +128,7 @@ class ShippedController:
             raise RegistryError(f"shipped controller {self.name!r}: " + "; ".join(problems))
         from gustctrl.deploy.runtime import OnnxController
 
-        return OnnxController(self.onnx, threads=threads)
+        return OnnxController(self.onnx, threads=threads, trust_unsigned=False)
 
     def verify(self, deep: bool = True) -> list[str]:
         """Problems with the entry's files (empty when all is well).
@@ -146,8 +146,8 @@ class ShippedController:
         if deep and not problems:
             from gustctrl.deploy.runtime import OnnxController
 
-            try:
-                info = OnnxController(self.onnx).info
+            try:  # a shipped file must carry its digest, whatever --trust-unsigned says
+                info = OnnxController(self.onnx, trust_unsigned=False).info
             except ValueError as exc:
                 return [str(exc)]
             if not math.isclose(info.pivot, self.pivot_offset, abs_tol=1e-12):
@@ -234,9 +234,10 @@ def default_comparison(pivot: str | float, plant: str | None = None,
     for entry in shipped_controllers(pivot, plant, registry=registry):
         problems = entry.verify(deep=False)
         if problems:
-            warnings.warn(f"skipping shipped controller {entry.name!r}: {'; '.join(problems)}",
-                          stacklevel=3)
-            continue
+            # refused, not skipped: a comparison that silently lacks a shipped controller
+            # looks complete and is not
+            raise RegistryError(f"shipped controller {entry.name!r}: {'; '.join(problems)}; "
+                                "`gustctrl controllers verify` lists every problem")
         out.append((entry.label, entry.spec()))
     return out
 
@@ -284,8 +285,12 @@ def default_comparison_specs(pivot: str | float, plant: str | None = None,
     Returns
     -------
     list of dict
-        ``{"type": "onnx", "path": <absolute path>}`` in registry order. Entries whose
-        files are missing or do not match their hash are skipped with a warning.
+        ``{"type": "onnx", "path": <absolute path>}`` in registry order.
+
+    Raises
+    ------
+    RegistryError
+        An entry's file is missing or does not match its recorded sha256.
     """
     return [spec for _, spec in default_comparison(pivot, plant, registry)]
 
@@ -332,6 +337,45 @@ def ship(name: str, checkpoint: str | Path, *, description: str = "",
     entries = [e for e in existing if e.name != name] + [entry]
     _write_registry(path, entries, root)
     return entry
+
+
+def reexport(names: list[str] | None = None, registry: str | Path | None = None
+             ) -> list[ShippedController]:
+    """Export the ONNX file of each entry (all, or those in ``names``) again from its
+    recorded checkpoint and record the new file's sha256; returns the entries re-exported.
+
+    The checkpoint must match its recorded sha256, so the new file comes from exactly the
+    policy that was shipped; the export is deterministic, so only what the exporter now
+    writes differently changes (e.g. a new digest format). ``gustctrl controllers
+    reexport`` runs this.
+    """
+    from gustctrl.deploy.export import export_checkpoint
+
+    path = Path(registry) if registry is not None else default_registry_path()
+    root = path.resolve().parent.parent
+    entries = load_registry(path)
+    known = {e.name for e in entries}
+    unknown = sorted(set(names or ()) - known)
+    if unknown:
+        raise RegistryError(f"no shipped controller(s) {unknown}; known: {sorted(known)}")
+    done, out = [], []
+    for e in entries:
+        if names and e.name not in names:
+            out.append(e)
+            continue
+        checkpoint = e.files.get("checkpoint")
+        if checkpoint is None:
+            raise RegistryError(f"shipped controller {e.name!r} records no checkpoint to "
+                                "export it from")
+        if not checkpoint.is_file() or _sha256(checkpoint) != e.sha256.get("checkpoint"):
+            raise RegistryError(f"shipped controller {e.name!r}: checkpoint {checkpoint} is "
+                                "missing or does not match its recorded sha256")
+        export_checkpoint(checkpoint, e.onnx)
+        new = replace(e, sha256={**e.sha256, "onnx": _sha256(e.onnx)})
+        out.append(new)
+        done.append(new)
+    _write_registry(path, out, root)
+    return done
 
 
 # -- internals -------------------------------------------------------------------------

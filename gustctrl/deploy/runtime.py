@@ -9,12 +9,16 @@ measurement after `reset` fills the window). Neither torch nor gymnasium is impo
 `OnnxController` implements the `gustctrl.controllers.Controller` protocol and is
 registered as controller type ``"onnx"``, so ``controller_from_spec("onnx:path=m.onnx")``,
 `gustctrl.sim.simulate` and `gustctrl.evaluation.evaluate` run it like a P or PID law.
-Every load recomputes the digest of the weights and refuses a file whose weights differ
-from the ``weights_sha256`` written at export (`check_weights`).
+Every load recomputes the digest of the whole model and refuses a file that differs from
+the ``gustctrl.graph_sha256`` written at export (`check_digest`): any edited node,
+attribute, weight, input or output, opset or metadata entry. A file without the digest is
+refused too, unless the caller trusts it explicitly (``trust_unsigned=True``, or
+``--trust-unsigned`` on the command line, which sets ``GUSTCTRL_TRUST_UNSIGNED=1``).
 """
 
 from __future__ import annotations
 
+import os
 import warnings
 from pathlib import Path
 from typing import Any
@@ -23,10 +27,17 @@ import numpy as np
 import onnxruntime as ort
 
 from gustctrl.controllers.window import ObservationWindow
-from gustctrl.deploy.metadata import WEIGHTS_KEY, MetadataError, ModelInfo, weights_sha256
+from gustctrl.deploy.metadata import (
+    DIGEST_KEY,
+    MetadataError,
+    ModelInfo,
+    graph_sha256,
+)
+from gustctrl.errors import TRUST_ENV
 from gustctrl.plant.base import Measurement, Plant, check_trained_setup
 
-__all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_weights", "open_session"]
+__all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_digest", "open_session",
+           "trusts_unsigned"]
 
 
 class OnnxModelError(ValueError):
@@ -75,29 +86,48 @@ def _session(path: Path, data: bytes, threads: int) -> ort.InferenceSession:
 _WARNED_NO_DIGEST: set[str] = set()
 
 
-def check_weights(path: str | Path, data: bytes, meta: dict[str, str]) -> None:
-    """Refuse a model whose weights do not match the ``weights_sha256`` of its metadata.
+def trusts_unsigned(trust_unsigned: bool | None = None) -> bool:
+    """``trust_unsigned``, or (None) whether ``$GUSTCTRL_TRUST_UNSIGNED`` says so."""
+    if trust_unsigned is not None:
+        if not isinstance(trust_unsigned, bool):
+            raise TypeError(f"trust_unsigned must be True or False, got {trust_unsigned!r}")
+        return trust_unsigned
+    return os.environ.get(TRUST_ENV, "").strip().lower() in ("1", "true", "yes")
 
-    A file exported before the digest existed is accepted with one warning per file (and
-    run); re-export it to get the check.
+
+def check_digest(path: str | Path, data: bytes, trust_unsigned: bool | None = None) -> None:
+    """Refuse a model that differs from the `DIGEST_KEY` digest recorded at export.
+
+    A model without the digest (an older export, or the key removed) is refused unless
+    ``trust_unsigned`` (default: ``$GUSTCTRL_TRUST_UNSIGNED``); then it loads with one
+    warning per file.
     """
     import onnx  # lazy: only the controller, not every user of this module, needs it
 
-    want = meta.get(WEIGHTS_KEY)
-    if want is None:
+    try:
+        model = onnx.load_from_string(data)
+    except Exception as exc:  # protobuf's DecodeError and friends: the file is damaged
+        raise OnnxModelError(f"{path}: the model cannot be parsed ({type(exc).__name__}); the "
+                             "file is damaged") from None
+    wanted = [p.value for p in model.metadata_props if p.key == DIGEST_KEY]
+    if len(wanted) > 1:
+        raise OnnxModelError(f"{path} carries {len(wanted)} {DIGEST_KEY} entries (edited "
+                             "after export); re-export it")
+    if not wanted:
+        if not trusts_unsigned(trust_unsigned):
+            raise OnnxModelError(
+                f"{path} carries no {DIGEST_KEY} (exported by an older gustctrl, or the key "
+                "was removed), so it cannot be checked; re-export it with `gustctrl export`, "
+                "or load it anyway with --trust-unsigned (trust_unsigned=True)")
         if str(path) not in _WARNED_NO_DIGEST:
             _WARNED_NO_DIGEST.add(str(path))
-            warnings.warn(f"{path} carries no {WEIGHTS_KEY} (exported before gustctrl recorded "
-                          "it), so its weights cannot be checked; re-export it", stacklevel=3)
+            warnings.warn(f"{path} carries no {DIGEST_KEY}; loaded unchecked because it is "
+                          "trusted (--trust-unsigned)", stacklevel=3)
         return
-    try:
-        have = weights_sha256(onnx.load_from_string(data))
-    except Exception as exc:  # protobuf's DecodeError and friends: the file is damaged
-        raise OnnxModelError(f"{path}: the weights cannot be read ({type(exc).__name__}); the "
-                             "file is damaged") from None
-    if have != want:
-        raise OnnxModelError(f"{path}: its weights do not match the {WEIGHTS_KEY} recorded at "
-                             "export (the file was damaged or edited); re-export it")
+    if graph_sha256(model) != wanted[0]:
+        raise OnnxModelError(f"{path} does not match the {DIGEST_KEY} recorded at export: "
+                             "its graph, weights, inputs/outputs, opset or metadata were "
+                             "damaged or edited; re-export it")
 
 
 class OnnxController:
@@ -109,29 +139,36 @@ class OnnxController:
         The exported model.
     threads : int
         onnxruntime intra-op threads (default 1, for latency).
+    trust_unsigned : bool, optional
+        Load a file that carries no graph digest (with a warning). Default:
+        ``$GUSTCTRL_TRUST_UNSIGNED`` (``--trust-unsigned``), else False.
 
     Raises
     ------
     OnnxModelError
-        The file is missing, unreadable or truncated, or its input is not
-        ``(batch, window, n_features)`` float32 / its output not ``(batch, 1)``.
+        The file is missing, unreadable or truncated, differs from its graph digest,
+        carries none (unless trusted), or its input is not ``(batch, window, n_features)``
+        float32 / its output not ``(batch, 1)``.
     MetadataError
         A metadata key is missing or invalid.
     """
 
     type_name = "onnx"
 
-    def __init__(self, path: str | Path, threads: int = 1) -> None:
+    def __init__(self, path: str | Path, threads: int = 1,
+                 trust_unsigned: bool | None = None) -> None:
         self.path = Path(path)
         self.threads = threads
         if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
             raise ValueError(f"threads must be an integer >= 1, got {threads!r}")
+        self.trust_unsigned = trust_unsigned
         data = _read_model(self.path)
         self._session = _session(self.path, data, threads)
+        # the digest first: an edited file is reported as edited, whatever else it breaks
+        check_digest(self.path, data, trust_unsigned)
         meta = self._session.get_modelmeta().custom_metadata_map
         self.info = ModelInfo.from_metadata(meta, source=str(self.path))
         self._input, self._output = self._check_io()
-        check_weights(self.path, data, meta)
         self.dt_control: float | None = self.info.dt_control
         self._window = ObservationWindow(self.info.window, self.info.n_features)
 
@@ -212,7 +249,10 @@ class OnnxController:
         self.check_plant(plant)
 
     def spec(self) -> dict[str, Any]:
-        return {"type": self.type_name, "path": str(self.path)}
+        spec: dict[str, Any] = {"type": self.type_name, "path": str(self.path)}
+        if self.trust_unsigned is not None:
+            spec["trust_unsigned"] = self.trust_unsigned
+        return spec
 
     def __repr__(self) -> str:
         return (f"OnnxController({str(self.path)!r}, {self.info.encoder}, window={self.window}, "
