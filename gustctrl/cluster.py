@@ -17,11 +17,12 @@ they do so only when called, so the rest of the package works without it.
 
 from __future__ import annotations
 
+import os
 import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from gustctrl.errors import GustctrlError
+from gustctrl.errors import PROG_ENV, TRUST_ENV, GustctrlError
 
 __all__ = ["ClusterError", "RayRunner", "connect", "require_ray", "valid_address"]
 
@@ -93,6 +94,12 @@ def connect(address: str = "local", option: str = "--ray", **init_kwargs: Any) -
         # No dashboard: it is only needed for job submission, which runs against a cluster
         # started with `ray start --head`, and it would slow every local start.
         init_kwargs.setdefault("include_dashboard", False)
+    # What the command line tells its workers (--trust-unsigned, its name) reaches Ray's too.
+    shared = {v: os.environ[v] for v in (PROG_ENV, TRUST_ENV) if v in os.environ}
+    if shared:
+        runtime_env = dict(init_kwargs.pop("runtime_env", None) or {})
+        runtime_env["env_vars"] = {**shared, **(runtime_env.get("env_vars") or {})}
+        init_kwargs["runtime_env"] = runtime_env
     try:
         ray.init(address=address, **init_kwargs)
     except (ConnectionError, ValueError, RuntimeError, TimeoutError) as exc:

@@ -316,7 +316,8 @@ class GustLiftEnv(gym.Env):
         commanded = self.to_physical(a)
         m, cut = self.plant.step(commanded)
         self._steps += 1
-        reward = step_reward(m.cl, m.action, self._prev_applied, bool(cut), self.reward_config)
+        reward = step_reward(m.cl, m.action, self._prev_applied, bool(cut), self.reward_config,
+                             step=self._steps, t=m.t)
         self._prev_applied = float(m.action)
         self._measurement = m
         terminated = bool(cut)

@@ -36,10 +36,11 @@ from typing import Any
 
 import numpy as np
 
-from gustctrl.controllers.base import Controller, Reference
+from gustctrl.controllers.base import Controller, Reference, require_controller
+from gustctrl.errors import DivergenceError
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
 from gustctrl.limits import check_limit
-from gustctrl.plant.base import Measurement, Plant, PlantBatch
+from gustctrl.plant.base import Measurement, Plant, PlantBatch, require_plant
 from gustctrl.reward import RewardConfig, episode_rewards
 
 __all__ = ["Trajectory", "episode_duration", "iter_batch", "metrics", "replay",
@@ -236,19 +237,28 @@ def metrics(traj: Trajectory) -> dict[str, float | int | bool]:
     err = traj.cl[1:] - traj.cl_ref[1:]
     a = traj.applied
     n = traj.n_steps
-    return {
-        "reward": float(np.sum(traj.rewards)),
-        "cl_norm": float(math.sqrt(np.sum(err**2) * dt)),
-        "action_norm": float(math.sqrt(np.sum(a**2) * dt)),
-        "iae": float(np.sum(np.abs(err)) * dt),
-        "ise": float(np.sum(err**2) * dt),
-        "peak_cl": float(np.max(np.abs(traj.cl[1:]))) if n else 0.0,
-        "max_alpha": float(np.max(np.abs(traj.alpha))),
-        "saturated_fraction": _saturated_fraction(a, traj.action_limits),
-        "n_steps": int(n),
-        "duration": float(n * dt),
-        "cut": bool(traj.cut),
-    }
+    with np.errstate(over="ignore", invalid="ignore"):  # reported below instead
+        out = {
+            "reward": float(np.sum(traj.rewards)),
+            "cl_norm": float(math.sqrt(np.sum(err**2) * dt)),
+            "action_norm": float(math.sqrt(np.sum(a**2) * dt)),
+            "iae": float(np.sum(np.abs(err)) * dt),
+            "ise": float(np.sum(err**2) * dt),
+            "peak_cl": float(np.max(np.abs(traj.cl[1:]))) if n else 0.0,
+            "max_alpha": float(np.max(np.abs(traj.alpha))),
+            "saturated_fraction": _saturated_fraction(a, traj.action_limits),
+            "n_steps": int(n),
+            "duration": float(n * dt),
+            "cut": bool(traj.cut),
+        }
+    # A metric that overflows (a lift of 1e200 squares to inf) is the run's divergence,
+    # never a number in a table, a cache entry or a JSON file.
+    bad = [k for k, v in out.items() if isinstance(v, float) and not math.isfinite(v)]
+    if bad:
+        raise DivergenceError("the run", n, float(traj.t[-1]) if n else 0.0,
+                              f"metric {bad[0]} = {out[bad[0]]} (peak |C_L| "
+                              f"{out['peak_cl']:.3g})")
+    return out
 
 
 def _saturated_fraction(applied: np.ndarray, limits: tuple[float, float]) -> float:
@@ -302,7 +312,8 @@ def _trajectory(plant: Plant | PlantBatch, controller: Controller, gusts: GustSe
               for name in ("t", "cl", "cd", "alpha", "alpha_dot")}
     ref_samples = ref.samples(series["t"])
     applied = np.array([float(h.action) for h in history[1:]])
-    rewards = episode_rewards(series["cl"][1:], applied, cut, reward, cl_ref=ref_samples[1:])
+    rewards = episode_rewards(series["cl"][1:], applied, cut, reward, cl_ref=ref_samples[1:],
+                              times=series["t"][1:])
     return Trajectory(
         cdp=np.array([np.asarray(h.cdp, dtype=float) for h in history]),
         cl_ref=ref_samples, commanded=np.array(commanded), applied=applied,
@@ -356,6 +367,8 @@ def simulate(plant: Plant, controller: Controller,
     --------
     simulate_batch : many runs at once on a batch of plants.
     """
+    require_plant(plant)
+    require_controller(controller)
     gusts = as_gust_sequence(gusts)
     reward = RewardConfig() if reward is None else reward
     n = resolve_steps(float(plant.dt_control), len(gusts), duration, n_steps)
@@ -390,6 +403,8 @@ def replay(plant: Plant, controller: Controller, traj: Trajectory) -> np.ndarray
     its output can be compared with ``traj.commanded`` on the same inputs, e.g. an
     exported controller against the policy it came from.
     """
+    require_plant(plant)
+    require_controller(controller)
     _start(controller, plant)
     ms = list(traj.measurements())[: traj.n_steps]
     return np.array([_command(controller, m, k) for k, m in enumerate(ms)])
@@ -414,15 +429,19 @@ def iter_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller
                reward: RewardConfig | None = None, cl_ref: Any = None,
                progress: bool = False) -> Iterator[tuple[int, Trajectory]]:
     """`simulate_batch`, yielding ``(run index, trajectory)`` as each run finishes."""
+    require_plant(plants, "plants", batch=True)
     gusts = [as_gust_sequence(g) for g in gusts]
     n_runs = len(gusts)
-    if isinstance(controllers, Sequence):
+    many = isinstance(controllers, Sequence) and not isinstance(controllers, str)
+    if many:
         ctrls = list(controllers)
         if len(ctrls) != n_runs:
             raise ValueError(f"give one controller per run ({n_runs}) or one for all, "
                              f"got {len(ctrls)}")
     else:
         ctrls = [controllers] * n_runs
+    for i, c in enumerate(ctrls):
+        require_controller(c, f"controllers[{i}]" if many else "controllers")
     steps = list(n_steps) if isinstance(n_steps, Sequence) else [n_steps] * n_runs
     if len(steps) != n_runs:
         raise ValueError(f"give one n_steps per run ({n_runs}) or one for all, got "

@@ -184,7 +184,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         for i, m in sorted(res.measurements.items()):
             cut = bool(res.cut[i])
             rewards[i] = step_reward(m.cl, m.action, self._prev_applied[i], cut,
-                                     self.reward_config)
+                                     self.reward_config, step=int(self._steps[i]) + 1, t=m.t)
             self._prev_applied[i] = float(m.action)
             self._steps[i] += 1
             terminated[i] = cut

@@ -155,7 +155,8 @@ def run(args: argparse.Namespace) -> int:
     payload = [r.to_dict() for r in results]
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(payload if len(payload) > 1 else payload[0], indent=1))
+        args.out.write_text(json.dumps(payload if len(payload) > 1 else payload[0], indent=1,
+                                   allow_nan=False))
     if args.json:
         print(json.dumps(payload if len(payload) > 1 else payload[0], indent=1))
         return 0

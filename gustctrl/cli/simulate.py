@@ -172,7 +172,8 @@ def run_episode(args: argparse.Namespace) -> int:
     (out / "trajectory.csv").write_text(traj.to_csv())
     summary = {"metrics": traj.metrics(), "gusts": gusts.to_list(), "plant": plant.config(),
                "controller": controller.spec()}
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float,
+                                                         allow_nan=False))
     save_figure(plot_histories({args.controller: traj}), out / "lift.png")
     written = ["trajectory.npz", "trajectory.csv", "summary.json", "lift.png"]
     if args.plant == "ibpm":

@@ -156,7 +156,8 @@ def run_kp(args: argparse.Namespace) -> int:
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         for pivot, res in results.items():
-            (args.out / f"sweep_{pivot}.json").write_text(json.dumps(res.to_dict(), indent=1))
+            (args.out / f"sweep_{pivot}.json").write_text(json.dumps(res.to_dict(), indent=1,
+                                                                            allow_nan=False))
             (args.out / f"sweep_{pivot}.csv").write_text(res.to_csv())
         reference = None
         if "quarter" in results and args.cases.startswith("single"):

@@ -22,7 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from gustctrl.plant.base import Measurement, Plant
+from gustctrl.plant.base import Measurement, Plant, require_plant
 
 __all__ = [
     "DT_CONTROL",
@@ -159,6 +159,20 @@ class Reference:
         return f"Reference(<{self._samples.size} samples>, dt={self.dt})"
 
 
+def require_controller(obj: Any, what: str = "controller") -> Any:
+    """``obj`` if it has the `Controller` interface (callable, ``reset``, ``check_plant`` or
+    ``bind``), else a TypeError naming ``what`` (a spec string names the way to build one)."""
+    if (callable(obj) and hasattr(obj, "reset")
+            and (hasattr(obj, "check_plant") or hasattr(obj, "bind"))):
+        return obj
+    hint = (f"; a spec string is not a controller, build one with "
+            f"gustctrl.controller_from_spec({obj!r})" if isinstance(obj, str | dict) else "")
+    text = repr(obj)
+    text = text if len(text) <= 60 else text[:57] + "..."
+    raise TypeError(f"{what} must be a Controller (e.g. gustctrl.P(kp=60)), got "
+                    f"{type(obj).__name__} {text}{hint}")
+
+
 class BaseController:
     """Shared plumbing for controllers: the control-step check and the default `bind`.
 
@@ -172,6 +186,7 @@ class BaseController:
 
     def check_plant(self, plant: Plant) -> None:
         """Refuse a plant whose control step differs from ``dt_control``."""
+        require_plant(plant, batch=True)
         if self.dt_control is None:
             return
         plant_dt = float(plant.dt_control)

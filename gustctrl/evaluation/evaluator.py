@@ -30,6 +30,7 @@ from gustctrl.controllers.spec import (
     describe_spec,
     format_spec,
 )
+from gustctrl.errors import one_line_warnings
 from gustctrl.evaluation.cases import parse_cases
 from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import GustSequence
@@ -202,9 +203,11 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def _one_thread() -> None:
     """Pool workers run one thread each: the pool already has a process per core, and
     torch's default of one thread per core would oversubscribe them (the solver's step is
-    then several times slower: benchmarks/threads_contention.py)."""
+    then several times slower: benchmarks/threads_contention.py). Their warnings take the
+    command line's one-line form when it started them (``$GUSTCTRL_PROG``)."""
     import torch
 
+    one_line_warnings()
     torch.set_num_threads(1)
 
 

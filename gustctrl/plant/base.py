@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.errors import DivergenceError
 from gustctrl.geometry import DEFAULT_SENSORS, PIVOTS, pivot_offset
 from gustctrl.gusts import GustSequence
 
 __all__ = ["DEFAULT_SENSORS", "OBSERVATION_EXTRAS", "PIVOTS", "BatchStep", "Measurement",
            "PitchLimitReached", "Plant", "PlantBatch", "PlantList", "SensorLayout",
            "check_observation_extras", "check_plant_kind", "check_trained_setup", "pivot_offset",
-           "plant_kind"]
+           "plant_kind", "require_plant"]
 
 #: Entries a policy may read beyond the paper's observation [C_dp(1..n), C_L, alpha], each a
 #: `Measurement` attribute, appended in the order asked for. Both are already in the window
@@ -94,6 +95,19 @@ class Measurement:
         return np.concatenate([np.asarray(self.cdp, dtype=float), [self.cl, self.alpha],
                                [float(getattr(self, name)) for name in extras]])
 
+    def nonfinite(self) -> str | None:
+        """Which value is NaN or infinite (``"C_L = inf"``), or None if all are finite."""
+        for name, label in (("cl", "C_L"), ("alpha", "alpha"), ("alpha_dot", "alpha_dot"),
+                            ("cd", "C_D")):
+            value = float(getattr(self, name))
+            if not math.isfinite(value):
+                return f"{label} = {value}"
+        cdp = np.asarray(self.cdp, dtype=float)
+        if not np.all(np.isfinite(cdp)):
+            i = int(np.flatnonzero(~np.isfinite(cdp))[0])
+            return f"C_dp at sensor {i + 1} = {cdp[i]}"
+        return None
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "t": float(self.t),
@@ -158,6 +172,17 @@ class Plant(SensorLayout, ABC):
     @abstractmethod
     def config(self) -> dict[str, Any]:
         """JSON-serialisable description of the plant (used as a cache key)."""
+
+    def _finite(self, m: Measurement, step: int) -> Measurement:
+        """``m``, or `gustctrl.errors.DivergenceError` if one of its values is NaN or inf:
+        a plant calls this before it keeps the state of a step, so a diverged plant stays
+        at its last good state, as the IBPM plant's solver does."""
+        reason = m.nonfinite()
+        if reason is not None:
+            raise DivergenceError(f"the {plant_kind(self) or type(self).__name__} plant", step,
+                                  m.t, f"{reason}; the plant is back at its state before "
+                                  "the step")
+        return m
 
     def _check_action(self, alpha_ddot: float) -> tuple[float, float]:
         """Validate a command and return (commanded, applied-after-saturation)."""
@@ -255,13 +280,34 @@ class PlantList(PlantBatch):
         for b in np.flatnonzero(mask).tolist():
             try:
                 measured[b], cut[b] = self.plants[b].step(float(a[b]))
-            except SolverDivergedError as exc:
+            except (SolverDivergedError, DivergenceError) as exc:
                 diverged[b] = exc
         self._ended |= cut
         return BatchStep(measured, cut, diverged)
 
     def config(self) -> dict[str, Any]:
         return self.plants[0].config()
+
+
+_PLANT_ATTRS = ("reset", "step", "dt_control", "action_limits", "config")
+
+
+def require_plant(obj: Any, what: str = "plant", *, batch: bool = False) -> Any:
+    """``obj`` if it is a plant (or, with ``batch``, a plant batch), else a TypeError naming
+    ``what``: the API's answer to ``simulate("linear", ...)``, instead of an AttributeError
+    from deep inside the loop. Any object with the `Plant` interface passes."""
+    if all(hasattr(obj, a) for a in _PLANT_ATTRS) and (batch or not isinstance(obj, PlantBatch)):
+        return obj
+    want = "a Plant (e.g. gustctrl.LinearPlant() or gustctrl.make_plant('linear'))" + (
+        " or a PlantBatch (gustctrl.make_plant_batch)" if batch else "")
+    hint = (f"; the kind name {obj!r} is not a plant, build one with "
+            f"gustctrl.make_plant({obj!r})" if isinstance(obj, str) else "")
+    raise TypeError(f"{what} must be {want}, got {type(obj).__name__} {_short(obj)}{hint}")
+
+
+def _short(obj: Any) -> str:
+    text = repr(obj)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def plant_kind(plant: Plant) -> str | None:
@@ -302,6 +348,7 @@ def check_trained_setup(what: str, plant: Plant, *, n_features: int,
     read the wrong signals. Quantities given as None are not checked (old checkpoints do
     not record every one). Another plant kind only warns (`check_plant_kind`).
     """
+    require_plant(plant, batch=True)
     have = plant.observation_size
     if have + len(extras) != n_features:
         n_sensors = n_features - 2 - len(extras)

@@ -168,7 +168,7 @@ class LinearPlant(Plant):
         self._k = 0
         self._cut = False
         w0 = float(forcing.w[0]) if forcing else 0.0
-        return self._measure(0.0, w0)
+        return self._finite(self._measure(0.0, w0), 0)
 
     def step(self, alpha_ddot: float) -> tuple[Measurement, bool]:
         if self._x is None:
@@ -180,13 +180,15 @@ class LinearPlant(Plant):
         m = self.sampled
         if self._gusts is not None:
             forcing, w_end = self._gusts.step(self._k)
-            x = m.Ad @ self._x + m.Ba * a + forcing
+            with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite
+                x = m.Ad @ self._x + m.Ba * a + forcing
         else:
             w_end = 0.0
-            x = m.Ad @ self._x + m.Ba * a
-        self._x = x
+            with np.errstate(over="ignore", invalid="ignore"):
+                x = m.Ad @ self._x + m.Ba * a
+        meas = self._finite(self._measure(a, w_end, x, self._k + 1), self._k + 1)
+        self._x = x  # kept only once the step is known to be finite
         self._k += 1
-        meas = self._measure(a, w_end)
         self._cut = abs(meas.alpha) > self.alpha_limit
         return meas, self._cut
 
@@ -224,10 +226,15 @@ class LinearPlant(Plant):
         }
 
     # -- helpers ------------------------------------------------------------------------
-    def _measure(self, a: float, w: float) -> Measurement:
+    def _measure(self, a: float, w: float, x: np.ndarray | None = None,
+                 k: int | None = None) -> Measurement:
+        """The measurement of state ``x`` at step ``k`` (default: the current ones)."""
         m = self.sampled
-        y = m.C @ self._x + m.Da * a + m.Dw * w
+        x = self._x if x is None else x
+        t = self.t if k is None else k * self.dt_control
+        with np.errstate(over="ignore", invalid="ignore"):  # reported by _finite instead
+            y = m.C @ x + m.Da * a + m.Dw * w
         return Measurement(
-            t=self.t, cdp=y[3:].copy(), cl=float(y[0]), cd=0.0, alpha=float(y[1]),
+            t=t, cdp=y[3:].copy(), cl=float(y[0]), cd=0.0, alpha=float(y[1]),
             alpha_dot=float(y[2]), action=float(a), extra={"upwash": w},
         )

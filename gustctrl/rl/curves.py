@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from gustctrl.errors import file_problem
+
 __all__ = ["moving_average", "plot_learning_curves", "read_curve_csv", "write_curve_csv"]
 
 
@@ -32,17 +34,34 @@ def write_curve_csv(path: str | Path, rows: Sequence[Mapping[str, float]]) -> Pa
 
 
 def read_curve_csv(path: str | Path) -> dict[str, np.ndarray]:
-    """Columns of a curve CSV as float arrays."""
+    """Columns of a curve CSV as float arrays; ValueError naming the file, and the row and
+    column of a value that is not a number (FileNotFoundError if it does not exist)."""
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"learning curve {path} does not exist")
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    problem = file_problem(path)
+    if problem:
+        raise (FileNotFoundError if "exist" in problem else ValueError)(
+            f"learning curve {path} {problem}")
+    try:
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    except (UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"learning curve {path} is not a CSV file ({exc})") from None
     if not rows:
         raise ValueError(f"learning curve {path} has no rows")
     if "mean_reward" not in rows[0]:
         raise ValueError(f"learning curve {path} has no 'mean_reward' column")
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    out = {}
+    for k in rows[0]:
+        values = []
+        for i, r in enumerate(rows):
+            try:
+                values.append(float(r[k]))
+            except (TypeError, ValueError):
+                # row i + 2: the header is line 1
+                raise ValueError(f"learning curve {path}, line {i + 2}, column {k!r}: "
+                                 f"{r[k]!r} is not a number") from None
+        out[k] = np.array(values)
+    return out
 
 
 def moving_average(x: np.ndarray, window: int = 50) -> np.ndarray:
