@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 from gustctrl.errors import UsageError
 
-__all__ = ["LIMITS", "Limit", "LimitError", "check_limit", "exceeds", "limit"]
+__all__ = ["LIMITS", "Limit", "LimitError", "check_limit", "exceeds", "limit", "limits_table"]
 
 
 class LimitError(UsageError):
@@ -41,7 +41,9 @@ class Limit:
     bounds: str
 
     def describe(self) -> str:
-        return f"{self.maximum:g} {self.unit}"
+        """``"1,000 values per sweep"``."""
+        m = self.maximum
+        return f"{int(m):,} {self.unit}" if float(m).is_integer() else f"{m:g} {self.unit}"
 
 
 _TABLE = (
@@ -69,13 +71,14 @@ _TABLE = (
     Limit("iterations", 100_000, "PPO iterations", "train --iterations, ppo.iterations"),
     Limit("num_envs", 1_024, "environments", "ppo.num_envs, ray.actors"),
     Limit("rollout_samples", 50_000, "samples per PPO iteration",
-          "ppo.num_envs x the episode steps (or ppo.num_steps)"),
+          "ppo.num_envs x the episode steps (or ppo.num_steps); also bounds "
+          "ppo.num_minibatches and pretrain.batch_size"),
     Limit("window", 100, "measurements per observation window",
           "env.window (a rollout keeps a window per sample)"),
     Limit("episodes", 10_000, "episodes",
           "pretrain --episodes/--eval-episodes, pretrain.episodes"),
     Limit("epochs", 10_000, "epochs or evaluations",
-          "ppo.update_epochs, pretrain.epochs, sweep pid --budget"),
+          "ppo.update_epochs, pretrain.epochs and dagger_rounds, sweep pid --budget"),
     Limit("decisions", 1_000_000, "timed decisions per controller", "bench controller --decisions"),
     Limit("bench_steps", 100_000, "steps per timed block", "bench solver/plant --steps"),
     Limit("repeats", 1_000, "timed blocks", "bench --repeats"),
@@ -93,6 +96,13 @@ def limit(kind: str) -> Limit:
         return LIMITS[kind]
     except KeyError:
         raise KeyError(f"no limit {kind!r}; known: {sorted(LIMITS)}") from None
+
+
+def limits_table() -> str:
+    """The limits as the Markdown table of docs/reliability.md (a test keeps them equal)."""
+    rows = ["| limit | at most | given by |", "|---|---|---|"]
+    rows += [f"| `{lim.name}` | {lim.describe()} | {lim.bounds} |" for lim in _TABLE]
+    return "\n".join(rows)
 
 
 def exceeds(kind: str, value: float, detail: str = "") -> str | None:

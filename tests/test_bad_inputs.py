@@ -6,6 +6,7 @@ traceback; a few run the real installed entry point in a subprocess, with and wi
 ``--debug``.
 """
 
+import itertools
 import json
 import math
 import os
@@ -36,6 +37,7 @@ def work(tmp_path, monkeypatch):
         "flat.json": '[{"Dy": 0.5}, {"Dy": -0.3, "t0": 1.0}]',
         "numbers.json": "[1, 2]",
         "truncated.npz": "PK\x03\x04 not really a zip",
+        "bad_curve.csv": "iteration,mean_reward\n1,2.5\n2,abc\n",
     }
     for name, text in files.items():
         (tmp_path / name).write_text(text)
@@ -83,6 +85,40 @@ CASES = [
     ("train-ray", ["train", "config.json", "--ray", "no-port"], "--ray"),
     ("evaluate-ray", ["evaluate", "-c", "none", "--ray", "host:port"], "--ray"),
     ("sweep-ray", ["sweep", "kp", "--ray", "ray://"], "--ray"),
+    # issue 40: every user-given size has a documented limit (gustctrl.limits)
+    ("sweep-values-limit", ["sweep", "kp", "--plant", "linear", "--values", "0:1e9:1e-9"],
+     "--values: range '0:1e9:1e-9': 1e+18 is above the limit of 1,000 values per sweep"),
+    ("sweep-values-nan", ["sweep", "kp", "--plant", "linear", "--values", "1,nan"], "--values"),
+    ("sweep-budget-limit", ["sweep", "pid", "--plant", "linear", "--budget", "1e9"], "--budget"),
+    ("sim-duration-limit", [*LIN, "--duration", "1e12"],
+     "--duration: 1e+12 is above the limit of 3,000 time units per episode"),
+    ("sim-gusts-limit", [*LIN, "--gusts", "100000"],
+     "--gusts: 100000 is above the limit of 64 gusts per episode"),
+    ("sim-flow-steps-limit", [*FLOW[:-2], "--time", "100", "--dt", "1e-9", "--out", "out"],
+     "solver steps per flow run"),
+    ("sim-dx-limit", [*FLOW[:1], "--flow", "--dx", "1e-5", "--no-progress", "--out", "out"],
+     "--dx"),
+    ("eval-cases-limit", ["evaluate", "--plant", "linear", "-c", "none", "--cases",
+                          "single-100000000"], "--cases single-100000000"),
+    ("eval-gust-count-limit", ["evaluate", "--plant", "linear", "-c", "none", "--cases",
+                               "n1000-2"], "gusts per episode"),
+    ("eval-steps-limit", ["evaluate", "--plant", "linear", "-c", "none", "--steps", "1e9"],
+     "--steps"),
+    ("eval-workers-limit", ["evaluate", "--plant", "linear", "-c", "none", "--workers", "5000"],
+     "--workers"),
+    ("eval-batch-limit", ["evaluate", "--plant", "linear", "-c", "none", "--batch", "100000"],
+     "--batch"),
+    ("train-iterations-limit", ["train", "config.json", "--iterations", "10000000"],
+     "--iterations"),
+    ("bench-decisions-limit", ["bench", "controller", "--decisions", "1000000000"],
+     "--decisions"),
+    # issue 40: messages give the right reason and name the file or option
+    ("train-dev-null", ["train", "/dev/null"], "/dev/null is not a regular file"),
+    ("train-folder", ["train", "."], ". is a folder"),
+    ("curves-broken-csv", ["curves", "bad_curve.csv", "--out", "c.png"],
+     "bad_curve.csv, line 3, column 'mean_reward': 'abc' is not a number"),
+    ("stability-inf-gain", ["linear", "stability", "--gains", "1,inf"], "--gains"),
+    ("stability-dt-nan", ["linear", "stability", "--dt", "nan"], "--dt"),
 ]
 
 
@@ -222,3 +258,276 @@ def test_debug_shows_the_traceback_of_every_command(work, argv, capsys):
     assert err.count("\n") == 1 and ": error: " in err
     with pytest.raises(Exception):  # noqa: B017 (whichever error the command raises)
         main([*argv, "--debug"])
+
+
+# == issue 40: the classes of the second reliability round ===================================
+REPO = Path(__file__).resolve().parents[1]
+TINY_RUN = {"name": "tiny", "seed": 0,
+            "env": {"plant": "linear", "pivot": "mid", "n_gusts": 1, "episode_steps": 10},
+            "ppo": {"iterations": 500, "num_envs": 2, "update_epochs": 1,
+                    "num_minibatches": 1},
+            "network": {"encoder": "mlp", "mlp_hidden": [8]}}
+
+
+# -- lost data: one process per run directory --------------------------------------------------
+_HOLD = ("import sys, time\n"
+         "from gustctrl.rl.rundir import own_run_dir\n"
+         "with own_run_dir(sys.argv[1]):\n"
+         "    print('held', flush=True)\n"
+         "    time.sleep(600)\n")
+
+
+def test_a_second_process_on_a_run_directory_is_refused_and_kill_9_frees_it(work, capsys):
+    (work / "tiny.json").write_text(json.dumps(TINY_RUN))
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD, "run"], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert _run_main(["train", "tiny.json", "--out", "run", "--iterations", "1",
+                          "--quiet"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "Traceback" not in err
+        assert f"run directory run is in use by another process (pid {holder.pid})" in err
+        assert not (work / "run" / "checkpoint.pt").exists()  # nothing of it was written
+    finally:
+        holder.kill()  # SIGKILL: the lock dies with the process, nothing is left to clean up
+        holder.wait()
+    assert main(["train", "tiny.json", "--out", "run", "--iterations", "1", "--quiet"]) == 0
+    assert (work / "run" / "checkpoint.pt").is_file()
+
+
+def test_the_run_lock_is_reentrant_in_one_process_and_released_after(tmp_path):
+    from gustctrl.rl.rundir import LOCK_NAME, RunDirectoryBusy, own_run_dir
+
+    with own_run_dir(tmp_path / "r"), own_run_dir(tmp_path / "r"):  # train -> pretrain
+        assert (tmp_path / "r" / LOCK_NAME).read_text().strip() == str(os.getpid())
+        probe = subprocess.run([sys.executable, "-c", _HOLD.replace("600", "0"),
+                                str(tmp_path / "r")], capture_output=True, text=True)
+        assert probe.returncode != 0 and RunDirectoryBusy.__name__ in probe.stderr
+    done = subprocess.run([sys.executable, "-c", _HOLD.replace("600", "0"), str(tmp_path / "r")],
+                          capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.strip() == "held"
+
+
+@pytest.mark.slow
+def test_two_train_processes_on_one_out(work):
+    """The issue's case: two `gustctrl train` on the same --out; the second gets one line."""
+    (work / "tiny.json").write_text(json.dumps(TINY_RUN))
+    first = subprocess.Popen([*_cli_cmd(), "train", "tiny.json", "--out", "same", "--quiet"],
+                             stderr=subprocess.PIPE, text=True)
+    try:
+        lock = work / "same" / ".gustctrl-run.lock"
+        for _ in range(600):
+            if lock.is_file() and lock.read_text().strip() == str(first.pid):
+                break
+            import time
+
+            time.sleep(0.1)
+        second = _cli(["train", "tiny.json", "--out", "same", "--quiet"])
+        assert second.returncode == 2 and second.stderr.count("\n") == 1
+        assert "run directory same is in use by another process" in second.stderr
+    finally:
+        first.kill()
+        first.wait()
+
+
+def _cli_cmd() -> list[str]:
+    script = Path(sys.executable).with_name("gustctrl")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gustctrl.cli"]
+
+
+# -- unbounded work: the limits of the API ------------------------------------------------------
+def test_the_api_refuses_what_the_command_line_refuses():
+    from gustctrl.evaluation import Evaluator, case_set
+    from gustctrl.limits import LIMITS, LimitError
+    from gustctrl.rl.config import TrainConfig
+    from gustctrl.sim import resolve_steps
+
+    rng = np.random.default_rng(0)
+    cases = [
+        (lambda: sample_gusts(100_000, rng), "number of gusts n: 100000"),
+        (lambda: GustSequence(tuple(Gust() for _ in range(65))), "gust sequence: 65"),
+        (lambda: case_set("single-100000000"), "case count: 100000000"),
+        (lambda: resolve_steps(0.03, duration=1e12), "duration: 1e\\+12"),
+        (lambda: resolve_steps(1e-9, duration=1.0), "control steps per episode"),
+        (lambda: resolve_steps(0.03, n_steps=10**9), "n_steps"),
+        (lambda: Evaluator("linear", n_workers=10**4), "n_workers"),
+        (lambda: Evaluator("linear", batch=10**6), "batch"),
+        (lambda: TrainConfig.from_dict({"ppo": {"num_envs": 10**6}}).validate(), "num_envs"),
+        (lambda: TrainConfig.from_dict({"ppo": {"num_envs": 1000}}).validate(),
+         "ppo.num_envs x the steps"),
+        (lambda: TrainConfig.from_dict({"env": {"window": 10**5}}).validate(), "env.window"),
+    ]
+    for make, message in cases:
+        with pytest.raises(LimitError, match=message):
+            make()
+    from gustctrl.evaluation import sweep_kp
+
+    endless = (float(i) for i in itertools.count())  # a generator is counted, not expanded
+    with pytest.raises(LimitError, match="values per sweep"):
+        sweep_kp(endless, "single-1")
+    assert all(lim.maximum > 0 and lim.unit for lim in LIMITS.values())
+
+
+def test_every_limit_is_documented():
+    from gustctrl.limits import limits_table
+
+    assert limits_table() in (REPO / "docs" / "reliability.md").read_text()
+
+
+# -- tampered ONNX ------------------------------------------------------------------------------
+def _edit_onnx(src: Path, dst: Path, edit) -> Path:
+    import onnx
+
+    model = onnx.load(str(src))
+    edit(model)
+    onnx.save_model(model, str(dst))
+    return dst
+
+
+def _gemm_alpha(model) -> None:
+    import onnx
+
+    gemm = next(n for n in model.graph.node if n.op_type == "Gemm")
+    kept = [a for a in gemm.attribute if a.name != "alpha"]
+    del gemm.attribute[:]
+    gemm.attribute.extend([*kept, onnx.helper.make_attribute("alpha", 2.0)])
+
+
+def _no_digest(model) -> None:
+    from gustctrl.deploy.metadata import DIGEST_KEY
+
+    keep = [p for p in model.metadata_props if p.key != DIGEST_KEY]
+    del model.metadata_props[:]
+    model.metadata_props.extend(keep)
+
+
+def test_a_changed_gemm_alpha_or_a_removed_digest_is_refused(work, capsys, monkeypatch):
+    from gustctrl.deploy.runtime import OnnxController, OnnxModelError
+
+    monkeypatch.delenv("GUSTCTRL_TRUST_UNSIGNED", raising=False)
+    shipped = REPO / "exported" / "linear_mid_single.onnx"
+    alpha = _edit_onnx(shipped, work / "alpha.onnx", _gemm_alpha)
+    bare = _edit_onnx(shipped, work / "bare.onnx", _no_digest)
+    import onnxruntime as ort
+
+    ort.InferenceSession(str(alpha), providers=["CPUExecutionProvider"])  # it still runs
+    with pytest.raises(OnnxModelError, match=r"alpha\.onnx does not match"):
+        OnnxController(alpha)
+    with pytest.raises(OnnxModelError, match=r"bare\.onnx carries no .*--trust-unsigned"):
+        OnnxController(bare)
+    sim = ["simulate", "--plant", "linear", "--no-progress", "--out", "o", "--controller"]
+    for path, names in ((alpha, "alpha.onnx does not match"), (bare, "bare.onnx carries no")):
+        assert main([*sim, f"onnx:path={path}"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and names in err
+    # the user's explicit trust: the CLI flag (anywhere) or the API argument
+    assert main([*sim, f"onnx:path={bare}", "--trust-unsigned"]) == 0
+    assert "GUSTCTRL_TRUST_UNSIGNED" not in os.environ  # not left behind by main()
+    OnnxController(bare, trust_unsigned=True)
+    with pytest.raises(OnnxModelError):
+        OnnxController(alpha, trust_unsigned=True)  # trust does not excuse a wrong digest
+
+
+# -- non-finite results -------------------------------------------------------------------------
+HUGE = [{"Dy": 0.5, "strength": 1e300}]
+
+
+def test_a_non_finite_lift_or_reward_is_a_divergence_never_a_number(work, capsys):
+    from gustctrl.controllers import NoControl
+    from gustctrl.errors import DivergenceError
+    from gustctrl.sim import simulate
+
+    gusts = GustSequence.from_list(HUGE)
+    with pytest.raises(DivergenceError, match=r"diverged at step 1 \(t = 0\.03\): reward -inf"):
+        simulate(LinearPlant(), NoControl(), gusts)
+    (work / "huge.json").write_text(json.dumps(HUGE))
+    assert main([*LIN, "--gusts-json", "huge.json"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "diverged at step 1" in err
+    assert not (work / "out" / "summary.json").exists()
+    assert main(["evaluate", "--plant", "linear", "-c", "none", "--cases", "huge.json",
+                 "--no-progress", "--out", "r.json"]) == 2
+    assert "diverged" in capsys.readouterr().err
+    assert not (work / "r.json").exists()
+    entries = list((work / "cache").rglob("*.json")) if (work / "cache").exists() else []
+    assert entries == []  # never cached
+
+
+def test_a_linear_plant_whose_state_overflows_diverges_and_keeps_its_last_state():
+    from gustctrl.errors import DivergenceError
+    from gustctrl.plant.base import PlantList
+
+    plant = LinearPlant()
+    plant.reset()
+    plant._x[:] = 1e308  # as a gust of strength 1e300 leaves it a few steps later
+    before = plant.snapshot()
+    with pytest.raises(DivergenceError, match="the linear plant diverged at step 1"):
+        plant.step(0.0)
+    assert plant.t == 0.0 and np.array_equal(plant.snapshot().x, before.x)
+    batch = PlantList([LinearPlant(), LinearPlant()])
+    batch.reset([None, None])
+    batch.plants[1]._x[:] = 1e308
+    out = batch.step([0.0, 0.0])
+    assert sorted(out.measurements) == [0] and isinstance(out.diverged[1], DivergenceError)
+
+
+# -- half-handled errors ------------------------------------------------------------------------
+def test_compare_refuses_a_shipped_controller_whose_file_is_missing_or_wrong(work, capsys,
+                                                                             monkeypatch):
+    import shutil
+
+    for name in ("controllers", "exported"):
+        (work / "repo" / name).mkdir(parents=True)
+    registry = json.loads((REPO / "controllers" / "registry.json").read_text())
+    entry = next(e for e in registry["controllers"] if e["name"] == "linear_mid_single")
+    shutil.copy(REPO / entry["onnx"], work / "repo" / entry["onnx"])
+    registry["controllers"] = [{**entry, "files": {}}]
+    (work / "repo" / "controllers" / "registry.json").write_text(json.dumps(registry))
+    monkeypatch.setenv("GUSTCTRL_REGISTRY", str(work / "repo" / "controllers" / "registry.json"))
+    onnx_file = work / "repo" / entry["onnx"]
+    onnx_file.write_bytes(onnx_file.read_bytes() + b"\0")
+    builtin = ["compare", "--plant", "linear", "--case", "single-15:0", "--out", "cmp",
+               "--workers", "1", "--no-progress"]
+    assert main(builtin) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "linear_mid_single" in err and "sha256" in err
+    onnx_file.unlink()
+    assert main(builtin) == 2
+    assert "is missing" in capsys.readouterr().err
+    assert not (work / "cmp" / "compare.md").exists()
+
+
+def test_worker_warnings_arrive_as_one_line(capfd, monkeypatch):
+    import warnings
+
+    from gustctrl.errors import PROG_ENV
+    from gustctrl.evaluation.evaluator import process_pool
+
+    monkeypatch.setenv(PROG_ENV, "gustctrl evaluate")
+    with process_pool(1) as pool:
+        pool.submit(warnings.warn, "a warning\nfrom a worker").result()
+    err = capfd.readouterr().err
+    assert err.strip().splitlines() == ["gustctrl evaluate: warning: a warning from a worker"]
+
+
+def test_the_api_names_a_plant_or_controller_argument_of_the_wrong_type():
+    import gustctrl
+
+    with pytest.raises(TypeError, match=r"plant must be a Plant .*got str 'linear'.*make_plant"):
+        gustctrl.simulate("linear", gustctrl.P(60))
+    with pytest.raises(TypeError, match=r"controller must be a Controller .*controller_from_spec"):
+        gustctrl.simulate(LinearPlant(), "p:kp=60")
+    with pytest.raises(TypeError, match="plant must be a Plant"):
+        gustctrl.P(60).bind("linear")
+    plants = gustctrl.make_plant_batch("linear", "mid", 2)
+    with pytest.raises(TypeError, match=r"controllers\[1\] must be a Controller"):
+        gustctrl.simulate_batch(plants, [gustctrl.P(60), 60], [None, None])
+
+
+def test_bench_controller_refuses_an_onnx_and_a_checkpoint_of_two_policies(work, capsys):
+    other = REPO / "controllers" / "ibpm_mid_single_kp50" / "pretrained.pt"
+    assert main(["bench", "controller", "--onnx", str(REPO / "exported" / "linear_mid_single.onnx"),
+                 "--checkpoint", str(other), "--decisions", "10"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "are not the same policy" in err and "--checkpoint" in err
