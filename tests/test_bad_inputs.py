@@ -299,7 +299,12 @@ def test_a_second_process_on_a_run_directory_is_refused_and_kill_9_frees_it(work
 def test_the_run_lock_is_reentrant_in_one_process_and_released_after(tmp_path):
     from gustctrl.rl.rundir import LOCK_NAME, RunDirectoryBusy, own_run_dir
 
+    (tmp_path / "r" / "policies").mkdir(parents=True)
+    left = [tmp_path / "r" / ".checkpoint.pt.x1.tmp", tmp_path / "r" / "policies" / ".i.pt.tmp"]
+    for f in left:  # what a writer killed mid-write leaves
+        f.write_text("partial")
     with own_run_dir(tmp_path / "r"), own_run_dir(tmp_path / "r"):  # train -> pretrain
+        assert not any(f.exists() for f in left)
         assert (tmp_path / "r" / LOCK_NAME).read_text().strip() == str(os.getpid())
         probe = subprocess.run([sys.executable, "-c", _HOLD.replace("600", "0"),
                                 str(tmp_path / "r")], capture_output=True, text=True)

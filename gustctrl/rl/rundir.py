@@ -9,6 +9,10 @@ asking for the same directory gets `RunDirectoryBusy` at once, naming the direct
 the owner's pid, instead of silently overwriting the first run's checkpoints and
 learning curve. Within one process the lock is re-entrant (``train`` holds it while its
 pretraining takes it again).
+
+Taking the directory also removes the temporary files (``.*.tmp``, in it and one folder
+below) that an owner killed in the middle of an atomic write left behind: only the owner
+writes there, and the previous one is dead.
 """
 
 from __future__ import annotations
@@ -59,6 +63,8 @@ def own_run_dir(out: str | os.PathLike) -> Iterator[Path]:
         return
     release = _acquire(out)
     _HELD[key] = 1
+    for stale in [*out.glob(".*.tmp"), *out.glob("*/.*.tmp")]:
+        stale.unlink(missing_ok=True)
     try:
         yield out
     finally:
