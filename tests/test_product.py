@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import os
 import re
 import subprocess
 import sys
@@ -244,11 +245,18 @@ def test_progress_bars_only_on_a_terminal_and_never_when_quiet(monkeypatch):
 def test_quiet_is_taken_from_anywhere_on_the_line(monkeypatch, capsys):
     from gustctrl import progress
 
-    monkeypatch.setenv(progress.QUIET_ENV, "0")  # undone after the test, whatever main sets
-    assert main(["controllers", "list", "--quiet"]) == 0
-    import os
+    seen = []
+    monkeypatch.setattr(progress, "notice", lambda m: seen.append(m))
+    monkeypatch.delenv(progress.QUIET_ENV, raising=False)
+    import gustctrl.cli.cache as cache_cli
 
-    assert os.environ.get(progress.QUIET_ENV) == "1"
+    def probe(args):
+        seen.append(os.environ.get(progress.QUIET_ENV))
+        return 0
+
+    monkeypatch.setattr(cache_cli, "run_info", probe)
+    assert main(["cache", "info", "--quiet"]) == 0  # a command with no --quiet of its own
+    assert seen == ["1"] and progress.QUIET_ENV not in os.environ  # restored afterwards
 
 
 def test_cache_info_and_clear(tmp_path, monkeypatch, capsys):

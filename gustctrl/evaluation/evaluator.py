@@ -31,9 +31,11 @@ from gustctrl.controllers.spec import (
     describe_spec,
     format_spec,
 )
+from gustctrl.errors import one_line_warnings
 from gustctrl.evaluation.cases import parse_cases
 from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import GustSequence
+from gustctrl.limits import check_limit
 from gustctrl.plant.base import Plant, PlantBatch, PlantList
 from gustctrl.plant.factory import make_plant, make_plant_batch
 from gustctrl.reward import RewardConfig
@@ -202,9 +204,11 @@ _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 def _one_thread() -> None:
     """Pool workers run one thread each: the pool already has a process per core, and
     torch's default of one thread per core would oversubscribe them (the solver's step is
-    then several times slower: benchmarks/threads_contention.py)."""
+    then several times slower: benchmarks/threads_contention.py). Their warnings take the
+    command line's one-line form when it started them (``$GUSTCTRL_PROG``)."""
     import torch
 
+    one_line_warnings()
     torch.set_num_threads(1)
 
 
@@ -304,6 +308,8 @@ class Evaluator:
             raise ValueError(f"n_workers must be a positive integer, got {n_workers!r}")
         if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
             raise ValueError(f"batch must be a positive integer, got {batch!r}")
+        check_limit("workers", n_workers, "n_workers")
+        check_limit("batch", batch, "batch")
         if batch > 1 and runner is not None:
             raise ValueError("batch > 1 runs the cases on batched plants here or in worker "
                              "processes; it cannot be combined with a runner")
