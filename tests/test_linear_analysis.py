@@ -244,8 +244,41 @@ def test_cli_controller_loop_poles(capsys):
     assert pid["poles"] != p["poles"]
 
 
+def test_cli_linear_controller_loop_poles(tmp_path, capsys):
+    # An LQG spec through --controller: the loop of its [cl, alpha] inputs with the model,
+    # the same poles as closed_loop_matrix; an LQG that reads the taps is refused.
+    spec = tmp_path / "lqg.json"
+    assert main(["linear", "design", "lqg", "--pivot", "quarter", "--model", "fitted",
+                 "--out", str(spec)]) == 0
+    capsys.readouterr()
+    assert main(["linear", "stability", "--pivot", "quarter", "--model", "fitted", "--json",
+                 "--controller", f"@{spec}"]) == 0
+    (loop,) = json.loads(capsys.readouterr().out)["controllers"]
+    ctrl = analysis.design_lqg("quarter", "fitted")
+    z = np.linalg.eigvals(analysis.closed_loop_matrix(
+        analysis.pitch_model("quarter", "fitted"), ctrl, measured=(0, 1)))
+    assert loop["stable"] and loop["spectral_radius"] == pytest.approx(np.abs(z).max(),
+                                                                       abs=1e-12)
+    assert analysis.loop_spectral_radius(ctrl, "quarter", "fitted") == pytest.approx(
+        loop["spectral_radius"], abs=1e-12)
+    # measuring alpha matters: the same controller read as [cl, action] is another loop
+    as_cl_only = np.linalg.eigvals(analysis.closed_loop_matrix(
+        analysis.pitch_model("quarter", "fitted"), ctrl[:, [0, 2]], measured=(0,)))
+    poles = np.array([complex(*v) for v in loop["poles"]])
+    assert not np.allclose(np.sort(np.abs(as_cl_only)), np.sort(np.abs(poles)), atol=1e-3)
+    taps = tmp_path / "lqg_taps.json"
+    assert main(["linear", "design", "lqg", "--pivot", "quarter", "--sensors",
+                 "--out", str(taps)]) == 0
+    capsys.readouterr()
+    assert main(["linear", "stability", "--pivot", "quarter", "--controller", f"@{taps}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "followed by action" in err[0]
+    with pytest.raises(ValueError, match="followed by 'action'"):
+        analysis.loop_poles(analysis.design_lqg("quarter", measure_sensors=True), "quarter")
+
+
 @pytest.mark.parametrize("spec, message", [
-    ("none", "only p and pid specs"),
+    ("none", "only p, pid and linear specs"),
     ("pid:kp=1,dt_control=0.02", "differs from --dt"),
     ("pid:kp=x", "--controller"),
 ])

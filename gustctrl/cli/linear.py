@@ -30,8 +30,9 @@ def _pole_entry(z: np.ndarray) -> dict:
 
 
 def _loop_controller(spec: str, dt: float):
-    """The P or PID of ``spec`` as the discrete StateSpace the loop analysis takes."""
-    from gustctrl.controllers import PID, P, controller_from_spec
+    """The P, PID or linear controller of ``spec`` as the discrete StateSpace the loop
+    analysis takes."""
+    from gustctrl.controllers import PID, LinearController, P, controller_from_spec
 
     try:
         ctrl = controller_from_spec(spec)
@@ -44,8 +45,23 @@ def _loop_controller(spec: str, dt: float):
             raise ValueError(f"--controller: its dt_control {ctrl.dt_control:g} differs from "
                              f"--dt {dt:g}")
         return ctrl, analysis.pid_statespace(ctrl.kp, ctrl.ki, ctrl.kd, ctrl.tf, dt=dt)
-    raise ValueError(f"--controller: only p and pid specs have a linear loop here, got "
-                     f"{spec!r}")
+    if isinstance(ctrl, LinearController):
+        if abs(ctrl.dt_control - dt) > 1e-12:
+            raise ValueError(f"--controller: its dt {ctrl.dt_control:g} differs from "
+                             f"--dt {dt:g}")
+        # the loop reads the plate model's outputs by these names (cdp taps are not in it)
+        names = [s.replace("[", "").replace("]", "") for s in ctrl.inputs]
+        if not names or names[-1] != "action" or any(
+                s not in ("cl", "alpha", "alpha_dot") for s in names[:-1]):
+            raise ValueError(f"--controller: a linear spec needs inputs from cl, alpha, "
+                             f"alpha_dot followed by action, got {ctrl.inputs}")
+        import control
+
+        ss = control.ss(ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.dt_control, inputs=names,
+                        outputs=["alpha_ddot"])
+        return ctrl, ss
+    raise ValueError(f"--controller: only p, pid and linear specs have a linear loop here, "
+                     f"got {spec!r}")
 
 
 def _pole_line(label: str, g: dict) -> str:
@@ -161,7 +177,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="comma-separated gains at which to print closed-loop poles")
     s.add_argument("--kp-max", type=float, default=1000.0, help="search |Kp| up to this")
     s.add_argument("--controller", action="append", metavar="SPEC",
-                   help="also print the linearised loop poles of this P or PID spec (off "
+                   help="also print the linearised loop poles of this P, PID or linear spec (off "
                    "saturation; repeatable), e.g. pid:kp=30,ki=1900,kd=2")
     s.add_argument("--json", action="store_true", help="print JSON")
     s.add_argument("--plot", metavar="PNG", help="write a spectral-radius sweep plot")

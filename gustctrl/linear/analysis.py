@@ -248,10 +248,22 @@ def pid_statespace(kp: float, ki: float = 0.0, kd: float = 0.0, tf: float | None
 
 def loop_poles(controller: control.StateSpace, pivot: str | float = "mid",
                model: str | AeroModel = "classical") -> np.ndarray:
-    """Discrete closed-loop poles of ``controller`` (input [cl, action]) in loop with the
-    sampled plate model at ``pivot``, sorted by decreasing modulus."""
+    """Discrete closed-loop poles of ``controller`` in loop with the sampled plate model at
+    ``pivot``, sorted by decreasing modulus.
+
+    The controller's inputs are measurements of the model by name (``cl``, ``alpha``,
+    ``alpha_dot``, in any order) followed by ``action``: [cl, action] for
+    `pid_statespace`, [cl, alpha, action] for `design_lqg` and `design_mixsyn`. Pressure
+    taps are not modelled here, so a controller that reads them is refused.
+    """
     sampled = pitch_model(pivot, model, float(controller.dt))
-    z = np.linalg.eigvals(closed_loop_matrix(sampled, controller, measured=(0,)))
+    labels = list(controller.input_labels)
+    outputs = list(sampled.sysd.output_labels)
+    if not labels or labels[-1] != "action" or any(s not in outputs for s in labels[:-1]):
+        raise ValueError(f"loop_poles needs controller inputs from {outputs} followed by "
+                         f"'action', got {labels}")
+    measured = [outputs.index(s) for s in labels[:-1]]
+    z = np.linalg.eigvals(closed_loop_matrix(sampled, controller, measured=measured))
     return z[np.argsort(-np.abs(z))]
 
 
