@@ -277,6 +277,26 @@ def test_cli_linear_controller_loop_poles(tmp_path, capsys):
         analysis.loop_poles(analysis.design_lqg("quarter", measure_sensors=True), "quarter")
 
 
+def test_cli_design_opt(tmp_path, capsys):
+    # --opt passes a design weight through: the written spec is design_lqg's with it, and
+    # differs from the default design; a key the design does not take is one line, exit 2.
+    out = tmp_path / "lqg.json"
+    assert main(["linear", "design", "lqg", "--pivot", "mid", "--model", "fitted",
+                 "--opt", "rate_scale=1", "--opt", "alpha_weight=0.1", "--out", str(out)]) == 0
+    spec = json.loads(out.read_text())
+    want = analysis.controller_spec(analysis.design_lqg("mid", "fitted", rate_scale=1.0,
+                                                       alpha_weight=0.1))
+    np.testing.assert_allclose(spec["D"], want["D"], rtol=1e-12)
+    default = analysis.controller_spec(analysis.design_lqg("mid", "fitted"))
+    assert not np.allclose(spec["D"], default["D"])
+    capsys.readouterr()
+    for bad, message in (("bandwidth=1", "lqg takes KEY=VALUE"), ("rate_scale=x", "not a number"),
+                         ("rate_scale=-1", "rate_scale must be")):
+        assert main(["linear", "design", "lqg", "--opt", bad, "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+
+
 @pytest.mark.parametrize("spec, message", [
     ("none", "only p, pid and linear specs"),
     ("pid:kp=1,dt_control=0.02", "differs from --dt"),

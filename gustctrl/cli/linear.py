@@ -109,13 +109,38 @@ def _stability(args: argparse.Namespace) -> int:
     return 0
 
 
+# The design parameters --opt may set: the float keywords of each design function.
+_DESIGN_OPTS = {
+    "lqg": ("cl_scale", "rate_scale", "alpha_weight", "gust_bandwidth", "gust_intensity",
+            "cl_noise", "alpha_noise", "cdp_noise", "accel_noise"),
+    "hinf": ("bandwidth", "peak", "low_freq_gain", "effort_weight", "integrator_shift"),
+}
+
+
+def _design_opts(kind: str, items: list[str]) -> dict[str, float]:
+    """``["KEY=VALUE", ...]`` -> keywords of the ``kind`` design, or one-line ValueError."""
+    opts: dict[str, float] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in _DESIGN_OPTS[kind]:
+            raise ValueError(f"--opt {item!r}: {kind} takes KEY=VALUE with KEY one of "
+                             f"{', '.join(_DESIGN_OPTS[kind])}")
+        try:
+            opts[key] = float(value)
+        except ValueError:
+            raise ValueError(f"--opt {item!r}: {value!r} is not a number") from None
+    return opts
+
+
 def _design(args: argparse.Namespace) -> int:
+    opts = _design_opts(args.kind, args.opt or [])
     if args.kind == "lqg":
         ctrl = analysis.design_lqg(args.pivot, args.model, args.dt,
-                                   measure_sensors=args.sensors)
+                                   measure_sensors=args.sensors, **opts)
     else:
         try:
-            ctrl = analysis.design_mixsyn(args.pivot, args.model, args.dt)
+            ctrl = analysis.design_mixsyn(args.pivot, args.model, args.dt, **opts)
         except ImportError as exc:
             print(f"gustctrl linear design hinf: {exc}", file=sys.stderr)
             return 1
@@ -187,6 +212,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("kind", choices=["lqg", "hinf"])
     common(d)
     d.add_argument("--sensors", action="store_true", help="LQG: also measure the 10 taps")
+    d.add_argument("--opt", action="append", metavar="KEY=VALUE",
+                   help="design parameter (repeatable). lqg: " + ", ".join(_DESIGN_OPTS["lqg"])
+                   + " (gustctrl.linear.analysis.design_lqg); hinf: "
+                   + ", ".join(_DESIGN_OPTS["hinf"]) + " (design_mixsyn)")
     d.add_argument("--out", required=True, help="output JSON file")
     d.set_defaults(func=_design)
 
