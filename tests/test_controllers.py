@@ -197,6 +197,37 @@ def test_shadow_pid_with_tracking_reads_only_the_applied_action_and_lifts():
     assert max(off) > 0.1
 
 
+def test_pid_window_weights_are_the_tracking_pid_on_a_window():
+    # Another controller drives, a shadow PID (kt = 1/dt, tracking the applied action)
+    # labels each step; from the second step on, sat(a_{k-1} + w @ window of lifts) is its
+    # label, to the derivative memory left out of a window of 20 (0.5^19 of D).
+    kp, ki, kd, tf, lim, n = 3.0, 20.0, 0.1, DT, (-1.0, 1.0), 20
+    pid = PID(kp, ki, kd, tf=tf, kt=1.0 / DT, limits=lim, track_applied=True)
+    w = pid.window_weights(n)
+    assert w.shape == (n,)
+    plant = FirstOrderPlant(tau=0.3, gain=-1.0, action_limits=lim)
+    pid.bind(plant)
+    drive = np.random.default_rng(5).uniform(-1.5, 1.5, 120)
+    m, lifts, worst = plant.reset(), [], 0.0
+    for k, a in enumerate(drive):
+        label = pid(m)
+        lifts.append(m.cl)
+        window = np.array(([lifts[0]] * n + lifts)[-n:])  # padded by repetition at reset
+        law = min(max(m.action + w @ window, lim[0]), lim[1])
+        if k == 0:  # bumpless: the PID gives a_{-1}, the padded window adds dt ki y_0
+            assert law == pytest.approx(label + DT * ki * lifts[0], abs=1e-12)
+        else:
+            worst = max(worst, abs(law - label))
+        m, _ = plant.step(float(a))
+    assert worst < 1e-5 and np.ptp(lifts) > 0.1
+    # a window too short to hold y_{k-1}, or a PID that is not a function of the window
+    for bad, match in ((lambda: pid.window_weights(1), "length"),
+                       (lambda: PID(kp, ki, kd).window_weights(n), "kt = 1/dt"),
+                       (lambda: PID(kp, ki, kt=1 / DT, cl_ref=0.1).window_weights(n), "C_Lref")):
+        with pytest.raises(ValueError, match=match):
+            bad()
+
+
 def test_pid_output_stays_within_bound_limits():
     pid = PID(1000.0, ki=100.0, kd=10.0)
     pid.bind(ToyPlant(action_limits=(-3.0, 2.0)))

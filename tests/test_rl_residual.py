@@ -1,4 +1,6 @@
-"""Residual policies (``network.residual_kp``): a fixed P law under the network's output."""
+"""Residual policies: a fixed base law under the network's output, the P law of
+``network.residual_kp`` or the PID of ``network.residual_pid`` (its velocity form on the
+observation window), in torch and ONNX."""
 
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from gustctrl.controllers import P
+from gustctrl.controllers import P, controller_from_spec
 from gustctrl.deploy.export import export_checkpoint
 from gustctrl.deploy.runtime import OnnxController
 from gustctrl.gusts import sample_gusts
@@ -28,12 +30,27 @@ CFG = {"seed": 3, "env": {"pivot": "mid", "n_gusts": 1,
        "ppo": {"num_envs": 2, "iterations": 1, "update_epochs": 1}}
 
 
+# The quarter-chord PID of controllers/baselines.json (kt = 1/dt).
+PID_SPEC = ("pid:kp=5.425375041170585,ki=285.46830835943086,kd=0.04611685804459731,tf=0.03,"
+            "kt=33.333333333333336")
+PID_CFG = {**CFG, "env": {**CFG["env"], "pivot": "quarter"},
+           "network": {"residual_pid": PID_SPEC}}
+
+
+def _trained(tmp_path_factory, cfg_dict, name):
+    out = tmp_path_factory.mktemp(name)
+    cfg = TrainConfig.from_dict(cfg_dict)
+    return out, cfg, train(cfg, out)
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("residual")
-    cfg = TrainConfig.from_dict(CFG)
-    trainer = train(cfg, out)
-    return out, cfg, trainer
+    return _trained(tmp_path_factory, CFG, "residual")
+
+
+@pytest.fixture(scope="module")
+def run_pid(tmp_path_factory):
+    return _trained(tmp_path_factory, PID_CFG, "residual_pid")
 
 
 def _save_zeroed(trainer, cfg, path):
@@ -98,3 +115,62 @@ def test_transfer_keeps_the_base_law(run):
 def test_bad_residual_gain_is_refused():
     with pytest.raises(ValueError, match=r"network\.residual_kp"):
         TrainConfig.from_dict({**CFG, "network": {"residual_kp": -1}}).validate()
+
+
+def test_zero_correction_is_the_pid_in_torch_and_onnx(run_pid, tmp_path):
+    out, cfg, trainer = run_pid
+    # the run's checkpoint, before the policy is zeroed in place: one iteration moved the
+    # zero-initialised output layer, so its gradient is not zero
+    trained = load_policy(load_checkpoint(out / "checkpoint.pt"))
+    assert trained.actor_mean[-1].weight.abs().max() > 0
+    assert (trainer.policy.cl_index, trainer.policy.action_index) == (10, 13)
+    with torch.no_grad():
+        trainer.policy.actor_mean[-1].weight.zero_()
+        trainer.policy.actor_mean[-1].bias.zero_()
+    path = tmp_path / "zeroed.pt"
+    save_checkpoint(path, policy_state(trainer.policy, trainer.plant_meta, cfg))
+    gusts = sample_gusts(1, np.random.default_rng(11))
+    want = simulate(LinearPlant(pivot="quarter"), controller_from_spec(PID_SPEC), gusts)
+    got = simulate(LinearPlant(pivot="quarter"), PolicyController.from_checkpoint(path), gusts)
+    assert np.abs(want.applied).max() > 0.3      # the PID does act on this gust (0.68)
+    np.testing.assert_allclose(got.applied, want.applied, atol=2e-4)
+    onnx = export_checkpoint(path, tmp_path / "zeroed.onnx")
+    deployed = simulate(LinearPlant(pivot="quarter"), OnnxController(onnx), gusts)
+    np.testing.assert_allclose(deployed.applied, want.applied, atol=2e-4)
+
+
+def test_fresh_policy_is_the_velocity_form_on_random_windows():
+    net = TrainConfig.from_dict(PID_CFG).network
+    policy = ActorCritic(20, 14, net, cl_index=10, action_index=13)
+    obs = torch.randn(64, 20, 14, dtype=torch.float64) * 0.1
+    obs[:, :, 13] = torch.randn(64, 20, dtype=torch.float64) * 8
+    w = torch.as_tensor(net.base_pid().window_weights(20))
+    law = torch.clamp(obs[:, -1, 13] + obs[:, :, 10] @ w, -10, 10).unsqueeze(-1)
+    with torch.no_grad():
+        torch.testing.assert_close(policy(obs.float()).double(), law, rtol=0, atol=2e-5)
+    assert (law.abs() > 1.0).any() and (law.abs() == 10).any()   # acts, and saturates
+
+
+def test_pid_spec_round_trip_and_bad_setups(run_pid):
+    policy = ActorCritic(20, 14, TrainConfig.from_dict(PID_CFG).network, cl_index=10,
+                         action_index=13)
+    again = ActorCritic.from_spec(policy.spec())
+    assert again.action_index == 13 and again.config.residual_pid == PID_SPEC
+    torch.testing.assert_close(again.pid_weights, policy.pid_weights)
+    assert "pid_weights" not in policy.state_dict()     # rebuilt from the config
+    # the applied action must be in the observation
+    no_action = {**PID_CFG, "env": {**PID_CFG["env"], "observation_extras": ["alpha_dot"]}}
+    with pytest.raises(ValueError, match="observation_extras"):
+        train(TrainConfig.from_dict(no_action), run_pid[0] / "no_action")
+    # a PID that is not a function of the window, or two base laws
+    for network, match in (({"residual_pid": "pid:kp=5,ki=285,kt=10"}, "kt = 1/dt"),
+                           ({"residual_pid": "p:kp=2"}, "not a pid"),
+                           ({"residual_pid": PID_SPEC, "residual_kp": 2.0}, "set one")):
+        with pytest.raises(ValueError, match=r"network\.residual_"):
+            TrainConfig.from_dict({**PID_CFG, "network": network}).validate()
+        with pytest.raises(ValueError, match=match):
+            TrainConfig.from_dict({**PID_CFG, "network": network}).validate()
+    # a transfer keeps the base law
+    with pytest.raises(ValueError, match="residual_pid"):
+        Trainer.initial_policy(TrainConfig.from_dict({**PID_CFG, "network": {}}),
+                               run_pid[0] / "checkpoint.pt")

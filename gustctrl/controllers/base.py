@@ -130,6 +130,11 @@ class Reference:
             return float(self._func(float(t)))
         return float(self.samples(np.array([t]))[0])
 
+    @property
+    def constant(self) -> float | None:
+        """The value of a constant reference; None for a callable or sampled one."""
+        return self._const
+
     def samples(self, t: np.ndarray) -> np.ndarray:
         """The reference at the times ``t`` (array in, array out)."""
         t = np.asarray(t, dtype=float)

@@ -233,6 +233,43 @@ class PID(BaseController):
             return v
         return min(max(v, self.limits[0]), self.limits[1])
 
+    def window_weights(self, length: int) -> np.ndarray:
+        """This PID as a function of a window of lifts and the last applied action.
+
+        With full back-calculation that tracks the applied action (``kt = 1/dt``,
+        ``track_applied``) and zero reference, the unsaturated output is the velocity form
+
+            v_k = a_{k-1} + kp (y_k - y_{k-1}) + dt ki y_{k-1} + D_k - D_{k-1},
+
+        and D_k, the filtered derivative, is a fixed linear function of the lifts (its
+        memory shrinks by tf / (tf + dt) per step). Returns ``w`` of shape ``(length,)``
+        with v_k = a_{k-1} + w @ [y_{k-length+1}, ..., y_k] (oldest first, as in an
+        `ObservationWindow`), the derivative started from zero at the window's oldest
+        lift. From the second call after `reset` on, this equals the PID's output to the
+        truncated derivative memory, (tf / (tf + dt))^(length - 1) of D; at the first call
+        the bumpless PID returns a_{-1} and a window padded by repetition gives a_{-1} +
+        dt ki y_0. A residual policy puts this law under its learned correction
+        (`gustctrl.rl.config.NetworkConfig.residual_pid`).
+        """
+        if isinstance(length, bool) or not isinstance(length, int) or length < 2:
+            raise ValueError(f"length must be an integer >= 2, got {length!r}")
+        if abs(self.kt * self.dt_control - 1.0) > 1e-9 or self.ki == 0.0:
+            raise ValueError(f"window_weights needs ki > 0 and kt = 1/dt_control "
+                             f"({1.0 / self.dt_control:g}), got ki = {self.ki:g}, kt = "
+                             f"{self.kt:g}: only then is the PID a function of the window")
+        if self.reference.constant != 0.0:  # a constant 0, not a callable or samples
+            raise ValueError("window_weights needs the reference C_Lref = 0")
+        dt = self.dt_control
+        c, b = self.tf / (self.tf + dt), self.kd / (self.tf + dt)
+        eye = np.eye(length)
+        d_prev = d = np.zeros(length)   # D_j as coefficients over the window's lifts
+        for j in range(1, length):
+            d_prev, d = d, c * d + b * (eye[j] - eye[j - 1])
+        w = d - d_prev
+        w[-1] += self.kp
+        w[-2] += dt * self.ki - self.kp
+        return w
+
     def spec(self) -> dict[str, Any]:
         return {
             "type": self.type_name, "kp": self.kp, "ki": self.ki, "kd": self.kd, "tf": self.tf,

@@ -134,6 +134,15 @@ class NetworkConfig:
     (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and a window
     unlike any seen in training still gets the P law's answer plus a bounded correction.
 
+    ``residual_pid`` (beyond the paper; default "", none) puts a PID under the policy
+    instead: a PID spec (``"pid:kp=...,ki=...,kd=...,tf=...,kt=33.333333333333336"``)
+    whose back-calculation is full (kt = 1/dt_control) and whose reference is 0, so that
+    the PID is a function of the window: its velocity form a_{k-1} + w @ (the window's
+    lifts) (`gustctrl.controllers.PID.window_weights`), with a_{k-1} the applied action
+    the window holds (``env.observation_extras`` must list ``"action"``). A new policy is
+    that PID (exactly from its second step on); the network learns a correction to it.
+    The exported controller carries the PID in these weights, with no state of its own.
+
     ``noise_correlation`` (beyond the paper; default 0, white) is the correlation rho of
     the exploration noise from one control step to the next. The noise is then the AR(1)
     process eps_t = rho * eps_{t-1} + sqrt(1 - rho^2) * std * xi_t (an Ornstein-Uhlenbeck
@@ -169,6 +178,7 @@ class NetworkConfig:
     obs_clip: float = 10.0
     critic_state: bool = False
     residual_kp: float = 0.0
+    residual_pid: str = ""
     noise_correlation: float = 0.0
     critic_noise: bool = False
 
@@ -194,11 +204,32 @@ class NetworkConfig:
         _in_range("network", "init_action_std", self.init_action_std, 0.0, 1e3, lo_open=True)
         _in_range("network", "obs_clip", self.obs_clip, 0.0, 1e6, lo_open=True)
         _in_range("network", "residual_kp", self.residual_kp, 0.0, 1e4)
+        if self.residual_pid:
+            _require(not self.residual_kp, "network.residual_pid and network.residual_kp "
+                     "are two base laws: set one")
+            self.base_pid()
         _in_range("network", "noise_correlation", self.noise_correlation, 0.0, 1.0,
                   hi_open=True)
         _require(not self.critic_noise or self.noise_correlation > 0,
                  "network.critic_noise needs correlated exploration (network.noise_correlation "
                  "> 0): with white noise nothing is carried over for the critic to read")
+
+
+    def base_pid(self) -> Any:
+        """The `gustctrl.controllers.PID` of ``residual_pid`` (None without one), checked
+        to be a function of the observation window; ValueError naming the key if not."""
+        if not self.residual_pid:
+            return None
+        from gustctrl.controllers import PID, controller_from_spec
+
+        try:
+            pid = controller_from_spec(self.residual_pid)
+            if not isinstance(pid, PID):
+                raise ValueError(f"it is a {pid.type_name!r} spec, not a pid")
+            pid.window_weights(2)
+        except (ValueError, TypeError, KeyError) as exc:
+            raise ValueError(f"network.residual_pid {self.residual_pid!r}: {exc}") from None
+        return pid
 
 
 @dataclass(frozen=True)

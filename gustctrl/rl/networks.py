@@ -40,6 +40,7 @@ __all__ = [
     "MLPEncoder",
     "TransformerEncoder",
     "make_encoder",
+    "meta_action_index",
 ]
 
 
@@ -183,19 +184,25 @@ class ActorCritic(nn.Module):
         Physical action limits; the policy acts in [-1, 1] mapped linearly onto them.
     cl_index : int, optional
         Column of C_L in the observation vector (default ``obs_size - 2``: the paper's
-        [C_dp(1..n), C_L, alpha] without extras); read by ``config.residual_kp``.
+        [C_dp(1..n), C_L, alpha] without extras); read by ``config.residual_kp`` and
+        ``config.residual_pid``.
+    action_index : int, optional
+        Column of the applied action (the observation extra ``"action"``); needed by
+        ``config.residual_pid``, whose velocity form starts from it.
 
     Notes
     -----
     `forward` is the deployable path: raw window -> normalisation -> encoder -> policy mean
     -> clip to [-1, 1] -> physical alpha_ddot, shape ``(batch, 1)``. With
     ``config.residual_kp`` the policy mean is the fixed P law on the newest raw C_L plus the
-    network's output (both in the normalised action space).
+    network's output (both in the normalised action space); with ``config.residual_pid``
+    it is the PID's velocity form on the raw window (the last applied action plus fixed
+    weights on the window's lifts) plus the network's output.
     """
 
     def __init__(self, window: int, obs_size: int, config: NetworkConfig | None = None,
                  action_low: float = -10.0, action_high: float = 10.0,
-                 cl_index: int | None = None) -> None:
+                 cl_index: int | None = None, action_index: int | None = None) -> None:
         super().__init__()
         config = config or NetworkConfig()
         config.validate()
@@ -205,6 +212,14 @@ class ActorCritic(nn.Module):
         if not 0 <= self.cl_index < int(obs_size):
             raise ValueError(f"cl_index must lie in [0, {int(obs_size) - 1}], got {cl_index!r}")
         self.config, self.window, self.obs_size = config, int(window), int(obs_size)
+        self.action_index = None if action_index is None else int(action_index)
+        pid = config.base_pid()
+        if pid is not None:
+            if self.action_index is None or not 0 <= self.action_index < self.obs_size:
+                raise ValueError("network.residual_pid reads the applied action: list "
+                                 "\"action\" in env.observation_extras")
+            if self.action_index == self.cl_index:
+                raise ValueError(f"action_index and cl_index are both {self.cl_index}")
         self.action_low, self.action_high = float(action_low), float(action_high)
         self.normalizer = ObservationNormalizer(obs_size, clip=config.obs_clip,
                                                 enabled=config.normalize_obs)
@@ -214,8 +229,14 @@ class ActorCritic(nn.Module):
         )
         hidden = [self.encoder.out_size, *config.head_hidden]
         self.actor_mean = _mlp(hidden, 1, out_std=0.01)
-        if config.residual_kp:
-            # A new residual policy is its P law exactly: CleanRL's 0.01 output scale would
+        # the PID's weights on the window's lifts (none without residual_pid): a buffer
+        # rebuilt from the config, not saved (state dicts of earlier policies lack it), and
+        # a constant of the exported ONNX graph
+        self.register_buffer("pid_weights", torch.as_tensor(
+            pid.window_weights(self.window) if pid is not None else [],
+            dtype=torch.float32), persistent=False)
+        if config.residual_kp or pid is not None:
+            # A new residual policy is its base law exactly: CleanRL's 0.01 output scale would
             # add an offset of ~0.1 alpha_ddot, which costs ~0.1 of reward on three gusts.
             # The last layer still learns (its gradient is the features, not zero).
             nn.init.zeros_(self.actor_mean[-1].weight)
@@ -273,16 +294,22 @@ class ActorCritic(nn.Module):
 
     def _mean(self, obs: torch.Tensor, belief_pi: torch.Tensor) -> torch.Tensor:
         mean = self.actor_mean(belief_pi)
-        if self.config.residual_kp:
+        if self.config.residual_kp or self.config.residual_pid:
             mean = mean + self.base_law(obs)
         return mean
 
     def base_law(self, obs: torch.Tensor) -> torch.Tensor:
-        """The residual policy's fixed P law (``config.residual_kp``) in the normalised
-        action space, ``(batch, 1)``: the policy mean less the network's correction."""
-        # On the raw (not normalised) newest lift.
-        p_law = self.config.residual_kp * obs[..., -1, self.cl_index:self.cl_index + 1]
-        return (p_law.to(self.action_half.dtype) - self.action_mid) / self.action_half
+        """The residual policy's fixed law (``config.residual_kp``: P; ``residual_pid``:
+        the PID's velocity form) in the normalised action space, ``(batch, 1)``: the
+        policy mean less the network's correction."""
+        # On the raw (not normalised) window.
+        if self.config.residual_pid:
+            lifts = obs[..., :, self.cl_index].to(self.pid_weights.dtype)
+            law = (obs[..., -1, self.action_index:self.action_index + 1].to(lifts.dtype)
+                   + (lifts @ self.pid_weights).unsqueeze(-1))
+        else:
+            law = self.config.residual_kp * obs[..., -1, self.cl_index:self.cl_index + 1]
+        return (law.to(self.action_half.dtype) - self.action_mid) / self.action_half
 
     def action_mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in the normalised action space, ``(batch, 1)``."""
@@ -371,7 +398,8 @@ class ActorCritic(nn.Module):
 
         return {"window": self.window, "obs_size": self.obs_size,
                 "config": asdict(self.config), "action_low": self.action_low,
-                "action_high": self.action_high, "cl_index": self.cl_index}
+                "action_high": self.action_high, "cl_index": self.cl_index,
+                "action_index": self.action_index}
 
     @classmethod
     def for_plant(cls, plant_meta: dict[str, Any],
@@ -380,11 +408,26 @@ class ActorCritic(nn.Module):
         (`gustctrl.env.plant_meta`): its window, observation size and action limits, with
         C_L read after the pressure taps."""
         lo, hi = plant_meta["action_limits"]
+        pid = (config or NetworkConfig()).base_pid()
+        if pid is not None and abs(pid.dt_control - float(plant_meta["dt_control"])) > 1e-12:
+            raise ValueError(f"network.residual_pid has dt_control {pid.dt_control:g}, the "
+                             f"plant's control step is {plant_meta['dt_control']:g}")
         return cls(plant_meta["window"], plant_meta["observation_size"], config, lo, hi,
-                   cl_index=len(plant_meta["sensor_positions"]))
+                   cl_index=len(plant_meta["sensor_positions"]),
+                   action_index=meta_action_index(plant_meta))
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any]) -> ActorCritic:
-        # Specs saved before cl_index existed have no residual law and the default layout.
+        # Specs saved before cl_index (action_index) existed have no residual law (PID).
         return cls(spec["window"], spec["obs_size"], NetworkConfig(**spec["config"]),
-                   spec["action_low"], spec["action_high"], spec.get("cl_index"))
+                   spec["action_low"], spec["action_high"], spec.get("cl_index"),
+                   spec.get("action_index"))
+
+
+def meta_action_index(plant_meta: dict[str, Any]) -> int | None:
+    """Column of the applied action in the observation vector of ``plant_meta``: after
+    [C_dp(1..n), C_L, alpha] at its place among the extras; None if it is not one."""
+    extras = list(plant_meta.get("observation_extras") or [])
+    if "action" not in extras:
+        return None
+    return len(plant_meta["sensor_positions"]) + 2 + extras.index("action")

@@ -47,7 +47,7 @@ from gustctrl import __version__
 from gustctrl.rl import curves
 from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_checkpoint
 from gustctrl.rl.config import PPOConfig, TrainConfig
-from gustctrl.rl.networks import ActorCritic
+from gustctrl.rl.networks import ActorCritic, meta_action_index
 from gustctrl.rl.normalization import ReturnScaler
 from gustctrl.rl.rollout import (
     LocalCollector,
@@ -322,6 +322,12 @@ class Trainer:
                 f"network.residual_kp is {config.network.residual_kp:g} but the policy of "
                 f"{checkpoint} was trained with residual_kp = {policy.config.residual_kp:g}; "
                 "set network.residual_kp to the checkpoint's")
+        if config.network.residual_pid != policy.config.residual_pid:
+            raise ValueError(
+                f"network.residual_pid is {config.network.residual_pid!r} but the policy of "
+                f"{checkpoint} was trained with residual_pid = "
+                f"{policy.config.residual_pid!r}; set network.residual_pid to the "
+                "checkpoint's")
         # How the run explores is the run's choice; the policy's function does not depend
         # on it. Set first: a value head that reads the noise needs it correlated.
         policy.config = replace(policy.config,
@@ -561,7 +567,11 @@ def check_policy_fits(policy: ActorCritic, plant_meta: dict[str, Any]) -> None:
         raise ValueError(f"the policy's action limits {limits} differ from the plant's "
                          f"{plant_meta['action_limits']}")
     n_sensors = len(plant_meta.get("sensor_positions", []))
-    if policy.config.residual_kp and policy.cl_index != n_sensors:
-        raise ValueError(f"the policy's residual P law reads C_L in column {policy.cl_index}, "
+    if (policy.config.residual_kp or policy.config.residual_pid) and policy.cl_index != n_sensors:
+        raise ValueError(f"the policy's residual law reads C_L in column {policy.cl_index}, "
                          f"the environment puts it in column {n_sensors}")
+    if policy.config.residual_pid and policy.action_index != meta_action_index(plant_meta):
+        raise ValueError(f"the policy's residual PID reads the applied action in column "
+                         f"{policy.action_index}, the environment puts it in column "
+                         f"{meta_action_index(plant_meta)}")
 
