@@ -36,6 +36,7 @@ __all__ = [
     "RegistryError",
     "ShippedController",
     "baseline_specs",
+    "best_classical",
     "default_comparison",
     "default_comparison_specs",
     "default_registry_path",
@@ -241,28 +242,55 @@ def default_comparison(pivot: str | float, plant: str | None = None,
     return out
 
 
-def baseline_specs(pivot: str | float, path: str | Path | None = None
-                   ) -> list[tuple[str, dict[str, Any]]]:
-    """``(label, spec)`` of the classical baselines recorded for ``pivot``.
-
-    ``controllers/baselines.json`` names, per pivot, the best P gain of the IBPM sweep
-    and the tuned PID, each with the command and result it came from; no control is
-    always first.
-    """
+def _baseline_items(pivot: str | float, path: str | Path | None) -> list[Mapping[str, Any]]:
+    """The entries of ``baselines.json`` for ``pivot``, each checked for 'label' and
+    'spec' (and a list of case-set names under 'best_for', where given)."""
     file = Path(path) if path else default_registry_path().with_name("baselines.json")
     key = pivot if isinstance(pivot, str) else f"{float(pivot):g}"
-    out: list[tuple[str, dict[str, Any]]] = [("no control", {"type": "none"})]
     if not file.exists():
-        return out
+        return []
     try:
         data = json.loads(file.read_text())
     except (OSError, ValueError) as exc:
         raise RegistryError(f"{file}: unreadable baselines file ({exc})") from None
-    for item in data.get(key, []):
+    items = data.get(key, [])
+    for item in items:
         if not isinstance(item, Mapping) or "spec" not in item or "label" not in item:
             raise RegistryError(f"{file}: each baseline needs 'label' and 'spec', got {item!r}")
-        out.append((str(item["label"]), dict(item["spec"])))
+        best = item.get("best_for", [])
+        if not isinstance(best, list) or not all(isinstance(c, str) for c in best):
+            raise RegistryError(f"{file}: 'best_for' of {item['label']!r} must be a list of "
+                                f"case-set names, got {best!r}")
+    return items
+
+
+def baseline_specs(pivot: str | float, path: str | Path | None = None,
+                   everything: bool = False) -> list[tuple[str, dict[str, Any]]]:
+    """``(label, spec)`` of the classical baselines recorded for ``pivot``.
+
+    ``controllers/baselines.json`` names, per pivot, the best P gain of the IBPM sweep,
+    the tuned PIDs and the linear designs (LQG, H-infinity), each with the command and
+    result it came from; no control is always first. An entry with ``"in_comparison":
+    false`` (a weak design kept for the record) is left out unless ``everything``.
+    """
+    out: list[tuple[str, dict[str, Any]]] = [("no control", {"type": "none"})]
+    for item in _baseline_items(pivot, path):
+        if everything or item.get("in_comparison", True):
+            out.append((str(item["label"]), dict(item["spec"])))
     return out
+
+
+def best_classical(pivot: str | float, cases: str, path: str | Path | None = None
+                   ) -> tuple[str, dict[str, Any]] | None:
+    """``(label, spec)`` of the best classical controller recorded for ``pivot`` on the
+    case set ``cases`` (e.g. ``"three-45"``: the entry whose ``best_for`` names it), or
+    None where no entry does. The bar a learned controller is measured against.
+    """
+    found = [item for item in _baseline_items(pivot, path) if cases in item.get("best_for", [])]
+    if len(found) > 1:
+        raise RegistryError(f"baselines for {pivot!r}: {len(found)} entries are 'best_for' "
+                            f"{cases!r} ({', '.join(str(i['label']) for i in found)})")
+    return (str(found[0]["label"]), dict(found[0]["spec"])) if found else None
 
 
 def default_comparison_specs(pivot: str | float, plant: str | None = None,
