@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import json
 import math
 
@@ -202,6 +203,43 @@ def test_controller_window_is_padded_like_the_environment(exported):
         assert got == pytest.approx(float(ctrl.predict(rows)[0, 0]), abs=1e-6)
     ctrl.reset()
     assert ctrl(ms[0]) == first
+
+
+def test_a_copy_runs_beside_the_original(exported):
+    # gustctrl.sim.iter_batch gives each concurrent run a deepcopy of one controller:
+    # the copy has its own window and shares the session (which cannot be copied)
+    _, path = exported["transformer"]
+    ctrl = OnnxController(path)
+    rng = np.random.default_rng(5)
+    a, b = [_measurement(k, rng) for k in range(4)], [_measurement(k, rng) for k in range(4)]
+    for m in a[:2]:
+        ctrl(m)
+    twin = copy.deepcopy(ctrl)
+    assert twin.session is ctrl.session and twin._window is not ctrl._window
+    twin.reset()
+    fresh = OnnxController(path)
+    for m in b:  # the copy runs another episode; the original's window is untouched
+        assert twin(m) == fresh(m)
+    alone = OnnxController(path)
+    for m in a[:2]:
+        alone(m)
+    assert [ctrl(m) for m in a[2:]] == [alone(m) for m in a[2:]]
+
+
+def test_batched_runs_of_one_onnx_controller(exported):
+    # the batched loop copies the controller per slot; the runs equal one-by-one runs
+    from gustctrl.gusts import sample_gusts
+    from gustctrl.plant.factory import make_plant_batch
+    from gustctrl.sim import simulate, simulate_batch
+
+    _, path = exported["mlp"]
+    rng = np.random.default_rng(2)
+    gusts = [sample_gusts(1, rng) for _ in range(3)]
+    one = [simulate(LinearPlant(), OnnxController(path), g, n_steps=20).applied for g in gusts]
+    batch = simulate_batch(make_plant_batch("linear", "mid", 3), OnnxController(path), gusts,
+                           n_steps=20)
+    for got, want in zip(batch, one, strict=True):
+        np.testing.assert_allclose(got.applied, want, rtol=0, atol=1e-6)
 
 
 def test_a_bad_measurement_is_refused_without_touching_the_window(exported):

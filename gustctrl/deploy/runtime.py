@@ -15,6 +15,7 @@ from the ``weights_sha256`` written at export (`check_weights`).
 
 from __future__ import annotations
 
+import copy
 import warnings
 from pathlib import Path
 from typing import Any
@@ -175,6 +176,15 @@ class OnnxController:
         return dict(self._session.get_modelmeta().custom_metadata_map)
 
     # -- Controller protocol ----------------------------------------------------------------
+    def __deepcopy__(self, memo: dict[int, Any]) -> OnnxController:
+        """A controller for a concurrent run (`gustctrl.sim.iter_batch` copies one per slot):
+        its own observation window, the same onnxruntime session. The session holds no
+        run state (``run`` is stateless and may be called from several runs), and it
+        cannot be copied or pickled."""
+        clone = copy.copy(self)
+        clone._window = copy.deepcopy(self._window, memo)
+        return clone
+
     def reset(self) -> None:
         self._window.clear()
 
