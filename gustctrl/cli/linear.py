@@ -40,8 +40,9 @@ def _pole_entry(z: np.ndarray) -> dict:
 
 
 def _loop_controller(spec: str, dt: float):
-    """The P or PID of ``spec`` as the discrete StateSpace the loop analysis takes."""
-    from gustctrl.controllers import PID, P, controller_from_spec
+    """The P, PID or linear controller of ``spec`` as the discrete StateSpace the loop
+    analysis takes."""
+    from gustctrl.controllers import PID, LinearController, P, controller_from_spec
 
     try:
         ctrl = controller_from_spec(spec)
@@ -54,8 +55,23 @@ def _loop_controller(spec: str, dt: float):
             raise ValueError(f"--controller: its dt_control {ctrl.dt_control:g} differs from "
                              f"--dt {dt:g}")
         return ctrl, analysis.pid_statespace(ctrl.kp, ctrl.ki, ctrl.kd, ctrl.tf, dt=dt)
-    raise ValueError(f"--controller: only p and pid specs have a linear loop here, got "
-                     f"{spec!r}")
+    if isinstance(ctrl, LinearController):
+        if abs(ctrl.dt_control - dt) > 1e-12:
+            raise ValueError(f"--controller: its dt {ctrl.dt_control:g} differs from "
+                             f"--dt {dt:g}")
+        # the loop reads the plate model's outputs by these names (cdp taps are not in it)
+        names = [s.replace("[", "").replace("]", "") for s in ctrl.inputs]
+        if not names or names[-1] != "action" or any(
+                s not in ("cl", "alpha", "alpha_dot") for s in names[:-1]):
+            raise ValueError(f"--controller: a linear spec needs inputs from cl, alpha, "
+                             f"alpha_dot followed by action, got {ctrl.inputs}")
+        import control
+
+        ss = control.ss(ctrl.A, ctrl.B, ctrl.C, ctrl.D, ctrl.dt_control, inputs=names,
+                        outputs=["alpha_ddot"])
+        return ctrl, ss
+    raise ValueError(f"--controller: only p, pid and linear specs have a linear loop here, "
+                     f"got {spec!r}")
 
 
 def _pole_line(label: str, g: dict) -> str:
@@ -103,13 +119,38 @@ def _stability(args: argparse.Namespace) -> int:
     return 0
 
 
+# The design parameters --opt may set: the float keywords of each design function.
+_DESIGN_OPTS = {
+    "lqg": ("cl_scale", "rate_scale", "alpha_weight", "gust_bandwidth", "gust_intensity",
+            "cl_noise", "alpha_noise", "cdp_noise", "accel_noise"),
+    "hinf": ("bandwidth", "peak", "low_freq_gain", "effort_weight", "integrator_shift"),
+}
+
+
+def _design_opts(kind: str, items: list[str]) -> dict[str, float]:
+    """``["KEY=VALUE", ...]`` -> keywords of the ``kind`` design, or one-line ValueError."""
+    opts: dict[str, float] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in _DESIGN_OPTS[kind]:
+            raise ValueError(f"--opt {item!r}: {kind} takes KEY=VALUE with KEY one of "
+                             f"{', '.join(_DESIGN_OPTS[kind])}")
+        try:
+            opts[key] = float(value)
+        except ValueError:
+            raise ValueError(f"--opt {item!r}: {value!r} is not a number") from None
+    return opts
+
+
 def _design(args: argparse.Namespace) -> int:
+    opts = _design_opts(args.kind, args.opt or [])
     if args.kind == "lqg":
         ctrl = analysis.design_lqg(args.pivot, args.model, args.dt,
-                                   measure_sensors=args.sensors)
+                                   measure_sensors=args.sensors, **opts)
     else:
         try:
-            ctrl = analysis.design_mixsyn(args.pivot, args.model, args.dt)
+            ctrl = analysis.design_mixsyn(args.pivot, args.model, args.dt, **opts)
         except ImportError as exc:
             print(f"gustctrl linear design hinf: {exc}", file=sys.stderr)
             return 1
@@ -173,7 +214,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     s.add_argument("--kp-max", type=_args.positive_float, default=1000.0,
                    help="search |Kp| up to this")
     s.add_argument("--controller", action="append", metavar="SPEC",
-                   help="also print the linearised loop poles of this P or PID spec (off "
+                   help="also print the linearised loop poles of this P, PID or linear spec (off "
                    "saturation; repeatable), e.g. pid:kp=30,ki=1900,kd=2")
     s.add_argument("--json", action="store_true", help="print JSON")
     s.add_argument("--plot", metavar="PNG", help="write a spectral-radius sweep plot")
@@ -183,6 +224,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("kind", choices=["lqg", "hinf"])
     common(d)
     d.add_argument("--sensors", action="store_true", help="LQG: also measure the 10 taps")
+    d.add_argument("--opt", action="append", metavar="KEY=VALUE",
+                   help="design parameter (repeatable). lqg: " + ", ".join(_DESIGN_OPTS["lqg"])
+                   + " (gustctrl.linear.analysis.design_lqg); hinf: "
+                   + ", ".join(_DESIGN_OPTS["hinf"]) + " (design_mixsyn)")
     d.add_argument("--out", required=True, help="output JSON file")
     d.set_defaults(func=_design)
 

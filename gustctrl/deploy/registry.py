@@ -38,6 +38,7 @@ __all__ = [
     "RegistryError",
     "ShippedController",
     "baseline_specs",
+    "best_classical",
     "comparison_lineup",
     "default_comparison",
     "default_comparison_specs",
@@ -256,17 +257,41 @@ def default_comparison(pivot: str | float, plant: str | None = None,
     return out
 
 
-def baseline_specs(pivot: str | float, path: str | Path | None = None
-                   ) -> list[tuple[str, dict[str, Any]]]:
+def _baseline_items(pivot: str | float, path: str | Path | None) -> list[Mapping[str, Any]]:
+    """The entries of ``baselines.json`` for ``pivot``, each checked for 'label' and
+    'spec' (and a list of case-set names under 'best_for', where given)."""
+    file = Path(path) if path else default_registry_path().with_name("baselines.json")
+    key = pivot if isinstance(pivot, str) else f"{float(pivot):g}"
+    if not file.exists():
+        return []
+    try:
+        data = json.loads(file.read_text())
+    except (OSError, ValueError) as exc:
+        raise RegistryError(f"{file}: unreadable baselines file ({exc})") from None
+    items = data.get(key, [])
+    for item in items:
+        if not isinstance(item, Mapping) or "spec" not in item or "label" not in item:
+            raise RegistryError(f"{file}: each baseline needs 'label' and 'spec', got {item!r}")
+        best = item.get("best_for", [])
+        if not isinstance(best, list) or not all(isinstance(c, str) for c in best):
+            raise RegistryError(f"{file}: 'best_for' of {item['label']!r} must be a list of "
+                                f"case-set names, got {best!r}")
+    return items
+
+
+def baseline_specs(pivot: str | float, path: str | Path | None = None,
+                   everything: bool = False) -> list[tuple[str, dict[str, Any]]]:
     """``(label, spec)`` of the classical baselines recorded for ``pivot``.
 
-    ``controllers/baselines.json`` names, per pivot, the best P gain of the IBPM sweep
-    and the tuned PID, each with the command and result it came from; no control is
-    always first.
+    ``controllers/baselines.json`` names, per pivot, the best P gain of the IBPM sweep,
+    the tuned PIDs and the linear designs (LQG, H-infinity), each with the command and
+    result it came from; no control is always first. An entry with ``"in_comparison":
+    false`` (a weak design kept for the record) is left out unless ``everything``.
     """
-    file = Path(path) if path else default_registry_path().with_name("baselines.json")
     out: list[tuple[str, dict[str, Any]]] = [("no control", {"type": "none"})]
-    out += [(str(item["label"]), dict(item["spec"])) for item in _baseline_items(file, pivot)]
+    for item in _baseline_items(pivot, path):
+        if everything or item.get("in_comparison", True):
+            out.append((str(item["label"]), dict(item["spec"])))
     return out
 
 
@@ -293,18 +318,18 @@ def comparison_lineup(pivot: str | float, plant: str = "ibpm", *, everything: bo
                       registry: str | Path | None = None) -> list[LineupEntry]:
     """The controllers of ``gustctrl compare`` without SPEC, for ``pivot`` on ``plant``.
 
-    By default: no control, the best P, the best classical controller (the baseline marked
-    ``"best_classical": true`` in ``controllers/baselines.json``, else its last entry for
-    the pivot) and the shipped transformers trained for this pivot on this plant, at most
-    `LINEUP_LIMIT` in all. ``everything`` adds every recorded baseline and every shipped
-    controller of the pivot, whatever plant it was trained on. A baseline tuned on another
+    By default: no control, the best P (the pivot's first entry in
+    ``controllers/baselines.json``), the best classical controller (the entry ``best_for``
+    the three-gust set three-45, else for any set, else the last) and the shipped
+    transformers trained for this pivot on this plant, at most `LINEUP_LIMIT` in all.
+    ``everything`` adds every recorded baseline and every shipped controller of the pivot,
+    whatever plant it was trained on. A baseline tuned on another
     plant than ``plant`` keeps its gains but says so in its label ("tuned on ibpm"), so it
     is never shown under a label that claims it was tuned for this plant.
     """
-    file = Path(baselines) if baselines else default_registry_path().with_name("baselines.json")
-    items = _baseline_items(file, pivot)
+    items = _baseline_items(pivot, baselines)
     out = [LineupEntry("no control", {"type": "none"}, "none")]
-    best = next((i for i, it in enumerate(items) if it.get("best_classical")), len(items) - 1)
+    best = _lineup_best(items)
     for i, item in enumerate(items):
         role = ("best P" if i == 0 else "best classical" if i == best else "classical")
         if role == "classical" and not everything:
@@ -324,19 +349,27 @@ def comparison_lineup(pivot: str | float, plant: str = "ibpm", *, everything: bo
     return out
 
 
-def _baseline_items(file: Path, pivot: str | float) -> list[Mapping[str, Any]]:
-    key = pivot if isinstance(pivot, str) else f"{float(pivot):g}"
-    if not file.exists():
-        return []
-    try:
-        data = json.loads(file.read_text())
-    except (OSError, ValueError) as exc:
-        raise RegistryError(f"{file}: unreadable baselines file ({exc})") from None
-    items = data.get(key, [])
-    for item in items:
-        if not isinstance(item, Mapping) or "spec" not in item or "label" not in item:
-            raise RegistryError(f"{file}: each baseline needs 'label' and 'spec', got {item!r}")
-    return items
+def _lineup_best(items: list[Mapping[str, Any]]) -> int:
+    """Index of the comparison's best classical controller among a pivot's baselines."""
+    for wanted in ("three-45", None):
+        for i, item in enumerate(items):
+            best_for = item.get("best_for", [])
+            if (wanted in best_for) if wanted else best_for:
+                return i
+    return len(items) - 1
+
+
+def best_classical(pivot: str | float, cases: str, path: str | Path | None = None
+                   ) -> tuple[str, dict[str, Any]] | None:
+    """``(label, spec)`` of the best classical controller recorded for ``pivot`` on the
+    case set ``cases`` (e.g. ``"three-45"``: the entry whose ``best_for`` names it), or
+    None where no entry does. The bar a learned controller is measured against.
+    """
+    found = [item for item in _baseline_items(pivot, path) if cases in item.get("best_for", [])]
+    if len(found) > 1:
+        raise RegistryError(f"baselines for {pivot!r}: {len(found)} entries are 'best_for' "
+                            f"{cases!r} ({', '.join(str(i['label']) for i in found)})")
+    return (str(found[0]["label"]), dict(found[0]["spec"])) if found else None
 
 
 def default_comparison_specs(pivot: str | float, plant: str | None = None,
