@@ -98,8 +98,11 @@ def test_the_builtin_lineup_is_short_and_honest(pivot, plant):
     roles = [e.role for e in lineup]
     assert roles[:3] == ["none", "best P", "best classical"]
     # baselines tuned on the IBPM plant say so when shown on another
+    raw = {json.dumps(lab.spec, sort_keys=True): lab.label
+           for lab in comparison_lineup(pivot, "ibpm")[1:3]}
     for e in lineup[1:3]:
-        assert (plant == "ibpm") == ("tuned on" not in e.label and "not tuned" not in e.label)
+        own = raw[json.dumps(e.spec, sort_keys=True)]
+        assert (e.label == own) == (plant == "ibpm"), (e.label, own)
     # transformers of this pivot trained on this plant only (all of them with everything)
     shipped = {str(e.onnx): e for e in load_registry()}
     for e in lineup[3:]:
