@@ -532,7 +532,7 @@ def test_the_api_names_a_plant_or_controller_argument_of_the_wrong_type():
 
 
 def test_bench_controller_refuses_an_onnx_and_a_checkpoint_of_two_policies(work, capsys):
-    other = REPO / "controllers" / "ibpm_mid_single_kp50" / "pretrained.pt"
+    other = REPO / "controllers" / "ibpm_quarter_single" / "policy.pt"
     assert main(["bench", "controller", "--onnx", str(REPO / "exported" / "linear_mid_single.onnx"),
                  "--checkpoint", str(other), "--decisions", "10"]) == 2
     err = capsys.readouterr().err.strip()
