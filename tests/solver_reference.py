@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import platform
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -145,14 +146,54 @@ def flatten(c: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {f"{case}/{key}": value for case, arrays in c.items() for key, value in arrays.items()}
 
 
-def main() -> int:
-    data = flatten(cases())
+def load(path: Path) -> dict[str, np.ndarray]:
+    """The stored reference arrays of ``path`` by flattened name (and its fingerprint)."""
+    with np.load(path, allow_pickle=False) as data:
+        return {k: data[k] for k in data.files}
+
+
+def compute(make: Callable[[], dict[str, dict[str, np.ndarray]]]) -> dict[str, np.ndarray]:
+    """``flatten(make())``, with torch's thread count put back afterwards."""
+    threads = torch.get_num_threads()
+    try:
+        return flatten(make())
+    finally:
+        torch.set_num_threads(threads)
+
+
+def assert_reproduced(stored: dict[str, np.ndarray], current: dict[str, np.ndarray],
+                      rtol: Callable[[str, np.ndarray], float],
+                      inexact_skip: tuple[str, ...] = ("digest",)) -> None:
+    """Every stored array equals the current one: exactly on the machine and libraries
+    that wrote them (same `fingerprint`), elsewhere to ``rtol(key, stored)`` (the last
+    bits of FFTs and BLAS differ between CPU kernels), skipping the keys ending in
+    ``inexact_skip`` (digests)."""
+    assert set(current) == set(stored) - {"fingerprint"}
+    exact = str(stored["fingerprint"]) == fingerprint()
+    for key, want in stored.items():
+        if key == "fingerprint":
+            continue
+        got = current[key]
+        assert np.shape(got) == np.shape(want), key
+        if exact:
+            assert np.array_equal(got, want), f"{key} differs from the reference"
+        elif not key.endswith(inexact_skip):
+            tol = rtol(key, want)
+            np.testing.assert_allclose(np.asarray(got, dtype=float),
+                                       np.asarray(want, dtype=float), rtol=tol,
+                                       atol=tol * max(1e-300, float(np.abs(want).max())),
+                                       err_msg=key)
+
+
+def write(path: Path, make: Callable[[], dict[str, dict[str, np.ndarray]]]) -> int:
+    """Run ``make`` and store its arrays with this machine's `fingerprint` at ``path``."""
+    data = flatten(make())
     data["fingerprint"] = np.array(fingerprint())
-    PATH.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(PATH, **data)
-    print(f"wrote {PATH} ({PATH.stat().st_size} bytes, {len(data)} arrays); {fingerprint()}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(path, **data)
+    print(f"wrote {path} ({path.stat().st_size} bytes, {len(data)} arrays); {fingerprint()}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(write(PATH, cases))

@@ -10,39 +10,13 @@ tolerance at each precision's round-off, and compares samples of the final vorti
 place of the digests.
 """
 
-import numpy as np
 import pytest
 import solver_reference as ref
-import torch
 
 pytestmark = pytest.mark.slow
 
 
-@pytest.fixture(scope="module")
-def stored():
-    with np.load(ref.PATH, allow_pickle=False) as data:
-        return {k: data[k] for k in data.files}
-
-
-@pytest.fixture(scope="module")
-def current():
-    threads = torch.get_num_threads()
-    try:
-        return ref.flatten(ref.cases())
-    finally:
-        torch.set_num_threads(threads)
-
-
-def test_every_reference_array_is_reproduced(stored, current):
-    assert set(current) == set(stored) - {"fingerprint"}
-    exact = str(stored["fingerprint"]) == ref.fingerprint()
-    for key, want in stored.items():
-        if key == "fingerprint":
-            continue
-        got = current[key]
-        if exact:
-            assert np.array_equal(got, want), f"{key} differs from the reference"
-        elif not key.endswith(("digest", "developed")):
-            rtol = 1e-4 if "float32" in key else 1e-9
-            np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol * np.abs(want).max(),
-                                       err_msg=key)
+def test_every_reference_array_is_reproduced():
+    ref.assert_reproduced(ref.load(ref.PATH), ref.compute(ref.cases),
+                          lambda key, _: 1e-4 if "float32" in key else 1e-9,
+                          ("digest", "developed"))
