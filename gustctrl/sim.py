@@ -5,6 +5,8 @@ controller for alpha_ddot given the latest measurement and step the plant. The r
 after ``n_steps`` or at the step that takes |alpha| past the pitch limit ("cut").
 `simulate_batch` runs many such episodes on a batch of plants
 (`gustctrl.plant.base.PlantBatch`), one batched plant step for all running episodes.
+There is one episode loop (`_episodes`): `simulate` runs it on a one-slot batch of its
+plant (`gustctrl.plant.base.PlantList`), which steps the plant exactly as a direct call.
 
 Indexing: measurement 0 is the one `Plant.reset` returns (t = 0); action k is computed
 from measurement k and held over step k; measurement k+1 is taken at the end of step k,
@@ -38,7 +40,7 @@ import numpy as np
 
 from gustctrl.controllers.base import Controller, Reference
 from gustctrl.gusts import Gust, GustSequence, as_gust_sequence
-from gustctrl.plant.base import Measurement, Plant, PlantBatch
+from gustctrl.plant.base import Measurement, Plant, PlantBatch, PlantList
 from gustctrl.reward import RewardConfig, episode_rewards
 
 __all__ = ["Trajectory", "episode_duration", "iter_batch", "metrics", "replay",
@@ -363,27 +365,20 @@ def simulate(plant: Plant, controller: Controller,
     gusts = as_gust_sequence(gusts)
     reward = RewardConfig() if reward is None else reward
     n = resolve_steps(float(plant.dt_control), len(gusts), duration, n_steps)
-    ref = _reference(controller, reward, cl_ref)
-    _start(controller, plant)
-    m = plant.reset(gusts)
-    history, commanded, cut = [m], [], False
-    if callback is not None:
-        callback(0, plant, m)
 
     from gustctrl.progress import progress_bar as tqdm
 
     with tqdm(total=n, disable=not progress, desc="simulate", leave=False) as bar:
-        for k in range(n):
-            a = _command(controller, m, k)
-            m, cut = plant.step(a)
-            history.append(m)
-            commanded.append(a)
+        def measured(_: int, k: int, m: Measurement) -> None:
             if callback is not None:
-                callback(k + 1, plant, m)
-            bar.update()
-            if cut:
-                break
-    return _trajectory(plant, controller, gusts, reward, ref, history, commanded, cut)
+                callback(k, plant, m)
+            if k:
+                bar.update()
+
+        # the batched loop on a one-slot batch of this plant: one episode loop for both
+        ((_, traj),) = _episodes(PlantList([plant]), [controller], [gusts], [n], reward,
+                                 cl_ref, bind_to=plant, on_measurement=measured)
+    return traj
 
 
 def replay(plant: Plant, controller: Controller, traj: Trajectory) -> np.ndarray:
@@ -434,8 +429,36 @@ def iter_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller
     reward = RewardConfig() if reward is None else reward
     dt = float(plants.dt_control)
     lengths = [resolve_steps(dt, len(g), duration, s) for g, s in zip(gusts, steps, strict=True)]
+
+    from gustctrl.progress import progress_bar as tqdm
+
+    with tqdm(total=n_runs, disable=not progress, desc="simulate batch", leave=False) as bar:
+        for done in _episodes(plants, ctrls, gusts, lengths, reward, cl_ref):
+            yield done
+            bar.update()
+
+
+def _episodes(plants: PlantBatch, ctrls: list[Controller], gusts: list[GustSequence],
+              lengths: list[int], reward: RewardConfig, cl_ref: Any, *,
+              bind_to: Plant | None = None,
+              on_measurement: Callable[[int, int, Measurement], None] | None = None
+              ) -> Iterator[tuple[int, Trajectory]]:
+    """The episode loop: run i of ``ctrls[i]`` through ``gusts[i]`` for ``lengths[i]``
+    steps, the runs given to the slots of ``plants`` in order, a slot whose run ends
+    starting the next; yields ``(run index, trajectory)`` as each run finishes.
+
+    The controllers are bound to ``bind_to`` (default ``plants``: `simulate` binds them
+    to its plant, not to the one-slot batch around it). ``on_measurement(i, k,
+    measurement)`` sees measurement k of run i as it is taken (k = 0 at the reset).
+    """
+    n_runs = len(gusts)
     slots: dict[int, _Slot] = {}
     queue = iter(range(n_runs))
+
+    def record(s: _Slot, m: Measurement) -> None:
+        s.history.append(m)
+        if on_measurement is not None:
+            on_measurement(s.index, len(s.history) - 1, m)
 
     def fill(free: list[int]) -> None:
         """Start the next runs in the ``free`` slots (one batched reset)."""
@@ -450,42 +473,38 @@ def iter_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller
             if any(s.controller is ctrl for s in slots.values()):
                 ctrl = copy.deepcopy(ctrl)
             ref = _reference(ctrl, reward, cl_ref)
-            _start(ctrl, plants)
+            _start(ctrl, plants if bind_to is None else bind_to)
             slots[b] = _Slot(i, ctrl, gusts[i], lengths[i], ref, [])
             started.append(b)
         if started:
             first = plants.reset([slots[b].gusts for b in started], started)
             for b, m in zip(started, first, strict=True):
-                slots[b].history.append(m)
-
-    from gustctrl.progress import progress_bar as tqdm
+                record(slots[b], m)
 
     fill(list(range(plants.batch)))
     commands = np.zeros(plants.batch)
-    with tqdm(total=n_runs, disable=not progress, desc="simulate batch", leave=False) as bar:
-        while slots:
-            active = np.zeros(plants.batch, dtype=bool)
-            for b, s in slots.items():
-                a = _command(s.controller, s.history[-1], len(s.commanded))
-                commands[b] = a
-                s.commanded.append(a)
-                active[b] = True
-            out = plants.step(commands, active)
-            if out.diverged:
-                b, exc = next(iter(out.diverged.items()))
-                raise exc
-            done = []
-            for b, s in slots.items():
-                s.history.append(out.measurements[b])
-                if out.cut[b] or len(s.commanded) == s.n_steps:
-                    done.append(b)
-            for b in done:
-                s = slots.pop(b)
-                yield s.index, _trajectory(plants, s.controller, s.gusts, reward, s.ref,
-                                           s.history, s.commanded, bool(out.cut[b]))
-                bar.update()
-            if done:
-                fill(done)
+    while slots:
+        active = np.zeros(plants.batch, dtype=bool)
+        for b, s in slots.items():
+            a = _command(s.controller, s.history[-1], len(s.commanded))
+            commands[b] = a
+            s.commanded.append(a)
+            active[b] = True
+        out = plants.step(commands, active)
+        if out.diverged:
+            b, exc = next(iter(out.diverged.items()))
+            raise exc
+        done = []
+        for b, s in slots.items():
+            record(s, out.measurements[b])
+            if out.cut[b] or len(s.commanded) == s.n_steps:
+                done.append(b)
+        for b in done:
+            s = slots.pop(b)
+            yield s.index, _trajectory(plants, s.controller, s.gusts, reward, s.ref,
+                                       s.history, s.commanded, bool(out.cut[b]))
+        if done:
+            fill(done)
 
 
 def simulate_batch(plants: PlantBatch, controllers: Controller | Sequence[Controller],
