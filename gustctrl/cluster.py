@@ -10,8 +10,9 @@ they do so only when called, so the rest of the package works without it.
   address (``host:port`` of the head's GCS, or ``ray://host:port`` for Ray Client).
   Problems become a `ClusterError` with a one-line message naming the option.
 - `RayRunner` maps a module-level function over tasks as Ray tasks and yields the results
-  as they finish; `gustctrl.evaluation.Evaluator` and ``gustctrl compare`` use it in
-  place of their process pool (``--ray``). The results do not depend on where a task
+  as they finish (a `gustctrl.runners.Runner`, as the in-process and process-pool ones
+  are); `gustctrl.evaluation.Evaluator` and ``gustctrl compare`` use it in place of their
+  process pool (``--ray``). The results do not depend on where a task
   runs; the caller keeps its disk cache, so hits and writes happen where it runs.
 """
 
@@ -22,6 +23,7 @@ from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
 from gustctrl.errors import GustctrlError
+from gustctrl.runners import materialised
 
 __all__ = ["ClusterError", "RayRunner", "connect", "require_ray", "valid_address"]
 
@@ -131,8 +133,9 @@ class RayRunner:
         """``(key, fn(*args))`` for every ``(key, args)`` of ``items``, as tasks finish."""
         import ray
 
-        remote = ray.remote(num_cpus=self.num_cpus, num_gpus=self.num_gpus)(fn)
-        keys = {remote.remote(*args): key for key, args in items}
+        # an iterator result comes back as a list (`gustctrl.runners.materialised`)
+        remote = ray.remote(num_cpus=self.num_cpus, num_gpus=self.num_gpus)(materialised)
+        keys = {remote.remote(fn, *args): key for key, args in items}
         try:
             while keys:
                 done, _ = ray.wait(list(keys), num_returns=1)

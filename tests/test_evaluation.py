@@ -240,7 +240,7 @@ def test_cancel_on_error_cancels_the_runs_not_started():
     import concurrent.futures as cf
     import threading
 
-    from gustctrl.evaluation.evaluator import cancel_on_error
+    from gustctrl.runners import cancel_on_error
 
     gate = threading.Event()
     with cf.ThreadPoolExecutor(max_workers=1) as pool:

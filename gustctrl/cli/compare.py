@@ -188,22 +188,20 @@ def _simulate_all(args, cases, jobs) -> dict:
 
 def _in_pool(args, workers: int, chunks: list, run_chunk) -> dict:
     """The chunks in a pool of ``workers`` processes, with one bar over the runs."""
-    import concurrent.futures as cf
-
-    from gustctrl.evaluation.evaluator import cancel_on_error, process_pool
     from gustctrl.progress import progress_bar as tqdm
+    from gustctrl.runners import ProcessPoolRunner
 
     out = {}
     n_runs = sum(len(keys) for keys, _ in chunks)
-    with process_pool(min(workers, len(chunks))) as pool, \
-            tqdm(total=n_runs, disable=args.no_progress, desc="compare", leave=False) as bar:
-        futures = {pool.submit(run_chunk, *task): keys for keys, task in chunks}
-        # a failed run or Ctrl-C: do not start the rest before the pool shuts down
-        with cancel_on_error(futures):
-            for fut in cf.as_completed(futures):
-                keys = futures[fut]
-                out.update(zip(keys, fut.result(), strict=True))
+    pool = ProcessPoolRunner(min(workers, len(chunks)))
+    try:
+        with tqdm(total=n_runs, disable=args.no_progress, desc="compare", leave=False) as bar:
+            # a failed run or Ctrl-C: the runner starts none of the rest
+            for keys, results in pool.map(run_chunk, chunks):
+                out.update(zip(keys, results, strict=True))
                 bar.update(len(keys))
+    finally:
+        pool.close()
     return out
 
 

@@ -1,20 +1,19 @@
-"""Controllers evaluated on case sets: the plant recipe (`PlantSpec`), the worker pool
-or batched plants that run the cases, and the on-disk cache of their metrics."""
+"""Controllers evaluated on case sets: the plant recipe (`PlantSpec`), the runner
+(`gustctrl.runners`: this process, a worker pool, Ray) of the cases or of batched chunks
+of them, and the on-disk cache of their metrics."""
 
 from __future__ import annotations
 
-import concurrent.futures as cf
 import contextlib
 import hashlib
 import json
 import math
-import multiprocessing
 import os
 import pickle
 import platform
 import time
 import warnings
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +36,7 @@ from gustctrl.gusts import GustSequence
 from gustctrl.plant.base import Plant, PlantBatch, PlantList
 from gustctrl.plant.factory import make_plant, make_plant_batch
 from gustctrl.reward import RewardConfig
+from gustctrl.runners import InProcessRunner, ProcessPoolRunner, Runner
 from gustctrl.sim import iter_batch, resolve_steps, simulate
 
 
@@ -199,39 +199,6 @@ def runtime_key(plant: Plant | None = None) -> dict[str, Any]:
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
-def _one_thread() -> None:
-    """Pool workers run one thread each: the pool already has a process per core, and
-    torch's default of one thread per core would oversubscribe them (the solver's step is
-    then several times slower: benchmarks/threads_contention.py)."""
-    import torch
-
-    torch.set_num_threads(1)
-
-
-def process_pool(n_workers: int) -> cf.ProcessPoolExecutor:
-    """A pool of ``n_workers`` spawned processes, one torch thread each.
-
-    Spawned, not forked: a forked child inherits torch's thread pool in whatever state the
-    parent left it, which can deadlock. `Evaluator` and ``gustctrl compare`` use it.
-    """
-    return cf.ProcessPoolExecutor(max_workers=n_workers,
-                                  mp_context=multiprocessing.get_context("spawn"),
-                                  initializer=_one_thread)
-
-
-@contextlib.contextmanager
-def cancel_on_error(futures: Iterable[cf.Future]) -> Iterator[None]:
-    """Cancel the futures not yet started if the block fails, is interrupted (Ctrl-C) or,
-    in a generator, is closed early: the pool then shuts down without running them.
-    `Evaluator` and ``gustctrl compare`` use it."""
-    try:
-        yield
-    except BaseException:
-        for fut in futures:
-            fut.cancel()
-        raise
-
-
 def deal_batches(items: Sequence[Any], batch: int, n_workers: int) -> list[list[Any]]:
     """``items`` split for ``n_workers`` workers running batches of ``batch``: as many
     chunks as there are workers with a whole batch to do (at least one), the items dealt
@@ -279,11 +246,14 @@ class Evaluator:
         with ``n_workers > 1``: the first case of a batch is timed here, and starting
         spawned workers (a few seconds) only pays off for longer batches. Set 0 to always
         use the pool. Results do not depend on where a case runs.
-    runner : optional
+    runner : gustctrl.runners.Runner, optional
         Runs the cases instead of the pool: an object whose ``map(fn, items)`` yields
         ``(key, fn(*args))`` for each ``(key, args)``, such as `gustctrl.cluster.RayRunner`
-        (cases as Ray tasks). The cache stays with this evaluator: hits are answered and
-        new results written here, exactly as with the pool.
+        (cases as Ray tasks). Every evaluation runs through one runner
+        (`gustctrl.runners`: in this process, the process pool, or this one), the cases
+        one by one or, with ``batch > 1``, in chunks on batched plants. The cache stays
+        with this evaluator: hits are answered and new results written here, exactly as
+        with the pool.
     batch : int
         Plates marched together (`gustctrl.sim.iter_batch`): with ``batch > 1`` the cases
         run ``batch`` at a time on one batched plant (`make_plant_batch`: one batched
@@ -322,7 +292,7 @@ class Evaluator:
         self.min_pool_work = float(min_pool_work)
         self.runner = runner
         self.n_simulated = 0
-        self._pool: cf.ProcessPoolExecutor | None = None
+        self._pool: ProcessPoolRunner | None = None
         if n_workers > 1:
             try:
                 pickle.dumps(self.factory)
@@ -342,12 +312,21 @@ class Evaluator:
     def close(self) -> None:
         """Shut the worker pool down (the evaluator can still be used; a new pool starts)."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool.close()
             self._pool = None
 
-    def _get_pool(self) -> cf.ProcessPoolExecutor:
+    def _runner_for(self, n_units: int, local: bool) -> Runner:
+        """Where ``n_units`` units of work run: a controller object that workers could not
+        rebuild (``local``) runs here; else the given ``runner``; else here for one
+        worker or one unit, or in this evaluator's process pool."""
+        if local:
+            return InProcessRunner()
+        if self.runner is not None:
+            return self.runner
+        if self.n_workers == 1 or n_units <= 1:
+            return InProcessRunner()
         if self._pool is None:
-            self._pool = process_pool(self.n_workers)
+            self._pool = ProcessPoolRunner(self.n_workers)
         return self._pool
 
     def _cache_path(self, key: str) -> Path | None:
@@ -458,52 +437,35 @@ class Evaluator:
             return
         bar = tqdm(total=len(tasks), disable=not self.progress, desc=f"evaluate {label[:40]}",
                    leave=False)
-        items = list(tasks.items())
         try:
-            if self.batch > 1 and not local:
-                for key, metrics in self._run_batched(items):
-                    yield key, metrics
-                    bar.update()
-                return
-            if self.runner is not None and not local:
-                for key, metrics in self.runner.map(_run_case, items):
-                    yield key, metrics
-                    bar.update()
-                return
-            in_process = self.n_workers == 1 or len(items) == 1 or local
-            if not in_process and self._pool is None:
-                t0 = time.perf_counter()
-                key, task = items.pop(0)
-                yield key, _run_case(*task)
+            for key, metrics in self._results(list(tasks.items()), local):
+                yield key, metrics
                 bar.update()
-                in_process = (time.perf_counter() - t0) * len(items) < self.min_pool_work
-            if in_process:
-                for key, task in items:
-                    yield key, _run_case(*task)
-                    bar.update()
-                return
-            pool = self._get_pool()
-            futures = {pool.submit(_run_case, *task): key for key, task in items}
-            with cancel_on_error(futures):
-                for fut in cf.as_completed(futures):
-                    yield futures[fut], fut.result()
-                    bar.update()
         finally:
             bar.close()
 
-
-    def _run_batched(self, items: list[tuple[str, tuple[Any, ...]]]
-                     ) -> Iterable[tuple[str, dict[str, Any]]]:
-        chunks = deal_batches(items, self.batch, self.n_workers)
-        if len(chunks) <= 1:
-            yield from _iter_batch_cases(self.factory, self.plant_key, self.batch, items)
+    def _results(self, items: list[tuple[str, tuple[Any, ...]]], local: bool
+                 ) -> Iterable[tuple[str, dict[str, Any]]]:
+        """``(key, metrics)`` of every task, through one runner chosen for them
+        (`_runner_for`). The unit of work is a case, or with ``batch > 1`` a chunk of
+        cases on one batched plant (`deal_batches`: one chunk per worker)."""
+        if self.batch > 1 and not local:
+            chunks = deal_batches(items, self.batch, self.n_workers)
+            work = [(c, (self.factory, self.plant_key, self.batch, chunk))
+                    for c, chunk in enumerate(chunks)]
+            for _, done in self._runner_for(len(chunks), local).map(_iter_batch_cases, work):
+                yield from done
             return
-        pool = self._get_pool()
-        futures = [pool.submit(_run_batch_cases, self.factory, self.plant_key, self.batch,
-                               chunk) for chunk in chunks]
-        with cancel_on_error(futures):
-            for fut in cf.as_completed(futures):
-                yield from fut.result()
+        runner = self._runner_for(len(items), local)
+        if runner is self._pool and not self._pool.started:
+            # starting spawned workers (a few seconds) pays off only for enough work: the
+            # first case runs here, timed, and the rest stay here if they are short
+            t0 = time.perf_counter()
+            yield from InProcessRunner().map(_run_case, items[:1])
+            items = items[1:]
+            if (time.perf_counter() - t0) * len(items) < self.min_pool_work:
+                runner = InProcessRunner()
+        yield from runner.map(_run_case, items)
 
 
 def _plant_batch(factory: Callable[[], Plant], n: int) -> PlantBatch:
@@ -532,11 +494,6 @@ def _iter_batch_cases(factory: Callable[[], Plant], plant_key: str, batch: int,
     for i, traj in iter_batch(plants, controllers, gusts, n_steps=steps,
                               reward=RewardConfig(**reward)):
         yield items[i][0], traj.metrics()
-
-
-def _run_batch_cases(*args: Any) -> list[tuple[str, dict[str, Any]]]:
-    """`_iter_batch_cases` as a list (the task of one worker process)."""
-    return list(_iter_batch_cases(*args))
 
 
 def evaluate(controller: Any, cases: Any = "single-15", plant: PlantLike = "ibpm", *,
