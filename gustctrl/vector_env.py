@@ -31,6 +31,7 @@ from gymnasium.utils import seeding
 
 from gustctrl.controllers.window import ObservationWindow
 from gustctrl.env import (
+    GustLiftEnv,
     _reward_config,
     check_task,
     critic_state,
@@ -39,11 +40,11 @@ from gustctrl.env import (
     step_info,
 )
 from gustctrl.gusts import GustSequence, sample_gusts
-from gustctrl.plant.base import check_observation_extras
+from gustctrl.plant.base import PlantList, check_observation_extras
 from gustctrl.plant.factory import make_plant_batch
 from gustctrl.reward import RewardConfig, step_reward
 
-__all__ = ["GustLiftVectorEnv", "make_plant_batch"]
+__all__ = ["GustLiftVectorEnv", "OneSlotVectorEnv", "as_vector_env", "make_plant_batch"]
 
 
 class GustLiftVectorEnv(gym.vector.VectorEnv):
@@ -240,3 +241,56 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     def __repr__(self) -> str:
         return (f"GustLiftVectorEnv(num_envs={self.num_envs}, pivot={self.pivot!r}, "
                 f"n_gusts={self.n_gusts}, plant={type(self.plants).__name__})")
+
+
+class OneSlotVectorEnv(gym.vector.VectorEnv):
+    """A `gustctrl.env.GustLiftEnv` seen as a vector environment of one sub-environment,
+    so that code written for `GustLiftVectorEnv` drives a single environment too (as
+    Stable-Baselines3 wraps one in ``DummyVecEnv``). Its reset and step are the single
+    environment's, their results given one leading axis of size one; it does not
+    autoreset (step after an episode ends raises, as the single environment does).
+    """
+
+    def __init__(self, env: GustLiftEnv) -> None:
+        self.env = env
+        self.num_envs = 1
+        self.plants = PlantList([env.plant])
+        self.single_observation_space = env.observation_space
+        self.single_action_space = env.action_space
+        self.observation_space = gym.vector.utils.batch_space(env.observation_space, 1)
+        self.action_space = gym.vector.utils.batch_space(env.action_space, 1)
+
+    @property
+    def plant_meta(self) -> dict[str, Any]:
+        return self.env.plant_meta
+
+    @property
+    def measurements(self) -> tuple[Any, ...]:
+        return (self.env.measurement,)
+
+    def to_normalised(self, alpha_ddot: float) -> float:
+        return self.env.to_normalised(alpha_ddot)
+
+    def reset(self, *, seed: int | Sequence[int | None] | None = None,
+              options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """``seed`` an int or a list of one; ``options={"gusts": [g]}`` as for
+        `GustLiftVectorEnv.reset`."""
+        if seed is not None and not isinstance(seed, int | np.integer):
+            (seed,) = seed
+        options = dict(options or {})
+        if options.get("gusts") is not None:
+            (options["gusts"],) = options["gusts"]
+        obs, info = self.env.reset(seed=seed, options=options or None)
+        return obs[None], self._add_info({}, info, 0)
+
+    def step(self, actions: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        obs, r, terminated, truncated, info = self.env.step(np.asarray(actions).reshape(1))
+        return (obs[None], np.array([r]), np.array([terminated]), np.array([truncated]),
+                self._add_info({}, info, 0))
+
+
+def as_vector_env(env: GustLiftEnv | gym.vector.VectorEnv) -> gym.vector.VectorEnv:
+    """``env`` itself if it is a vector environment, else its `OneSlotVectorEnv`: the one
+    place where a single environment becomes a batch of one."""
+    return env if isinstance(env, gym.vector.VectorEnv) else OneSlotVectorEnv(env)

@@ -237,3 +237,23 @@ def test_env_infos_carry_the_critic_state():
         *_, info = env.step(np.zeros(1, dtype=np.float32))
     np.testing.assert_array_equal(info["critic_state"], critic_state(env.gusts, 3, 12, 0.03))
     assert info["critic_state"][0] == pytest.approx(0.25)
+
+
+def test_a_single_env_is_a_vector_of_one():
+    from gustctrl.vector_env import GustLiftVectorEnv, OneSlotVectorEnv, as_vector_env
+
+    vec = GustLiftVectorEnv(2, plant="linear", episode_steps=3)
+    assert as_vector_env(vec) is vec
+    one = as_vector_env(GustLiftEnv(plant="linear", episode_steps=3))
+    twin = GustLiftEnv(plant="linear", episode_steps=3)
+    assert isinstance(one, OneSlotVectorEnv) and one.num_envs == 1
+    obs, info = one.reset(seed=[4])
+    want, want_info = twin.reset(seed=4)
+    assert obs.shape == (1, *want.shape) and np.array_equal(obs[0], want)
+    assert np.array_equal(info["critic_state"][0], want_info["critic_state"])
+    for _ in range(3):
+        obs, r, term, trunc, info = one.step(np.array([[0.3]], dtype=np.float32))
+        w, wr, wterm, wtrunc, _ = twin.step(np.array([0.3], dtype=np.float32))
+        assert np.array_equal(obs[0], w) and r.tolist() == [wr]
+        assert (term[0], trunc[0]) == (wterm, wtrunc)
+    assert trunc[0] and one.measurements[0] is one.env.measurement

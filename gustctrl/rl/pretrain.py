@@ -20,7 +20,9 @@
 
 Each function takes a `GustLiftEnv` (one episode after another) or a
 `gustctrl.vector_env.GustLiftVectorEnv` (``num_envs`` episodes at a time on one batched
-plant, each with its own copy of a stateful expert). Sub-environment i of the vector sees
+plant, each with its own copy of a stateful expert); both run through one episode loop
+(`_vector_episodes`), a single environment as a vector of one
+(`gustctrl.vector_env.as_vector_env`). Sub-environment i of the vector sees
 what a single environment seeded alike sees, so both give the same episodes, to the
 round-off of the batched solver.
 """
@@ -32,6 +34,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 import torch
 
@@ -39,7 +42,7 @@ from gustctrl.env import GustLiftEnv
 from gustctrl.plant.base import Measurement
 from gustctrl.rl.config import PretrainConfig
 from gustctrl.rl.networks import ActorCritic
-from gustctrl.vector_env import GustLiftVectorEnv
+from gustctrl.vector_env import GustLiftVectorEnv, as_vector_env
 
 __all__ = [
     "ExpertData",
@@ -114,54 +117,43 @@ def _drive_and_label(out: float | tuple[float, float]) -> tuple[float, float]:
                                                                           float(out))
 
 
-def run_episode(env: GustLiftEnv, act: Act, seed: int | None = None,
+def run_episode(env: GustLiftEnv | GustLiftVectorEnv, act: Act, seed: int | None = None,
                 gusts: Any = None) -> dict[str, Any]:
     """One episode where ``act(window, measurement)`` returns the normalised action (or
-    the pair applied, recorded; see `Act`)."""
-    obs, info = env.reset(seed=seed, options=None if gusts is None else {"gusts": gusts})
-    windows, actions, rewards, states = [], [], [], []
-    done, cut = False, False
-    while not done:
-        a, label = _drive_and_label(act(obs, env.measurement))
-        windows.append(obs)
-        actions.append(label)
-        states.append(info["critic_state"])
-        obs, r, cut, truncated, info = env.step(np.array([a], dtype=np.float32))
-        rewards.append(r)
-        done = cut or truncated
-    return {"obs": np.stack(windows), "actions": np.array(actions),
-            "rewards": np.array(rewards), "cut": bool(cut), "critic_states": np.stack(states)}
+    the pair applied, recorded; see `Act`), with the gusts of ``seed`` or ``gusts``."""
+    return _vector_episodes(as_vector_env(env), lambda: act, [seed], [gusts])[0]
 
 
 def run_episodes(env: GustLiftEnv | GustLiftVectorEnv, make_act: Callable[[], Act],
                  seeds: Sequence[int], progress: bool = False,
                  desc: str = "episodes") -> list[dict[str, Any]]:
-    """One episode per seed, each acted on by a fresh ``make_act()`` (see `run_episode`);
-    on a vector environment ``num_envs`` at a time. ``progress`` shows a tqdm bar."""
+    """One episode per seed, each acted on by a fresh ``make_act()`` (see `run_episode`),
+    ``num_envs`` at a time (a single environment is a vector of one,
+    `gustctrl.vector_env.as_vector_env`). ``progress`` shows a tqdm bar."""
     from gustctrl.progress import progress_bar as tqdm
 
+    vec = as_vector_env(env)
     out: list[dict[str, Any]] = []
     with tqdm(total=len(seeds), desc=desc, disable=not progress, leave=False) as bar:
-        if not isinstance(env, GustLiftVectorEnv):
-            for seed in seeds:
-                out.append(run_episode(env, make_act(), seed))
-                bar.update(1)
-            return out
-        n = env.num_envs
+        n = vec.num_envs
         for start in range(0, len(seeds), n):
             chunk = [int(s) for s in seeds[start:start + n]]
-            out.extend(_vector_episodes(env, make_act, chunk))
+            out.extend(_vector_episodes(vec, make_act, chunk))
             bar.update(len(chunk))
     return out
 
 
-def _vector_episodes(env: GustLiftVectorEnv, make_act: Callable[[], Act],
-                     seeds: list[int]) -> list[dict[str, Any]]:
-    """The episodes of ``seeds`` (at most ``num_envs``) side by side on the vector."""
+def _vector_episodes(env: gym.vector.VectorEnv, make_act: Callable[[], Act],
+                     seeds: list[int | None], gusts: list[Any] | None = None
+                     ) -> list[dict[str, Any]]:
+    """The episodes of ``seeds`` (at most ``num_envs``; their gusts, or ``gusts`` where
+    given) side by side on the vector: the episode loop of pretraining."""
     n, k = env.num_envs, len(seeds)
     # A batch steps all its plates: the slots past the chunk run too, on seeds of their
     # own, and what they do is dropped.
-    obs, info = env.reset(seed=seeds + [max(seeds) + 1 + i for i in range(n - k)])
+    pad = [None if None in seeds else max(seeds) + 1 + i for i in range(n - k)]
+    options = None if gusts is None else {"gusts": list(gusts) + [None] * (n - k)}
+    obs, info = env.reset(seed=seeds + pad, options=options)
     acts = [make_act() for _ in range(k)]
     rec: list[dict[str, Any]] = [{"obs": [], "actions": [], "rewards": [], "cut": False,
                                   "critic_states": []} for _ in range(k)]
@@ -185,16 +177,12 @@ def _vector_episodes(env: GustLiftVectorEnv, make_act: Callable[[], Act],
              "critic_states": np.stack(e["critic_states"])} for e in rec]
 
 
-def _plant_of(env: GustLiftEnv | GustLiftVectorEnv) -> Any:
-    return env.plants if isinstance(env, GustLiftVectorEnv) else env.plant
-
-
 def _expert_acts(env: GustLiftEnv | GustLiftVectorEnv, expert: Any) -> Callable[[], Act]:
     """A factory of expert actors: each gets its own reset copy of ``expert`` (checked
     against the plant first), so concurrent episodes do not share controller state."""
     check = getattr(expert, "bind", None) or getattr(expert, "check_plant", None)
     if check is not None:
-        check(_plant_of(env))
+        check(as_vector_env(env).plants)
 
     def make() -> Act:
         own = copy.deepcopy(expert)
