@@ -27,6 +27,10 @@ Info
     commanded and applied physical actions, the `critic_state` (what a privileged critic
     may know: the episode's progress and its gusts); at reset also the episode's gusts.
 
+The task's bookkeeping of an episode after each plant reset and step (window, reward,
+termination, truncation, info) is `TaskSlot`, the one step function of this environment
+and of every sub-environment of `gustctrl.vector_env.GustLiftVectorEnv`.
+
 ``import gustctrl`` registers the environment as ``"gustctrl/GustLift-v0"`` (by import
 path, without loading this module; importing this module imports gustctrl first), so
 ``gymnasium.make("gustctrl/GustLift-v0", pivot="quarter")`` or `make_env` builds it;
@@ -59,6 +63,7 @@ __all__ = [
     "ENV_ID",
     "GustLiftEnv",
     "ObservationWindow",
+    "TaskSlot",
     "check_task",
     "critic_state",
     "default_episode_steps",
@@ -189,6 +194,51 @@ def _reward_config(reward: RewardConfig | Mapping[str, float] | None,
     return reward
 
 
+class TaskSlot:
+    """One episode of the task as `GustLiftEnv` and every sub-environment of
+    `gustctrl.vector_env.GustLiftVectorEnv` keep it: the observation window, the step
+    count, the previous applied action, the latest measurement and the gusts. `start` and
+    `advance` are the task's reset and step after the plant's (one step function for the
+    single and the vector environment).
+    """
+
+    def __init__(self, window: int, n_features: int, extras: tuple[str, ...],
+                 episode_steps: int, reward: RewardConfig, dt_control: float) -> None:
+        self.window = ObservationWindow(int(window), n_features)
+        self.extras, self.episode_steps = extras, int(episode_steps)
+        self.reward_config, self.dt_control = reward, float(dt_control)
+        self.measurement: Measurement | None = None
+        self.gusts: GustSequence | None = None
+        self.steps = 0
+        self.prev_applied = 0.0
+
+    def start(self, m: Measurement, gusts: GustSequence) -> tuple[np.ndarray, dict[str, Any]]:
+        """A new episode from the plant's first measurement ``m``: (observation, info)."""
+        self.measurement, self.gusts = m, gusts
+        self.steps, self.prev_applied = 0, 0.0
+        obs = self.window.reset(m.observation(self.extras))
+        info = step_info(m, 0, 0.0, self.critic_state())
+        info["gusts"] = gusts.to_list()
+        return obs, info
+
+    def advance(self, m: Measurement, cut: bool, commanded: float
+                ) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """The plant stepped to ``m`` (``cut`` at the pitch limit) on the physical command
+        ``commanded``: (observation, reward, terminated, truncated, info)."""
+        self.steps += 1
+        reward = step_reward(m.cl, m.action, self.prev_applied, bool(cut), self.reward_config)
+        self.prev_applied = float(m.action)
+        self.measurement = m
+        terminated = bool(cut)
+        truncated = not terminated and self.steps >= self.episode_steps
+        obs = self.window.push(m.observation(self.extras))
+        return (obs, float(reward), terminated, truncated,
+                step_info(m, self.steps, commanded, self.critic_state()))
+
+    def critic_state(self) -> np.ndarray:
+        return critic_state(self.gusts, self.steps, self.episode_steps, self.dt_control)
+
+
 class GustLiftEnv(gym.Env):
     """Lift regulation of a pitching plate in random vortex gusts (see the module docstring).
 
@@ -241,16 +291,13 @@ class GustLiftEnv(gym.Env):
 
         lo, hi = (float(v) for v in self.plant.action_limits)
         self._action_mid, self._action_half = 0.5 * (hi + lo), 0.5 * (hi - lo)
-        self._window = ObservationWindow(
-            int(window), self.plant.observation_size + len(self.observation_extras))
+        self._slot = TaskSlot(window, self.plant.observation_size + len(self.observation_extras),
+                              self.observation_extras, self.episode_steps, self.reward_config,
+                              self.plant.dt_control)
         self.observation_space = gym.spaces.Box(
-            -np.inf, np.inf, shape=self._window.shape, dtype=np.float32
+            -np.inf, np.inf, shape=self._slot.window.shape, dtype=np.float32
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-        self._measurement: Measurement | None = None
-        self._gusts: GustSequence | None = None
-        self._steps = 0
-        self._prev_applied = 0.0
         self._done = True
         self._history: list[tuple[float, float, float]] = []
 
@@ -268,16 +315,16 @@ class GustLiftEnv(gym.Env):
     @property
     def measurement(self) -> Measurement | None:
         """The latest measurement (what a classical controller would be given)."""
-        return self._measurement
+        return self._slot.measurement
 
     @property
     def gusts(self) -> GustSequence | None:
-        return self._gusts
+        return self._slot.gusts
 
     @property
     def plant_meta(self) -> dict[str, Any]:
         """What a trained policy must know about the plant to be deployed on another one."""
-        return plant_meta(self.plant, self._window.shape[0], self.observation_extras)
+        return plant_meta(self.plant, self._slot.window.shape[0], self.observation_extras)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | None = None,
@@ -294,16 +341,9 @@ class GustLiftEnv(gym.Env):
         elif not isinstance(gusts, GustSequence):
             gusts = GustSequence.from_list(gusts)
         m = self.plant.reset(gusts)
-        self._gusts = gusts
-        self._measurement = m
-        self._steps = 0
-        self._prev_applied = 0.0
         self._done = False
         self._history = [(m.t, m.cl, 0.0)]
-        obs = self._window.reset(m.observation(self.observation_extras))
-        info = self._info(m, commanded=0.0)
-        info["gusts"] = gusts.to_list()
-        return obs, info
+        return self._slot.start(m, gusts)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._done:
@@ -323,16 +363,10 @@ class GustLiftEnv(gym.Env):
                              "unchanged")
         commanded = self.to_physical(a)
         m, cut = self.plant.step(commanded)
-        self._steps += 1
-        reward = step_reward(m.cl, m.action, self._prev_applied, bool(cut), self.reward_config)
-        self._prev_applied = float(m.action)
-        self._measurement = m
         self._history.append((m.t, m.cl, float(m.action)))
-        terminated = bool(cut)
-        truncated = not terminated and self._steps >= self.episode_steps
+        obs, reward, terminated, truncated, info = self._slot.advance(m, cut, commanded)
         self._done = terminated or truncated
-        obs = self._window.push(m.observation(self.observation_extras))
-        return obs, float(reward), terminated, truncated, self._info(m, commanded)
+        return obs, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
         """With ``render_mode="rgb_array"``: C_L(t) and the applied alpha_ddot(t) of the
@@ -355,10 +389,6 @@ class GustLiftEnv(gym.Env):
         canvas = FigureCanvasAgg(fig)
         canvas.draw()
         return np.asarray(canvas.buffer_rgba())[..., :3].copy()
-
-    def _info(self, m: Measurement, commanded: float) -> dict[str, Any]:
-        return step_info(m, self._steps, commanded, critic_state(
-            self._gusts, self._steps, self.episode_steps, self.plant.dt_control))
 
 
 def make_env(**kwargs: Any) -> gym.Env:

@@ -3,11 +3,11 @@
 `GustLiftVectorEnv` is what ``gymnasium.make_vec("gustctrl/GustLift-v0", num_envs=N,
 vectorization_mode="vector_entry_point", ...)`` builds. Every sub-environment is the task
 of `gustctrl.env.GustLiftEnv` (same observation window, action scaling, reward,
-termination, truncation and info keys); on the IBPM plant the N plates are marched by
-one `gustctrl.plant.ibpm.BatchedIBPMPlant`, so one control step of the whole vector is
-one batched solver call (optionally float32, optionally on a GPU through
-``plant_kwargs={"dtype": "float32", "device": "cuda"}``). Other plant kinds are stepped
-one after another (`gustctrl.plant.base.PlantList`).
+termination, truncation and info keys: both step through `gustctrl.env.TaskSlot`); on
+the IBPM plant the N plates are marched by one `gustctrl.plant.ibpm.BatchedIBPMPlant`,
+so one control step of the whole vector is one batched solver call (optionally float32,
+optionally on a GPU through ``plant_kwargs={"dtype": "float32", "device": "cuda"}``).
+Other plant kinds are stepped one after another (`gustctrl.plant.base.PlantList`).
 
 Seeding and autoreset follow gymnasium's `SyncVectorEnv` over `GustLiftEnv`, so that
 sub-environment i of this vector and a single environment seeded alike see the same
@@ -18,6 +18,9 @@ gusts and return the same observations and rewards (tested step for step):
 - autoreset is NEXT_STEP: the step after an episode ends resets that sub-environment
   with gusts from its own generator, ignores its action and returns its first
   observation with reward 0.
+
+`as_vector_env` gives code written for a vector environment a single one as a vector of
+one (`OneSlotVectorEnv`), as pretraining's episode loop takes it.
 """
 
 from __future__ import annotations
@@ -29,20 +32,18 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from gustctrl.controllers.window import ObservationWindow
 from gustctrl.env import (
     GustLiftEnv,
+    TaskSlot,
     _reward_config,
     check_task,
-    critic_state,
     default_episode_steps,
     plant_meta,
-    step_info,
 )
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.base import PlantList, check_observation_extras
 from gustctrl.plant.factory import make_plant_batch
-from gustctrl.reward import RewardConfig, step_reward
+from gustctrl.reward import RewardConfig
 
 __all__ = ["GustLiftVectorEnv", "OneSlotVectorEnv", "as_vector_env", "make_plant_batch"]
 
@@ -88,30 +89,28 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
                                                                         p.dt_control))
         lo, hi = (float(v) for v in p.action_limits)
         self._action_mid, self._action_half = 0.5 * (hi + lo), 0.5 * (hi - lo)
-        self._windows = [ObservationWindow(int(window),
-                                           p.observation_size + len(self.observation_extras))
-                         for _ in range(self.num_envs)]
+        self._slots = [TaskSlot(window, p.observation_size + len(self.observation_extras),
+                                self.observation_extras, self.episode_steps,
+                                self.reward_config, p.dt_control)
+                       for _ in range(self.num_envs)]
+        shape = self._slots[0].window.shape
         self.single_observation_space = gym.spaces.Box(
-            -np.inf, np.inf, shape=self._windows[0].shape, dtype=np.float32)
+            -np.inf, np.inf, shape=shape, dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = gym.vector.utils.batch_space(
             self.single_observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(
             self.single_action_space, self.num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
-        self._obs = np.zeros((self.num_envs, *self._windows[0].shape), dtype=np.float32)
-        self._steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._prev_applied = np.zeros(self.num_envs)
+        self._obs = np.zeros((self.num_envs, *shape), dtype=np.float32)
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
-        self._measurements: list[Any] = [None] * self.num_envs
-        self._gusts: list[Any] = [None] * self.num_envs
         self._started = False
 
     # -- what the trainer reads -----------------------------------------------------------
     @property
     def plant_meta(self) -> dict[str, Any]:
         """What a trained policy must know about the plant (`GustLiftEnv.plant_meta`)."""
-        return plant_meta(self.plants, self._windows[0].shape[0], self.observation_extras)
+        return plant_meta(self.plants, self._slots[0].window.shape[0], self.observation_extras)
 
     def get_attr(self, name: str) -> tuple[Any, ...]:
         """The attribute ``name`` of every sub-environment (they share it)."""
@@ -130,7 +129,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     def measurements(self) -> tuple[Any, ...]:
         """The latest `Measurement` of every sub-environment (what a classical controller
         would be given there; None before the first reset)."""
-        return tuple(self._measurements)
+        return tuple(slot.measurement for slot in self._slots)
 
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
@@ -196,17 +195,9 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             raise RuntimeError(f"sub-environment {i}: {exc}; the plants that diverged are back "
                                "at their state before this step, reset the environment")
         for i, m in sorted(res.measurements.items()):
-            cut = bool(res.cut[i])
-            rewards[i] = step_reward(m.cl, m.action, self._prev_applied[i], cut,
-                                     self.reward_config)
-            self._prev_applied[i] = float(m.action)
-            self._steps[i] += 1
-            terminated[i] = cut
-            truncated[i] = not cut and self._steps[i] >= self.episode_steps
-            self._obs[i] = self._windows[i].push(m.observation(self.observation_extras))
-            self._measurements[i] = m
-            infos = self._add_info(infos, step_info(m, self._steps[i], commanded[i],
-                                                    self._critic_state(i)), i)
+            self._obs[i], rewards[i], terminated[i], truncated[i], info = \
+                self._slots[i].advance(m, bool(res.cut[i]), commanded[i])
+            infos = self._add_info(infos, info, i)
         if restart:
             infos = self._start(restart, infos)
         self._autoreset = terminated | truncated
@@ -221,19 +212,9 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
                  else sample_gusts(self.n_gusts, self._rngs[i]) for i in idx]
         infos = {} if infos is None else infos
         for i, g, m in zip(idx, gusts, self.plants.reset(gusts, idx), strict=True):
-            self._steps[i] = 0
-            self._prev_applied[i] = 0.0
-            self._obs[i] = self._windows[i].reset(m.observation(self.observation_extras))
-            self._measurements[i] = m
-            self._gusts[i] = g
-            info = step_info(m, 0, 0.0, self._critic_state(i))
-            info["gusts"] = g.to_list()
+            self._obs[i], info = self._slots[i].start(m, g)
             infos = self._add_info(infos, info, i)
         return infos
-
-    def _critic_state(self, i: int) -> np.ndarray:
-        return critic_state(self._gusts[i], int(self._steps[i]), self.episode_steps,
-                            self.plants.dt_control)
 
     def close_extras(self, **kwargs: Any) -> None:
         pass

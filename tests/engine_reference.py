@@ -8,7 +8,8 @@ change in any number they give:
 - `gustctrl.simulate` of P, PID and the shipped ONNX controllers on one case per pivot,
   on the linear plant (full episodes) and on a coarse-grid IBPM plant (15 steps);
   a run cut at the pitch limit; the per-step ``callback``;
-- `GustLiftEnv` episodes with fixed actions (linear, coarse IBPM);
+- `GustLiftEnv` and `GustLiftVectorEnv` episodes with fixed actions (linear, coarse
+  IBPM; the vector through an autoreset);
 - `gustctrl.evaluate` per-case metrics on the linear plant, 1 and 2 workers, batch 1
   and 3;
 - pretraining's expert episodes (`collect_expert_data`) on a single and on a vector
@@ -34,6 +35,7 @@ from gustctrl.controllers import controller_from_spec
 from gustctrl.env import GustLiftEnv
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.factory import make_plant
+from gustctrl.vector_env import GustLiftVectorEnv
 
 PATH = Path(__file__).resolve().parent / "data" / "engine_reference.npz"
 ROOT = Path(__file__).resolve().parent.parent
@@ -115,6 +117,20 @@ def _env_cases() -> dict[str, dict[str, np.ndarray]]:
                 if term or trunc:
                     break
         out[f"env_{kind}"] = {k: np.array(v) for k, v in rows.items()}
+    # the vector environment, through an autoreset (episodes of 4 steps, 6 steps taken)
+    for kind, options in (("linear", {}), ("ibpm", IBPM_COARSE)):
+        venv = GustLiftVectorEnv(3, pivot="mid", plant=kind, plant_kwargs=options,
+                                 episode_steps=4)
+        obs, info = venv.reset(seed=[2, 5, 7])
+        rows = {"obs": [obs], "reward": [], "terminated": [], "truncated": [],
+                "critic_state": [info["critic_state"]]}
+        for k in range(6):
+            step = venv.step(np.array([[actions[k, 0]], [-actions[k, 0]], [0.5]]) * 2.0)
+            for name, value in zip(("obs", "reward", "terminated", "truncated"), step[:4],
+                                   strict=True):
+                rows[name].append(value)
+            rows["critic_state"].append(step[4]["critic_state"])
+        out[f"vector_env_{kind}"] = {k: np.array(v) for k, v in rows.items()}
     return out
 
 
