@@ -134,17 +134,11 @@ def _episode(pivot: float) -> list:
     from gustctrl.controllers import P
     from gustctrl.gusts import sample_gusts
     from gustctrl.plant.linear import LinearPlant
+    from gustctrl.sim import simulate
 
-    plant = LinearPlant(pivot=pivot)
-    ctrl = P(kp=20.0)
-    m = plant.reset(sample_gusts(1, np.random.default_rng(0)))
-    out = [m]
-    for _ in range(99):
-        m, cut = plant.step(ctrl(m))
-        out.append(m)
-        if cut:
-            break
-    return out
+    traj = simulate(LinearPlant(pivot=pivot), P(kp=20.0),
+                    sample_gusts(1, np.random.default_rng(0)), n_steps=99)
+    return list(traj.measurements())
 
 
 def _time_calls(ctrl, episode: list, n: int) -> np.ndarray:

@@ -33,10 +33,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gustctrl.aero.models import resolve_model
+from gustctrl.controllers.base import BaseController
 from gustctrl.evaluation import parse_cases
 from gustctrl.gusts import Gust, GustSequence
-from gustctrl.plant.base import Plant, pivot_offset
-from gustctrl.sim import episode_duration
+from gustctrl.plant.base import Measurement, Plant, pivot_offset
+from gustctrl.sim import episode_duration, simulate
 from gustctrl.studies.linear_fit import smooth_manoeuvre
 from gustctrl.studies.responses import Response, record, relative_error
 
@@ -202,6 +203,27 @@ def write_comparison(results: Sequence[ComparisonResult], out_dir: str | Path,
     return paths
 
 
+class _KickedP(BaseController):
+    """a_k = kp C_L(m_k), plus ``kick`` at step 0, unclipped (the plant saturates)."""
+
+    type_name = "kicked_p"
+
+    def __init__(self, kp: float, kick: float) -> None:
+        self.kp, self.kick, self.dt_control = kp, kick, None
+        self.reset()
+
+    def reset(self) -> None:
+        self._first = True
+
+    def __call__(self, m: Measurement) -> float:
+        a = self.kp * m.cl + (self.kick if self._first else 0.0)
+        self._first = False
+        return a
+
+    def spec(self) -> dict[str, Any]:
+        return {"type": self.type_name, "kp": self.kp, "kick": self.kick}
+
+
 def p_loop_growth(plant: Plant, kp: float, n_steps: int = 60, kick: float = 1.0,
                   skip: int = 5) -> dict[str, Any]:
     """Growth per step of the period-2 lift oscillation of the kicked P loop on ``plant``.
@@ -214,14 +236,8 @@ def p_loop_growth(plant: Plant, kp: float, n_steps: int = 60, kick: float = 1.0,
     if not (isinstance(n_steps, int) and n_steps > skip + 3 and skip >= 1):
         raise ValueError(f"need integers skip >= 1 and n_steps > skip + 3, got "
                          f"n_steps={n_steps!r}, skip={skip!r}")
-    m = plant.reset()
-    cl, applied, cut = [m.cl], [], False
-    for k in range(n_steps):
-        m, cut = plant.step(kp * m.cl + (kick if k == 0 else 0.0))
-        cl.append(m.cl)
-        applied.append(m.action)
-        if cut:
-            break
+    traj = simulate(plant, _KickedP(kp, kick), n_steps=n_steps)
+    cl, applied = traj.cl, traj.applied
     lo, hi = plant.action_limits
     sat = np.flatnonzero((np.array(applied) <= lo) | (np.array(applied) >= hi))
     second = np.abs(np.diff(np.array(cl), 2))
@@ -234,4 +250,4 @@ def p_loop_growth(plant: Plant, kp: float, n_steps: int = 60, kick: float = 1.0,
         growth = float(np.exp(np.polyfit(k, np.log(second[k] + 1e-300), 1)[0]))
     return {"kp": float(kp), "growth": growth, "window": [skip, end],
             "saturated_steps": int(sat.size), "steps": len(applied),
-            "max_abs_cl": float(np.abs(cl).max()), "cut": bool(cut)}
+            "max_abs_cl": float(np.abs(cl).max()), "cut": bool(traj.cut)}
