@@ -51,9 +51,8 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
     The expert data come from the "pretrain" seed stream, round 0; DAgger round r
     (``pretrain.dagger_rounds``) drives episodes of round 3 + r. The report compares the
     deterministic policy with the expert on ``eval_episodes`` other episodes (round 1).
-    On the IBPM plant the episodes run side by side on batched plants (at most
-    ``ppo.num_envs`` at a time, in the plant's configured precision), elsewhere one after
-    another.
+    The episodes run side by side on a vector environment (at most ``ppo.num_envs`` at a
+    time; on the IBPM plant one batched solver, in the plant's configured precision).
     With ``out_dir`` the policy is saved as ``pretrained.pt`` with ``pretrain_report.json``.
     ``progress`` shows tqdm bars over the expert episodes and the fit's epochs.
     """
@@ -100,11 +99,10 @@ def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
 
 
 def _episode_env(config: TrainConfig, episodes: int) -> Any:
-    """Where pretraining runs ``episodes`` episodes: a batched vector environment of at
-    most ``ppo.num_envs`` plates on the IBPM plant (whose step costs milliseconds), the
-    single environment elsewhere."""
-    if config.env.plant != "ibpm":
-        return config.env.make()
+    """Where pretraining runs ``episodes`` episodes: a vector environment of at most
+    ``ppo.num_envs`` plates on one batch of plants (one batched solver call per step on
+    the IBPM plant; the linear plants stepped one after another, as a single environment
+    would, with the same episodes)."""
     return make_vector_env(config.env, min(episodes, config.ppo.num_envs), "batched")
 
 
