@@ -508,7 +508,7 @@ def test_worker_warnings_arrive_as_one_line(capfd, monkeypatch):
     import warnings
 
     from gustctrl.errors import PROG_ENV
-    from gustctrl.evaluation.evaluator import process_pool
+    from gustctrl.runners import process_pool
 
     monkeypatch.setenv(PROG_ENV, "gustctrl evaluate")
     with process_pool(1) as pool:
