@@ -111,6 +111,8 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
     """Cases from a CLI-style description, a list of cases/gust sequences, or a JSON file.
 
     Strings: ``"single-15"``; ``"single-15:3"`` or ``"single-15:0,4"`` (0-based subset);
+    ``"single-30:15-29"`` (an inclusive range: cases 15 to 29, which no selection on
+    ``single-15`` has seen);
     ``"train:single-30"`` or ``"train@7:single-30"`` (training split, seed 7);
     ``"a+b"`` (concatenation); or a path to a JSON file (see `_cases_from_json`).
     """
@@ -141,15 +143,25 @@ def parse_cases(text: str | Sequence[Case] | Sequence[GustSequence] | Path) -> l
     if not sep:
         return cases
     try:
-        idx = [int(s) for s in subset.split(",") if s.strip()]
+        idx = [i for part in subset.split(",") if part.strip() for i in _index_range(part)]
     except ValueError:
-        raise ValueError(f"case subset {subset!r}: expected 0-based indices like '3' or '0,4'") \
-            from None
+        raise ValueError(f"case subset {subset!r}: expected 0-based indices like '3', '0,4' "
+                         "or '15-29'") from None
     bad = [i for i in idx if not 0 <= i < len(cases)]
     if bad or not idx:
         raise ValueError(f"case indices {bad or subset!r} out of range 0..{len(cases) - 1} "
                          f"for {name}")
     return [cases[i] for i in idx]
+
+
+def _index_range(part: str) -> range:
+    """``"3"`` -> 3 alone, ``"15-29"`` -> 15 to 29 inclusive (ValueError otherwise)."""
+    lo, dash, hi = part.strip().partition("-")
+    first = int(lo)
+    last = int(hi) if dash else first
+    if last < first:
+        raise ValueError(part)
+    return range(first, last + 1)
 
 
 _CASES_FORMAT = ("expected a list of cases (each a list of gust objects or an object with "

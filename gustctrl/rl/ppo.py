@@ -444,7 +444,12 @@ class Trainer:
 
     def train(self, iterations: int | None = None, progress: bool = False,
               callback: Any = None) -> list[dict[str, float]]:
-        """Run until ``iterations`` (default ``config.ppo.iterations``) have been done."""
+        """Run until ``iterations`` (default ``config.ppo.iterations``) have been done.
+
+        ``callback(trainer, row)`` is called after every iteration (checkpointed by then);
+        when it returns True the run stops there, e.g. once a held-out score reaches a
+        target (``benchmarks/time_to_controller.py``).
+        """
         target = self.config.ppo.iterations if iterations is None else int(iterations)
         from tqdm.auto import tqdm
 
@@ -455,8 +460,8 @@ class Trainer:
                 bar.set_postfix(reward=f"{row['mean_reward']:.2f}",
                                 cut=f"{row['cut_fraction']:.2f}", refresh=False)
                 bar.update()
-                if callback is not None:
-                    callback(self, row)
+                if callback is not None and callback(self, row) is True:
+                    break
         return self.curve
 
     # -- persistence -------------------------------------------------------------------

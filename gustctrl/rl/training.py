@@ -122,7 +122,8 @@ def train(config: TrainConfig | None, out_dir: str | Path, *, resume: bool = Fal
     ``ppo.iterations`` and how the run is executed (``ppo.vector``, the ``ray`` section
     and ``env.plant_kwargs.device``, which are taken from it). ``execution`` overrides
     those execution settings (dotted keys, e.g. ``{"ppo.vector": "ray", "ray.address":
-    "auto"}``).
+    "auto"}``). ``callback(trainer, row)`` runs after every iteration; returning True
+    stops the run there (`Trainer.train`).
     """
     out = Path(out_dir)
     if resume:
