@@ -9,10 +9,14 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 def load_benchmark(name: str):
     """The module ``benchmarks/<name>.py`` (benchmarks are scripts, not a package)."""
     import importlib.util
+    import sys
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
+    # registered first, as an import would: dataclasses look their module up while the
+    # module runs
+    sys.modules[name] = module
     spec.loader.exec_module(module)
     return module
