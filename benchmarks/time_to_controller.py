@@ -21,7 +21,8 @@ fine-tuning); the last stage runs until the target or the cap and is probed ever
 
 It prints, and writes to ``OUT/result.json`` after every probe (atomically, so a crash or
 kill leaves the last probe's state), the training wall time (everything but the probes:
-rollouts, updates, checkpoints, setup) apart from the probes' wall time, the rollout and
+rollouts, updates, checkpoints, setup) apart from the probes' wall time, the same two as
+this process's CPU time (the steadier figure on a shared machine), the rollout and
 update seconds, control steps, plate-steps (IBPM solver sub-steps x plates; 0 for the
 linear plant, which has no solver), the curve (iteration, training wall, steps,
 held-out mean reward), the machine (cores, thread settings, load average at start and
@@ -82,16 +83,39 @@ class Stage:
 
 @dataclass
 class Clock:
-    """Wall time of the run, with the probes' share kept apart."""
+    """Wall time and this process's CPU time of the run, with the probes' share kept
+    apart. On a shared machine the CPU time is the steadier figure: wall time also counts
+    the time other processes held the cores."""
 
     start: float = field(default_factory=time.perf_counter)
+    cpu_start: float = field(default_factory=time.process_time)
     probe_s: float = 0.0
+    probe_cpu_s: float = 0.0
 
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
 
     def train_s(self) -> float:
         return self.elapsed() - self.probe_s
+
+    def train_cpu_s(self) -> float:
+        return time.process_time() - self.cpu_start - self.probe_cpu_s
+
+    def probing(self) -> _Probing:
+        """A context that books its wall and CPU time to the probes."""
+        return _Probing(self)
+
+
+class _Probing:
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+
+    def __enter__(self) -> None:
+        self.t0, self.c0 = time.perf_counter(), time.process_time()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.clock.probe_s += time.perf_counter() - self.t0
+        self.clock.probe_cpu_s += time.process_time() - self.c0
 
 
 def machine_info() -> dict[str, Any]:
@@ -231,9 +255,7 @@ class Benchmark:
 
     def baseline(self) -> float:
         """best P on the held-out set (cached after the first run) and the target."""
-        t0 = time.perf_counter()
         base = self.evaluate(self.baseline_spec, self.cases)
-        self.clock.probe_s += time.perf_counter() - t0
         target = (base["mean_reward"] + self.args.margin if self.args.target is None
                   else self.args.target)
         self.result["baseline"] = {"controller": self.baseline_spec, **base}
@@ -251,22 +273,24 @@ class Benchmark:
                 "control_steps": self.done_steps + steps,
                 "plate_steps": self.done_plate_steps + plate,
                 "train_wall_s": self.clock.train_s(), "probe_wall_s": self.clock.probe_s,
-                "rollout_s": self.rollout_s, "update_s": self.update_s}
+                "train_cpu_s": self.clock.train_cpu_s(), "probe_cpu_s": self.clock.probe_cpu_s,
+                "loadavg_1min": os.getloadavg()[0], "rollout_s": self.rollout_s,
+                "update_s": self.update_s}
 
     def probe(self, trainer: Trainer) -> dict[str, Any]:
         policy = trainer.out_dir / "policies" / f"iter_{trainer.iteration:05d}.pt"
         point = self.counts(trainer)
-        t0 = time.perf_counter()
-        score = self.evaluate({"type": "policy", "checkpoint": str(policy)}, self.cases)
-        self.clock.probe_s += time.perf_counter() - t0
+        with self.clock.probing():
+            score = self.evaluate({"type": "policy", "checkpoint": str(policy)}, self.cases)
         # the probes' time up to and including this one: what knowing the score cost
         point.update(score, policy=str(policy), train_reward=trainer.curve[-1]["mean_reward"],
-                     probe_wall_s=self.clock.probe_s)
+                     probe_wall_s=self.clock.probe_s, probe_cpu_s=self.clock.probe_cpu_s)
         self.result["curve"].append(point)
         if self.best is None or point["mean_reward"] > self.best["mean_reward"]:
             self.best = point
         print(f"[ttc] it {point['iteration']:4d} (stage {self.stage_index}) train "
-              f"{point['train_wall_s']:7.1f} s  probes {self.clock.probe_s:6.1f} s  steps "
+              f"{point['train_wall_s']:7.1f} s (cpu {point['train_cpu_s']:7.1f} s)  probes "
+              f"{self.clock.probe_s:6.1f} s  steps "
               f"{point['control_steps']:8d}  held-out {score['mean_reward']:8.2f} "
               f"(target {self.result['target']['mean_reward']:.2f})", flush=True)
         return point
@@ -307,8 +331,22 @@ class Benchmark:
         self.stage_index += 1
 
     def finish(self) -> None:
-        """The figures of the run, and the fresh-case check of the policy that reached."""
+        """The figures of the run, then the fresh-case check of the policy that reached
+        (after the totals, so that its cost is in neither)."""
         point = self.reached
+        keys = ("iteration", "control_steps", "plate_steps", "train_wall_s", "probe_wall_s",
+                "train_cpu_s", "probe_cpu_s", "rollout_s", "update_s", "mean_reward")
+        self.result["reached"] = None if point is None else {k: point[k] for k in keys}
+        self.result["best_probe"] = None if self.best is None else \
+            {k: self.best[k] for k in keys}
+        self.result["totals"] = {"wall_s": self.clock.elapsed(),
+                                 "train_wall_s": self.clock.train_s(),
+                                 "probe_wall_s": self.clock.probe_s,
+                                 "train_cpu_s": self.clock.train_cpu_s(),
+                                 "probe_cpu_s": self.clock.probe_cpu_s,
+                                 "rollout_s": self.rollout_s, "update_s": self.update_s}
+        self.result["machine"]["loadavg_end"] = list(os.getloadavg())
+        self.write()
         if point is not None:
             t0 = time.perf_counter()
             fresh = self.evaluate({"type": "policy", "checkpoint": point["policy"]},
@@ -319,16 +357,6 @@ class Benchmark:
                                     "margin_over_baseline":
                                         fresh["mean_reward"] - fresh_p["mean_reward"],
                                     "wall_s": time.perf_counter() - t0}
-        keys = ("iteration", "control_steps", "plate_steps", "train_wall_s", "probe_wall_s",
-                "rollout_s", "update_s", "mean_reward")
-        self.result["reached"] = None if point is None else {k: point[k] for k in keys}
-        self.result["best_probe"] = None if self.best is None else \
-            {k: self.best[k] for k in keys}
-        self.result["totals"] = {"wall_s": self.clock.elapsed(),
-                                 "train_wall_s": self.clock.train_s(),
-                                 "probe_wall_s": self.clock.probe_s,
-                                 "rollout_s": self.rollout_s, "update_s": self.update_s}
-        self.result["machine"]["loadavg_end"] = list(os.getloadavg())
         self.result["finished_utc"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
         self.write()
 
