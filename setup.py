@@ -25,5 +25,6 @@ class BuildPy(build_py):
 
 
 setup(packages=[*find_packages(include=["gustctrl*"]),
-                "gustctrl._shipped.controllers", "gustctrl._shipped.exported"],
+                "gustctrl._shipped.controllers", "gustctrl._shipped.exported",
+                "gustctrl._shipped.configs"],
       cmdclass={"build_py": BuildPy})

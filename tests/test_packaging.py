@@ -1,4 +1,5 @@
-"""A wheel (a non-editable install) carries the shipped controllers and finds them."""
+"""A wheel (a non-editable install) carries the shipped controllers and the training
+recipes, and finds them."""
 
 from __future__ import annotations
 
@@ -16,9 +17,11 @@ REPO = Path(__file__).resolve().parents[1]
 PROBE = """
 import json, gustctrl
 from gustctrl.deploy.registry import default_registry_path, shipped_controllers
+from gustctrl.rl.config import resolve_config
 entries = shipped_controllers()
 print(json.dumps({"package": gustctrl.__file__, "registry": str(default_registry_path()),
                   "names": [e.name for e in entries],
+                  "recipe": str(resolve_config("quarter_single_scratch")),
                   "problems": {e.name: e.verify(deep=True) for e in entries}}))
 """
 
@@ -52,3 +55,5 @@ def test_a_built_wheel_ships_and_verifies_every_registered_controller(tmp_path):
         (REPO / "controllers" / "registry.json").read_text())["controllers"]]
     assert got["names"] == repo_names and repo_names
     assert got["problems"] == {n: [] for n in repo_names}
+    assert Path(got["recipe"]) == (site / "gustctrl" / "_shipped" / "configs"
+                                   / "quarter_single_scratch.json")

@@ -293,6 +293,18 @@ def test_config_files_json_and_toml_and_errors(tmp_path):
         load_config(tmp_path / "none.json")
 
 
+def test_a_recipe_is_found_by_its_name(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)   # not next to configs/: the name alone must find it
+    assert load_config("quarter_single_scratch") == load_config(
+        REPO / "configs" / "quarter_single_scratch.json")
+    assert load_config("quarter_single_scratch", seed=7).seed == 7
+    with pytest.raises(FileNotFoundError, match="no recipe of that name"):
+        load_config("no_such_recipe")
+    # a path is a path: a missing file is not looked up among the recipes
+    with pytest.raises(FileNotFoundError, match=r"does not exist$"):
+        load_config("sub/quarter_single_scratch")
+
+
 @pytest.mark.slow
 def test_async_vector_training_equals_sync(tmp_path):
     sync = train(_small(**{"ppo.iterations": 2}), tmp_path / "sync")

@@ -5,7 +5,8 @@
     gustctrl pretrain CONFIG [--expert SPEC] [--episodes N] [--out DIR]
     gustctrl curves CSV [CSV ...] --out PNG [--label NAME ...]
 
-CONFIG is a JSON or TOML `TrainConfig` (the paper's are in ``configs/``). The output
+CONFIG is a JSON or TOML `TrainConfig` (the paper's are in ``configs/``), or the name of
+one there (``gustctrl train quarter_single_scratch``). The output
 directory defaults to ``runs/<config name>-seed<seed>``. ``--ray`` collects the rollouts
 on Ray actors (the config's ``ray`` section says how many and their resources) while the
 learner and the checkpoints stay in this process; see docs/cluster.md.
@@ -146,7 +147,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a PPO policy (optionally pretrained or transferred)",
                        description="Train the transformer PPO agent of the paper from a "
                        "configuration file; checkpoints after every iteration.")
-    p.add_argument("config", nargs="?", default=None, help="JSON or TOML training config")
+    p.add_argument("config", nargs="?", default=None,
+                   help="JSON or TOML training config, or the name of a recipe in configs/ "
+                   "(e.g. quarter_single_scratch)")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out (or the config's default directory); "
                    "with CONFIG and no run there yet, start it")

@@ -37,6 +37,8 @@ __all__ = [
     "RayConfig",
     "TrainConfig",
     "load_config",
+    "recipe_dirs",
+    "resolve_config",
 ]
 
 
@@ -511,11 +513,35 @@ def _build(cls: type, data: Any, where: str) -> Any:
     return cls(**kwargs)
 
 
+def recipe_dirs() -> list[Path]:
+    """Where named recipes live: the copy a wheel installs (``gustctrl/_shipped/configs``),
+    then the repository's ``configs/`` (an editable install or a source checkout)."""
+    package = Path(__file__).resolve().parents[1]
+    return [package / "_shipped" / "configs", package.parent / "configs"]
+
+
+def resolve_config(name: str | Path) -> Path:
+    """``name`` itself when it is a file or looks like a path (a suffix or a folder),
+    else the recipe of that name (``quarter_single_fast`` -> ``configs/quarter_single_fast.json``
+    or ``.toml``, `recipe_dirs`); a name with no recipe is returned unchanged."""
+    path = Path(name)
+    if path.is_file() or path.suffix or len(path.parts) != 1:
+        return path
+    for folder in recipe_dirs():
+        for suffix in (".json", ".toml"):
+            if (folder / f"{path.name}{suffix}").is_file():
+                return folder / f"{path.name}{suffix}"
+    return path
+
+
 def load_config(path: str | Path, **overrides: Any) -> TrainConfig:
-    """Read a `TrainConfig` from a ``.json`` or ``.toml`` file (dotted ``overrides`` applied)."""
-    path = Path(path)
+    """Read a `TrainConfig` from a ``.json`` or ``.toml`` file, or the recipe of that name
+    (`resolve_config`), with dotted ``overrides`` applied."""
+    path = resolve_config(path)
     if not path.is_file():
-        raise FileNotFoundError(f"config file {path} does not exist")
+        recipe = "" if path.suffix or len(path.parts) != 1 else \
+            " and there is no recipe of that name in configs/"
+        raise FileNotFoundError(f"config file {path} does not exist{recipe}")
     text = path.read_text()
     try:
         if path.suffix == ".toml":
