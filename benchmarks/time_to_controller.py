@@ -34,6 +34,7 @@ midway is started again in a fresh ``--out``.
         --stage configs/quarter_single_linear.json:150 \\
         --stage configs/quarter_single_scratch.json --out lab/runs/ttc_mf_s1/
     python benchmarks/time_to_controller.py --smoke --out /tmp/ttc_smoke   # seconds
+    python benchmarks/time_to_controller.py --table lab/runs/ttc_*/result.json
 
 ``--smoke`` shrinks everything (linear plant for training and probes, 2 environments x
 10 steps, 2 held-out cases, one update epoch) so that tests can run the whole loop.
@@ -402,6 +403,41 @@ def _cache_dir() -> Path:
     return cache.cache_dir("evaluation")
 
 
+def table(paths: list[str]) -> str:
+    """A Markdown table of the result files ``paths`` (what docs/plant.md quotes)."""
+    rows = ["| method | seed | status | iteration | IBPM / linear control steps | plate-steps "
+            "| training wall | training CPU | probes wall | held-out | fresh (P) | load |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for path in paths:
+        d = json.loads(Path(path).read_text())
+        # the probe that reached the target, else the best so far
+        point = d.get("reached") or max(d["curve"], key=lambda p: p["mean_reward"],
+                                        default={})
+        if d.get("reached"):
+            ibpm = sum(s.get("control_steps", 0) for s in d["stages"] if s["plant"] == "ibpm")
+            linear = sum(s.get("control_steps", 0) for s in d["stages"]
+                         if s["plant"] != "ibpm")
+            steps = f"{ibpm:,} / {linear:,}"
+        else:   # the stages' split is known only for finished stages: the total
+            steps = f"{point.get('control_steps', 0):,} in all"
+        fresh = d.get("fresh")
+        fresh_text = "-" if not fresh else \
+            f"{fresh['policy']['mean_reward']:.2f} ({fresh['baseline']['mean_reward']:.2f})"
+        load = d["machine"]
+        end = load.get("loadavg_end", load["loadavg_now"])
+        loads = f"{load['loadavg_start'][0]:.1f}-{end[0]:.1f}"
+        nice = f", nice {load['nice']}" if load.get("nice") else ""
+        status = d["status"].split(":")[0]
+        rows.append(
+            f"| {d['method']} | {d['seed']} | {status} | {point.get('iteration', '-')} | "
+            f"{steps} | {point.get('plate_steps', 0):,} | "
+            f"{point.get('train_wall_s', 0) / 60:.1f} min | "
+            f"{point.get('train_cpu_s', 0) / 60:.1f} min | "
+            f"{point.get('probe_wall_s', 0) / 60:.1f} min | "
+            f"{point.get('mean_reward', float('nan')):.2f} | {fresh_text} | {loads}{nice} |")
+    return "\n".join(rows)
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", action="append", default=None, metavar="CONFIG[:ITERATIONS]",
@@ -446,6 +482,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--table"]:
+        print(table(argv[1:]))
+        return 0
     try:
         args = parse_args(argv)
         torch.set_num_threads(args.threads)

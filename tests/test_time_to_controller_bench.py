@@ -49,6 +49,10 @@ def test_two_stage_run_stops_at_the_target_and_checks_the_fresh_cases(tmp_path):
     assert d["baseline"]["controller"] == {"type": "p", "kp": 2.0}
     assert d["target"] == {"mean_reward": -1e9, "margin": 20.0, "given": True}
     assert d["totals"]["wall_s"] >= d["totals"]["train_wall_s"] > 0
+    # the table docs/plant.md quotes reads it back
+    row = ttc.table([str(tmp_path / "run" / "result.json")]).splitlines()[-1]
+    assert row.startswith("| quarter_single_scratch+quarter_single_scratch | 1 | reached | 2 |")
+    assert "0 / 40" in row
 
 
 def test_unreached_target_probes_every_k_and_stops_at_the_cap(tmp_path):
