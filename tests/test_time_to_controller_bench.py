@@ -71,6 +71,12 @@ def test_unreached_target_probes_every_k_and_stops_at_the_cap(tmp_path):
 def test_fresh_cases_are_disjoint_from_the_held_out_set():
     held, fresh = parse_cases("single-15"), parse_cases("single-30:15-29")
     assert len(fresh) == 15
+    assert [c.name for c in fresh] == [f"single-30:{i}" for i in range(15, 30)]
+    assert [c.name for c in parse_cases("single-15:0,3-4")] == [
+        "single-15:0", "single-15:3", "single-15:4"]
+    for bad in ("single-30:5-3", "single-30:a-b", "single-30:28-31"):
+        with pytest.raises(ValueError):
+            parse_cases(bad)
     assert not {json.dumps(c.gusts.to_list()) for c in held} & \
         {json.dumps(c.gusts.to_list()) for c in fresh}
 
