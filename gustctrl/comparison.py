@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from gustctrl.controllers.spec import controller_from_spec, describe_spec
-from gustctrl.evaluation import PlantLike, PlantSpec, parse_cases
+from gustctrl.evaluation import PlantLike, parse_cases, plant_factory
 from gustctrl.sim import Trajectory, simulate
 
 __all__ = ["SATURATION_FLAG", "Comparison", "compare", "summarize"]
@@ -61,8 +61,8 @@ def compare(controllers: Mapping[str, Any] | Sequence[Any], cases: Any = "single
         labelled by its spec.
     cases : case-set spec, optional
         As for `gustctrl.evaluate` (``"single-15:1,4+three-45:0"``).
-    plant : PlantSpec, kind string or factory
-        Default the IBPM plant at mid chord.
+    plant : PlantSpec, kind string, mapping or factory
+        As for `gustctrl.evaluate`; default the IBPM plant at mid chord.
     reference : str, optional
         The label the summary pairs the others against (e.g. the best classical one).
     n_steps : int, optional
@@ -81,8 +81,7 @@ def compare(controllers: Mapping[str, Any] | Sequence[Any], cases: Any = "single
         raise ValueError(f"controller labels must differ, got {labels}")
     if reference is not None and reference not in labels:
         raise ValueError(f"reference {reference!r} is not one of the labels {labels}")
-    factory = PlantSpec(plant) if isinstance(plant, str) else plant
-    the_plant = factory()
+    the_plant = plant_factory(plant)()
     trajectories: dict[str, dict[str, Trajectory]] = {}
     rows = []
     for case in parse_cases(cases):

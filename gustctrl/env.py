@@ -300,6 +300,7 @@ class GustLiftEnv(gym.Env):
         )
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self._done = True
+        # (t, C_L, applied alpha_ddot) of the episode so far, kept only for `render`
         self._history: list[tuple[float, float, float]] = []
 
     # -- conversions --------------------------------------------------------------------
@@ -343,7 +344,7 @@ class GustLiftEnv(gym.Env):
             gusts = GustSequence.from_list(gusts)
         m = self.plant.reset(gusts)
         self._done = False
-        self._history = [(m.t, m.cl, 0.0)]
+        self._history = [(m.t, m.cl, 0.0)] if self.render_mode is not None else []
         return self._slot.start(m, gusts)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -364,7 +365,8 @@ class GustLiftEnv(gym.Env):
                              "unchanged")
         commanded = self.to_physical(a)
         m, cut = self.plant.step(commanded)
-        self._history.append((m.t, m.cl, float(m.action)))
+        if self.render_mode is not None:
+            self._history.append((m.t, m.cl, float(m.action)))
         obs, reward, terminated, truncated, info = self._slot.advance(m, cut, commanded)
         self._done = terminated or truncated
         return obs, reward, terminated, truncated, info

@@ -46,18 +46,17 @@ def _styles(kinds: Sequence[str], colors: Sequence[str] | None) -> list[tuple[st
     """
     if colors:
         return [(c, "-") for c in colors[: len(kinds)]]
-    used: set[str] = set()
-    fallback = [c for c in _FALLBACK]
+    uses: dict[str, int] = {}  # colour -> lines drawn in it so far
     out = []
     for kind in kinds:
         colour = COLORS.get(kind)
-        if colour is None or colour in used:
-            colour = next((c for c in fallback if c not in used), None)
-            if colour is None:  # more lines than colours: cycle the dashes
-                colour = _FALLBACK[len(out) % len(_FALLBACK)]
-        used.add(colour)
-        dash = _DASHES[(len(out) // (len(COLORS) + len(_FALLBACK))) % len(_DASHES)]
-        out.append((colour, dash))
+        if colour is None or colour in uses:
+            # more lines than colours: the palette comes round again, in another dash
+            colour = next((c for c in _FALLBACK if c not in uses),
+                          _FALLBACK[len(out) % len(_FALLBACK)])
+        n = uses.get(colour, 0)
+        uses[colour] = n + 1
+        out.append((colour, _DASHES[n % len(_DASHES)]))
     return out
 
 

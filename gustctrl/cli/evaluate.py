@@ -146,7 +146,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gustctrl.evaluation import Evaluator
+    from gustctrl.evaluation import Evaluator, results_table
 
     cases = cases_from_args(args.cases)
     if args.out is not None:
@@ -163,12 +163,6 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"{len(results[0].cases)} cases ({args.cases}), plant {args.plant}, pivot "
           f"{args.pivot}")
-    print(format_table(results))
+    print(results_table(results))
     return 0
 
-
-def format_table(results: list) -> str:
-    """A Markdown table of mean ± std per controller (`gustctrl.evaluation.results_table`)."""
-    from gustctrl.evaluation import results_table
-
-    return results_table(results)

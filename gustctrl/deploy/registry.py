@@ -323,9 +323,9 @@ def comparison_lineup(pivot: str | float, plant: str = "ibpm", *, everything: bo
     the three-gust set three-45, else for any set, else the last) and the shipped
     transformers trained for this pivot on this plant, at most `LINEUP_LIMIT` in all.
     ``everything`` adds every recorded baseline and every shipped controller of the pivot,
-    whatever plant it was trained on. A baseline tuned on another
-    plant than ``plant`` keeps its gains but says so in its label ("tuned on ibpm"), so it
-    is never shown under a label that claims it was tuned for this plant.
+    whatever plant it was trained on. A baseline tuned on another plant than ``plant``
+    keeps its gains but says so in its label ("tuned on IBPM"), so it is never shown
+    under a label that claims it was tuned for this plant.
     """
     items = _baseline_items(pivot, baselines)
     out = [LineupEntry("no control", {"type": "none"}, "none")]
@@ -341,9 +341,8 @@ def comparison_lineup(pivot: str | float, plant: str = "ibpm", *, everything: bo
         elif tuned != plant:
             label = f"{label}, not tuned for {plant}"
         out.append(LineupEntry(label, dict(item["spec"]), role))
-    room = len(out) + 10**6 if everything else LINEUP_LIMIT
     for label, spec in default_comparison(pivot, None if everything else plant, registry):
-        if len(out) >= room:
+        if len(out) >= LINEUP_LIMIT and not everything:
             break
         out.append(LineupEntry(label, spec, "transformer"))
     return out

@@ -54,6 +54,7 @@ from gustctrl.evaluation.evaluator import (
     PlantSpec,
     evaluate,
     make_plant,
+    plant_factory,
     results_table,
     runtime_key,
 )
@@ -84,6 +85,7 @@ __all__ = [
     "make_plant",
     "paired",
     "parse_cases",
+    "plant_factory",
     "results_table",
     "runtime_key",
     "select_result",

@@ -63,7 +63,9 @@ class PlantSpec:
 PlantLike = PlantSpec | Mapping[str, Any] | str | Callable[[], Plant]
 
 
-def _as_factory(plant: PlantLike) -> Callable[[], Plant]:
+def plant_factory(plant: PlantLike) -> Callable[[], Plant]:
+    """What builds the plant ``plant`` names: a `PlantSpec` as it is, a kind string or a
+    ``{"kind", "pivot", ...}`` mapping as a `PlantSpec`, or a factory as it is."""
     if isinstance(plant, PlantSpec):
         return plant
     if isinstance(plant, str):
@@ -281,7 +283,7 @@ class Evaluator:
             raise ValueError("batch > 1 runs the cases on batched plants here or in worker "
                              "processes; it cannot be combined with a runner")
         self.batch = batch
-        self.factory = _as_factory(plant)
+        self.factory = plant_factory(plant)
         self.plant = self.factory()
         self.plant_config = json.loads(json.dumps(self.plant.config(), default=str))
         self.plant_key = cache.cache_key(self.plant_config, length=64)
