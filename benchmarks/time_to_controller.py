@@ -31,8 +31,8 @@ midway is started again in a fresh ``--out``.
 
     python benchmarks/time_to_controller.py --out lab/runs/ttc_ppo_baseline_s1/
     python benchmarks/time_to_controller.py --method multi-fidelity \\
-        --stage configs/quarter_single_linear.json:150 \\
-        --stage configs/quarter_single_scratch.json --out lab/runs/ttc_mf_s1/
+        --stage configs/quarter_single_linear_fast.json:20 \\
+        --stage configs/quarter_single_lr3.json --probe-every 2 --out lab/runs/ttc_mf_s1/
     python benchmarks/time_to_controller.py --smoke --out /tmp/ttc_smoke   # seconds
     python benchmarks/time_to_controller.py --table lab/runs/ttc_*/result.json
 
