@@ -30,9 +30,8 @@ end, nice value), the seed and the method's name. There is no resume: a run kill
 midway is started again in a fresh ``--out``.
 
     python benchmarks/time_to_controller.py --out lab/runs/ttc_ppo_baseline_s1/
-    python benchmarks/time_to_controller.py --method multi-fidelity \\
-        --stage configs/quarter_single_linear_fast.json:20 \\
-        --stage configs/quarter_single_lr3.json --probe-every 2 --out lab/runs/ttc_mf_s1/
+    python benchmarks/time_to_controller.py --stage configs/quarter_single_fast.json \\
+        --probe-every 2 --out lab/runs/ttc_fast_s1/   # its warm_start stage, then the rest
     python benchmarks/time_to_controller.py --smoke --out /tmp/ttc_smoke   # seconds
     python benchmarks/time_to_controller.py --table lab/runs/ttc_*/result.json
 
@@ -56,7 +55,7 @@ import torch
 
 from gustctrl.errors import UsageError
 from gustctrl.evaluation import Evaluator, PlantSpec, parse_cases
-from gustctrl.rl.config import TrainConfig, load_config
+from gustctrl.rl.config import TrainConfig, load_config, warm_start_stage
 from gustctrl.rl.ppo import CHECKPOINT_NAME, Trainer
 from gustctrl.rl.training import train
 
@@ -156,8 +155,11 @@ def best_p_spec(pivot: str) -> dict[str, Any]:
     raise UsageError(f"{BASELINES}: no 'best P' entry for pivot {pivot!r}")
 
 
-def parse_stage(text: str, smoke: bool, seed: int | None) -> Stage:
-    """``CONFIG[:ITERATIONS]`` as a `Stage` (the config loaded, overrides applied)."""
+def parse_stage(text: str, smoke: bool, seed: int | None) -> list[Stage]:
+    """``CONFIG[:ITERATIONS]`` as its `Stage` (the config loaded, overrides applied); a
+    config with a ``warm_start`` section is two, its warm-start stage
+    (`gustctrl.rl.config.warm_start_stage`, fixed length) and then the run proper, as
+    ``gustctrl train`` runs them."""
     path, sep, iters = text.rpartition(":") if text.rpartition(":")[2].isdigit() \
         else (text, "", "")
     if not Path(path).is_file():
@@ -172,7 +174,11 @@ def parse_stage(text: str, smoke: bool, seed: int | None) -> Stage:
     n = int(iters) if sep else None
     if n is not None and n < 1:
         raise UsageError(f"--stage {text}: ITERATIONS must be >= 1")
-    return Stage(config, path, n)
+    if config.warm_start is None:
+        return [Stage(config, path, n)]
+    warm = warm_start_stage(config)
+    return [Stage(warm, f"{path}#warm_start", warm.ppo.iterations),
+            Stage(config.override(warm_start=None), path, n)]
 
 
 def solver_substeps(trainer: Trainer) -> int | None:
@@ -489,8 +495,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parse_args(argv)
         torch.set_num_threads(args.threads)
-        stages = [parse_stage(s, args.smoke, args.seed)
-                  for s in (args.stage or [str(DEFAULT_CONFIG)])]
+        stages = [stage for s in (args.stage or [str(DEFAULT_CONFIG)])
+                  for stage in parse_stage(s, args.smoke, args.seed)]
         args.method = args.method or "+".join(s.config.name for s in stages)
         out = Path(args.out)
         if out.exists() and (any(out.glob(f"stage*/{CHECKPOINT_NAME}"))

@@ -87,3 +87,12 @@ def test_bad_input_is_one_line_and_status_2(tmp_path, capsys):
     assert ttc.main(["--smoke", "--out", str(tmp_path / "b"), "--fresh-cases",
                      "single-15:0"]) == 2
     assert "shares cases" in capsys.readouterr().err
+
+
+def test_a_warm_start_config_runs_as_its_two_stages(tmp_path):
+    # the fast recipe: a warm stage on the linear model, then the run proper
+    d = _run(tmp_path, "--target=-1e9", "--stage", "configs/quarter_single_fast.json")
+    assert [s["config"] for s in d["stages"]] == ["configs/quarter_single_fast.json#warm_start",
+                                                 "configs/quarter_single_fast.json"]
+    assert d["stages"][0]["plant"] == "linear" and d["stages"][0]["iterations"] == 20
+    assert d["stages"][0]["ran_iterations"] == 20 and d["status"] == "reached"

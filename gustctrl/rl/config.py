@@ -2,7 +2,8 @@
 
 A `TrainConfig` holds everything that defines a run: the environment (`EnvConfig`), the
 network (`NetworkConfig`), PPO (`PPOConfig`), optional expert pretraining
-(`PretrainConfig`), the initial policy for transfer (`InitConfig`) and, for
+(`PretrainConfig`), the initial policy for transfer (`InitConfig`), an optional cheaper
+stage that trains first and hands its policy over (`WarmStartConfig`, multi-fidelity) and, for
 ``ppo.vector = "ray"``, where the rollouts run (`RayConfig`). The shipped
 configurations of the paper's Table II are in ``configs/``. Unknown keys and out-of-range
 values are refused with a message that names the key and its valid range.
@@ -40,9 +41,11 @@ __all__ = [
     "PretrainConfig",
     "RayConfig",
     "TrainConfig",
+    "WarmStartConfig",
     "load_config",
     "recipe_dirs",
     "resolve_config",
+    "warm_start_stage",
 ]
 
 
@@ -411,6 +414,38 @@ class InitConfig:
                      f"init.checkpoint must be a path string, got {self.checkpoint!r}")
 
 
+#: The sections a warm start may change: where the samples come from and how they are
+#: used, never the network (the policy is handed over weight for weight).
+WARM_START_SECTIONS = ("env", "ppo")
+
+
+@dataclass(frozen=True)
+class WarmStartConfig:
+    """A cheaper first stage (multi-fidelity): ``iterations`` PPO iterations of this same
+    run with ``overrides`` applied (dotted keys in the ``env`` and ``ppo`` sections, e.g.
+    ``{"env.plant": "linear", "env.plant_kwargs": {"model": "fitted"}}``), whose policy
+    then starts the run proper as a transfer does (``init`` says what is kept).
+
+    `gustctrl.rl.training.train` runs it in ``OUT/warm_start`` (resumable like any run)
+    before the run proper; `warm_start_stage` builds its configuration.
+    """
+
+    iterations: int = 20
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        _positive_int("warm_start", "iterations", self.iterations)
+        _limited("warm_start", "iterations", self.iterations, "iterations")
+        _require(isinstance(self.overrides, dict) and self.overrides != {},
+                 "warm_start.overrides must be a non-empty table of dotted keys, e.g. "
+                 "{\"env.plant\": \"linear\"}")
+        for key in self.overrides:
+            _require(isinstance(key, str) and key.split(".")[0] in WARM_START_SECTIONS
+                     and "." in key,
+                     f"warm_start.overrides: {key!r} is not a dotted key of the "
+                     f"{' or '.join(WARM_START_SECTIONS)} section")
+
+
 @dataclass(frozen=True)
 class RayConfig:
     """Where and how the rollouts of a ``ppo.vector = "ray"`` run are collected.
@@ -494,6 +529,7 @@ class TrainConfig:
     ppo: PPOConfig = field(default_factory=PPOConfig)
     pretrain: PretrainConfig | None = None
     init: InitConfig = field(default_factory=InitConfig)
+    warm_start: WarmStartConfig | None = None
     ray: RayConfig = field(default_factory=RayConfig)
     torch_threads: int = 1
     tensorboard: bool = False
@@ -504,7 +540,7 @@ class TrainConfig:
         _positive_int("config", "torch_threads", self.torch_threads)
         _limited("config", "torch_threads", self.torch_threads, "threads")
         _check_flags("config", self)
-        for section in ("env", "network", "ppo", "pretrain", "init", "ray"):
+        for section in ("env", "network", "ppo", "pretrain", "init", "warm_start", "ray"):
             part = getattr(self, section)
             if part is not None:
                 _check_flags(section, part)
@@ -517,6 +553,13 @@ class TrainConfig:
                     detail=f"{self.ppo.num_envs} x {steps}")
         if self.ppo.vector == "ray":
             self.ray.blocks(self.ppo.num_envs)
+        if self.warm_start is not None:
+            _require(self.pretrain is None, "give either a warm_start or a pretrain "
+                     "section: both would set the run's first policy")
+            try:
+                warm_start_stage(self)
+            except ValueError as exc:
+                raise ValueError(f"warm_start.overrides: {exc}") from None
         return self
 
     def to_dict(self) -> dict[str, Any]:
@@ -548,8 +591,20 @@ class TrainConfig:
 
 _SECTIONS = {
     "env": EnvConfig, "network": NetworkConfig, "ppo": PPOConfig,
-    "pretrain": PretrainConfig, "init": InitConfig, "ray": RayConfig,
+    "pretrain": PretrainConfig, "init": InitConfig, "warm_start": WarmStartConfig,
+    "ray": RayConfig,
 }
+
+
+def warm_start_stage(config: TrainConfig) -> TrainConfig:
+    """The configuration of ``config``'s warm-start stage: the run with
+    ``warm_start.overrides`` applied, ``warm_start.iterations`` iterations, the same seed,
+    and no warm start of its own."""
+    warm = config.warm_start
+    if warm is None:
+        raise ValueError(f"config {config.name!r} has no warm_start section")
+    return config.override(**{**warm.overrides, "ppo.iterations": warm.iterations,
+                              "name": f"{config.name}-warm_start", "warm_start": None})
 
 
 def _build(cls: type, data: Any, where: str) -> Any:

@@ -2,7 +2,9 @@
 
 A new run starts its policy from, in this order of precedence: a checkpoint given with
 ``from_checkpoint`` or ``config.init.checkpoint`` (transfer; ``config.init`` says what to
-keep), expert pretraining when ``config.pretrain`` is set, or a fresh initialisation. A
+keep), a warm-start stage when ``config.warm_start`` is set (a cheaper run first, in
+``OUT/warm_start``, whose policy is then transferred), expert pretraining when
+``config.pretrain`` is set, or a fresh initialisation. A
 resumed run continues from ``out_dir/checkpoint.pt`` with the configuration saved there.
 Both hold the output directory for the whole run (`gustctrl.rl.rundir.own_run_dir`), so
 a second process on the same directory is refused instead of overwriting the first.
@@ -21,7 +23,7 @@ import numpy as np
 import torch
 
 from gustctrl.rl.checkpoint import save_checkpoint
-from gustctrl.rl.config import InitConfig, TrainConfig
+from gustctrl.rl.config import InitConfig, TrainConfig, warm_start_stage
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.ppo import (
     CHECKPOINT_NAME,
@@ -42,9 +44,11 @@ from gustctrl.rl.pretrain import (
 from gustctrl.rl.rundir import own_run_dir
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
-__all__ = ["PRETRAINED_NAME", "pretrain", "train"]
+__all__ = ["PRETRAINED_NAME", "WARM_START_DIR", "pretrain", "train"]
 
 PRETRAINED_NAME = "pretrained.pt"
+#: Where a run with a ``warm_start`` section trains its first stage (inside its own folder).
+WARM_START_DIR = "warm_start"
 
 
 def pretrain(config: TrainConfig, out_dir: str | Path | None = None,
@@ -173,6 +177,9 @@ def _train(config: TrainConfig | None, out: Path, resume: bool,
         if (out / CHECKPOINT_NAME).exists():
             raise FileExistsError(f"{out} already holds a run; resume it or choose another "
                                   "output directory")
+        if from_checkpoint is None and config.init.checkpoint is None \
+                and config.warm_start is not None:
+            from_checkpoint = _warm_start(config, out, progress)
         if from_checkpoint is not None:
             config = replace(config, init=replace(config.init or InitConfig(),
                                                   checkpoint=str(from_checkpoint)))
@@ -193,6 +200,19 @@ def _train(config: TrainConfig | None, out: Path, resume: bool,
     finally:
         trainer.close()
     return trainer
+
+
+def _warm_start(config: TrainConfig, out: Path, progress: bool) -> Path:
+    """Run (or finish, after a kill) ``config``'s warm-start stage in ``OUT/warm_start``;
+    the checkpoint whose policy starts the run proper."""
+    stage, folder = warm_start_stage(config), out / WARM_START_DIR
+    resume = (folder / CHECKPOINT_NAME).is_file()
+    trainer = train(None if resume else stage, folder, resume=resume,
+                    iterations=stage.ppo.iterations, progress=progress)
+    if trainer.iteration < stage.ppo.iterations:
+        raise RuntimeError(f"the warm-start stage in {folder} stopped at iteration "
+                           f"{trainer.iteration} of {stage.ppo.iterations}")
+    return folder / CHECKPOINT_NAME
 
 
 def _check_same_run(given: TrainConfig, saved: TrainConfig) -> None:
