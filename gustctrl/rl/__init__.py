@@ -17,6 +17,7 @@ from gustctrl.rl.config import (
     PPOConfig,
     PretrainConfig,
     TrainConfig,
+    WarmStartConfig,
     load_config,
 )
 from gustctrl.rl.networks import ActorCritic
@@ -35,6 +36,7 @@ __all__ = [
     "PretrainConfig",
     "TrainConfig",
     "Trainer",
+    "WarmStartConfig",
     "load_checkpoint",
     "load_config",
     "load_policy",
