@@ -1,32 +1,44 @@
-"""Size bars of issue 38 on the packages that meet them: no class over 400 lines, no
-function over 80, and the solver's orchestration module at most 700 lines."""
+"""Size bars of issue 38: no class over 400 lines anywhere in the package, no function
+over 80 outside the command line (gustctrl/cli), and the solver's orchestration module
+at most 700 lines."""
 
 import ast
 from pathlib import Path
 
-import pytest
-
 PACKAGE = Path(__file__).resolve().parents[1] / "gustctrl"
-# the packages split so far; the others still hold longer functions (see issue 38)
-CHECKED = ("flow", "plant")
+#: Definitions still over the bar, by "path:name". tune_pid is split by task C of issue 38
+#: (evaluation/studies.py -> sweeps.py); the lead removes this exemption at the merge.
+EXEMPT = {"gustctrl/evaluation/studies.py:tune_pid"}
 
 
-def _long_definitions(path: Path) -> list[str]:
+def _long_definitions(path: Path, functions: bool, root: Path = PACKAGE.parent) -> list[str]:
     out = []
+    where = path.relative_to(root).as_posix()
     for node in ast.walk(ast.parse(path.read_text())):
         if isinstance(node, ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            is_class = isinstance(node, ast.ClassDef)
+            if not (is_class or functions) or f"{where}:{node.name}" in EXEMPT:
+                continue
             n = node.end_lineno - node.lineno + 1
-            limit = 400 if isinstance(node, ast.ClassDef) else 80
+            limit = 400 if is_class else 80
             if n > limit:
-                out.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} {node.name} "
-                           f"({n} lines > {limit})")
+                out.append(f"{where}:{node.lineno} {node.name} ({n} lines > {limit})")
     return out
 
 
-@pytest.mark.parametrize("package", CHECKED)
-def test_no_class_over_400_lines_nor_function_over_80(package):
-    long = [d for p in sorted((PACKAGE / package).rglob("*.py")) for d in _long_definitions(p)]
+def test_no_class_over_400_lines_nor_function_over_80_outside_the_cli():
+    long = [d for p in sorted(PACKAGE.rglob("*.py"))
+            for d in _long_definitions(p, functions=PACKAGE / "cli" not in p.parents)]
     assert long == []
+
+
+def test_the_bar_would_catch_a_long_function(tmp_path):
+    # the check itself can fail: an 81-line function is reported
+    body = "\n".join(f"    x{i} = {i}" for i in range(80))
+    path = tmp_path / "probe.py"
+    path.write_text(f"def probe():\n{body}\n")
+    assert _long_definitions(path, True, tmp_path) == ["probe.py:1 probe (81 lines > 80)"]
+    assert _long_definitions(path, False, tmp_path) == []
 
 
 def test_the_solver_module_keeps_only_the_orchestration():

@@ -324,19 +324,57 @@ def design_lqg(pivot: str | float = "mid", model: str | AeroModel = "classical",
         alpha_ddot, `Measurement.action`); output ["alpha_ddot"]; the controller state is
         the one-step-ahead state estimate, zero at the start of a run.
     """
-    for name, v in (("cl_scale", cl_scale), ("rate_scale", rate_scale),
-                    ("gust_bandwidth", gust_bandwidth), ("gust_intensity", gust_intensity),
-                    ("cl_noise", cl_noise), ("alpha_noise", alpha_noise),
-                    ("cdp_noise", cdp_noise), ("accel_noise", accel_noise)):
-        if not (math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-    if not (math.isfinite(alpha_weight) and alpha_weight >= 0):
-        raise ValueError(f"alpha_weight must be >= 0, got {alpha_weight!r}")
+    _check_lqg_weights(cl_scale=cl_scale, rate_scale=rate_scale,
+                       gust_bandwidth=gust_bandwidth, gust_intensity=gust_intensity,
+                       cl_noise=cl_noise, alpha_noise=alpha_noise, cdp_noise=cdp_noise,
+                       accel_noise=accel_noise, alpha_weight=alpha_weight)
     positions = sensor_positions if measure_sensors else None
     if measure_sensors and positions is None:
         from gustctrl.aero.models import DEFAULT_SENSORS
         positions = DEFAULT_SENSORS
     sys = plate_model(pivot, model, positions)
+    design = _gust_design_model(sys, gust_bandwidth, dt, measure_sensors)
+    Kx, Ka = _lqg_regulator(design, cl_scale, alpha_weight, rate_scale)
+    noise = np.array([cl_noise, alpha_noise] + [cdp_noise] * (len(design.measured) - 2))
+    Mk = _lqg_filter(design, gust_bandwidth, gust_intensity, noise, accel_noise, dt)
+    A, B, C, D = _lqg_controller(design, Kx, Ka, Mk)
+    inputs = [sys.output_labels[i] for i in design.measured] + ["action"]
+    return control.ss(A, B, C, D, dt, inputs=inputs, outputs=["alpha_ddot"],
+                      states=[f"xhat_{s}" for s in [*sys.state_labels, "w"]], name="lqg")
+
+
+def _check_lqg_weights(alpha_weight: float, **positive: float) -> None:
+    """Refuse a design weight or noise level out of range, by name."""
+    for name, v in positive.items():
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
+    if not (math.isfinite(alpha_weight) and alpha_weight >= 0):
+        raise ValueError(f"alpha_weight must be >= 0, got {alpha_weight!r}")
+
+
+@dataclass(frozen=True)
+class _GustDesignModel:
+    """The sampled LQG design model: the plate with the gust upwash as a state [x; w].
+
+    ``Ad``, ``Ba`` (the action's column) and ``Gn`` (the inputs [action, gust noise]) are
+    the zero-order-hold sampling of ``Ag``, ``Bg``; ``Cg`` the continuous outputs on
+    [x; w], ``D0`` the plate's action feedthrough; ``Cm``, ``Dm`` the measured rows
+    ``measured`` of the sampled outputs and their action feedthrough.
+    """
+
+    Ad: np.ndarray
+    Ba: np.ndarray
+    Gn: np.ndarray
+    Cg: np.ndarray
+    D0: np.ndarray
+    Cm: np.ndarray
+    Dm: np.ndarray
+    measured: list[int]
+
+
+def _gust_design_model(sys: control.StateSpace, gust_bandwidth: float, dt: float,
+                       measure_sensors: bool) -> _GustDesignModel:
+    """``sys`` with the gust upwash as a first-order Gauss-Markov state, sampled at ``dt``."""
     A, B, C, D = (np.asarray(m) for m in (sys.A, sys.B, sys.C, sys.D))
     n = A.shape[0]
     # gust as a state: [x; w]
@@ -350,43 +388,53 @@ def design_lqg(pivot: str | float = "mid", model: str | AeroModel = "classical",
     Cg = np.hstack([C, D[:, 1:2]])
     sysd = control.c2d(control.ss(Ag, Bg, Cg, D * [1, 0]), dt, "zoh")
     Ad, Bd = np.asarray(sysd.A), np.asarray(sysd.B)
-    Ba, Gn = Bd[:, 0], Bd
     meas = [0, 1] + (list(range(3, C.shape[0])) if measure_sensors else [])
-    Cm, Dm = np.asarray(sysd.C)[meas], np.asarray(sysd.D)[meas, 0]
-    nx = n + 1
+    return _GustDesignModel(Ad=Ad, Ba=Bd[:, 0], Gn=Bd, Cg=Cg, D0=D,
+                            Cm=np.asarray(sysd.C)[meas], Dm=np.asarray(sysd.D)[meas, 0],
+                            measured=meas)
 
+
+def _lqg_regulator(m: _GustDesignModel, cl_scale: float, alpha_weight: float,
+                   rate_scale: float) -> tuple[np.ndarray, float]:
+    """LQR gains (on the state, on the previous action) of the cost in `design_lqg`."""
     # LQR on [x; a_prev] with input delta = a_k - a_{k-1}
+    nx = m.Ad.shape[0]
     Al = np.zeros((nx + 1, nx + 1))
-    Al[:nx, :nx] = Ad
-    Al[:nx, nx] = Ba
+    Al[:nx, :nx] = m.Ad
+    Al[:nx, nx] = m.Ba
     Al[nx, nx] = 1.0
-    Bl = np.concatenate([Ba, [1.0]])[:, None]
-    h = np.concatenate([Cg[0], [D[0, 0]]]) / cl_scale
+    Bl = np.concatenate([m.Ba, [1.0]])[:, None]
+    h = np.concatenate([m.Cg[0], [m.D0[0, 0]]]) / cl_scale
     Q = np.outer(h, h)
     Q[0, 0] += alpha_weight / (math.pi / 4) ** 2
     R = np.array([[1.0 / rate_scale**2]])
     K, _, _ = control.dlqr(Al, Bl, Q, R)
-    Kx, Ka = K[0, :nx], float(K[0, nx])
+    return K[0, :nx], float(K[0, nx])
 
-    # Kalman filter; white noise of spectral density q drives w' = -b w + noise, so the
-    # stationary variance is q / (2b) = gust_intensity^2
+
+def _lqg_filter(m: _GustDesignModel, gust_bandwidth: float, gust_intensity: float,
+                noise: np.ndarray, accel_noise: float, dt: float) -> np.ndarray:
+    """The Kalman filter's current-estimate gain for measurement noise std ``noise``."""
+    # white noise of spectral density q drives w' = -b w + noise, so the stationary
+    # variance is q / (2b) = gust_intensity^2
     qn = 2 * gust_bandwidth * gust_intensity**2 / dt
-    noise = np.array([cl_noise, alpha_noise] + [cdp_noise] * (len(meas) - 2))
     Rn = np.diag(noise**2)
-    _, P, _ = control.dlqe(Ad, Gn, Cm, np.diag([accel_noise**2, qn]), Rn)
-    Mk = P @ Cm.T @ np.linalg.inv(Cm @ P @ Cm.T + Rn)       # current-estimate gain
+    _, P, _ = control.dlqe(m.Ad, m.Gn, m.Cm, np.diag([accel_noise**2, qn]), Rn)
+    return P @ m.Cm.T @ np.linalg.inv(m.Cm @ P @ m.Cm.T + Rn)
 
-    I = np.eye(nx)
+
+def _lqg_controller(m: _GustDesignModel, Kx: np.ndarray, Ka: float, Mk: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """A, B, C, D of the estimator-based controller, inputs [measurements, action]."""
+    Ad, Ba, Cm, Dm = m.Ad, m.Ba, m.Cm, m.Dm
+    I = np.eye(Ad.shape[0])
     Cc = -(Kx @ (I - Mk @ Cm))[None, :]
     Dcy = -(Kx @ Mk)[None, :]
     Dca = np.array([[1.0 - Ka + Kx @ Mk @ Dm]])
     Ac = Ad @ (I - Mk @ Cm) + np.outer(Ba, Cc[0])
     Bcy = Ad @ Mk + np.outer(Ba, Dcy[0])
     Bca = (-Ad @ Mk @ Dm + Ba * Dca[0, 0])[:, None]
-    inputs = [sys.output_labels[i] for i in meas] + ["action"]
-    return control.ss(Ac, np.hstack([Bcy, Bca]), Cc, np.hstack([Dcy, Dca]), dt,
-                      inputs=inputs, outputs=["alpha_ddot"],
-                      states=[f"xhat_{s}" for s in [*sys.state_labels, "w"]], name="lqg")
+    return Ac, np.hstack([Bcy, Bca]), Cc, np.hstack([Dcy, Dca])
 
 
 def design_mixsyn(pivot: str | float = "mid", model: str | AeroModel = "classical",

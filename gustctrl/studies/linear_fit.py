@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -313,33 +313,75 @@ def fit_model(runs: Sequence[Response], start: str | AeroModel = "classical",
         raise ValueError(f"prior must be a finite number >= 0, got {prior!r}")
     base = resolve_model(start)
     fixed = dict(fixed or {})
-    unknown = set(fixed) - set(_SCALARS)
-    if unknown:
-        raise ValueError(f"fixed: unknown parameter(s) {sorted(unknown)}; valid: {_SCALARS}")
-    full0 = _pack(base)
-    lo, hi = _bounds(base)
-    for key, value in fixed.items():
-        i = _SCALARS.index(key)
-        if not (math.isfinite(value) and lo[i] <= value <= hi[i]):
-            raise ValueError(f"fixed {key} must lie in [{lo[i]}, {hi[i]}], got {value!r}")
-        full0[i] = value
-    free = np.array([i for i in range(full0.size)
-                     if i >= len(_SCALARS) or _SCALARS[i] not in fixed])
-    lo, hi = lo[free], hi[free]
-    theta0 = np.clip(full0[free], lo + 1e-9, hi - 1e-9)
-    scale = np.where(free == 0, 2 * math.pi, 1.0)
-    i_gust = _SCALARS.index("gust_point")
+    space = _ParameterSpace.of(base, fixed)
+    residual = _residual(space, base, name, _normed(runs), prior, dt, substeps, nu)
+    sol = scipy.optimize.least_squares(residual, space.theta0, bounds=(space.lo, space.hi),
+                                       x_scale="jac", xtol=1e-10, ftol=1e-10, max_nfev=400)
+    fitted = _unpack(space.full(sol.x), base, name)
+    rel, rms = _run_errors([*runs, *check], {"classical": base, "fitted": fitted}, dt,
+                           substeps, nu)
+    settings = {"prior": prior, "fixed": fixed, "dt": dt, "substeps": substeps, "nu": nu,
+                "start": base.name, "runs": [r.label for r in runs],
+                "check": [r.label for r in check]}
+    return FitResult(fitted, base, rel, rms, float(sol.cost), int(sol.nfev), bool(sol.success),
+                     settings)
 
-    def full(theta: np.ndarray) -> np.ndarray:
-        out = full0.copy()
-        out[free] = theta
+
+@dataclass(frozen=True)
+class _ParameterSpace:
+    """The parameters a fit moves: ``free`` indices of the full vector (`_pack`), whose
+    other entries stay at ``full0``, their bounds, starting point and prior scale."""
+
+    full0: np.ndarray
+    free: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    theta0: np.ndarray
+    scale: np.ndarray
+
+    @classmethod
+    def of(cls, base: AeroModel, fixed: dict[str, float]) -> _ParameterSpace:
+        """The space of ``base`` with the scalar parameters ``fixed`` held (checked)."""
+        unknown = set(fixed) - set(_SCALARS)
+        if unknown:
+            raise ValueError(f"fixed: unknown parameter(s) {sorted(unknown)}; valid: {_SCALARS}")
+        full0 = _pack(base)
+        lo, hi = _bounds(base)
+        for key, value in fixed.items():
+            i = _SCALARS.index(key)
+            if not (math.isfinite(value) and lo[i] <= value <= hi[i]):
+                raise ValueError(f"fixed {key} must lie in [{lo[i]}, {hi[i]}], got {value!r}")
+            full0[i] = value
+        free = np.array([i for i in range(full0.size)
+                         if i >= len(_SCALARS) or _SCALARS[i] not in fixed])
+        lo, hi = lo[free], hi[free]
+        return cls(full0, free, lo, hi, np.clip(full0[free], lo + 1e-9, hi - 1e-9),
+                   np.where(free == 0, 2 * math.pi, 1.0))
+
+    def full(self, theta: np.ndarray) -> np.ndarray:
+        """The full parameter vector of the free parameters ``theta``."""
+        out = self.full0.copy()
+        out[self.free] = theta
         return out
+
+
+def _normed(runs: Sequence[Response]) -> list[tuple[Response, float]]:
+    """Each run with the norm of its lift after the reset (what its residual is scaled by)."""
     data = []
     for r in runs:
         norm = np.linalg.norm(r.cl[1:])
         if not norm > 0:
             raise ValueError(f"response {r.label!r} has zero lift after reset")
         data.append((r, norm))
+    return data
+
+
+def _residual(space: _ParameterSpace, base: AeroModel, name: str,
+              data: list[tuple[Response, float]], prior: float, dt: float, substeps: int,
+              nu: float) -> Callable[[np.ndarray], np.ndarray]:
+    """The least-squares residual of `fit_model`: each run's relative lift error, then the
+    Tikhonov pull towards the starting point."""
+    i_gust = _SCALARS.index("gust_point")
     # the upwash depends only on the gust point: cache it per (run, point)
     upwash_cache: dict[tuple[int, float], np.ndarray] = {}
 
@@ -352,26 +394,17 @@ def fit_model(runs: Sequence[Response], start: str | AeroModel = "classical",
         return upwash_cache[key]
 
     def residual(theta: np.ndarray) -> np.ndarray:
-        th = full(theta)
+        th = space.full(theta)
         p = _unpack(th, base, name)
         parts = []
         for i, (r, norm) in enumerate(data):
             w = upwash(i, r, float(th[i_gust]))
             cl = model_cl(p, r.pivot, r.applied, None, dt, substeps, nu, upwash=w)
             parts.append((cl[1:] - r.cl[1:]) / norm)
-        parts.append(math.sqrt(prior) * (theta - theta0) / scale)
+        parts.append(math.sqrt(prior) * (theta - space.theta0) / space.scale)
         return np.concatenate(parts)
 
-    sol = scipy.optimize.least_squares(residual, theta0, bounds=(lo, hi), x_scale="jac",
-                                       xtol=1e-10, ftol=1e-10, max_nfev=400)
-    fitted = _unpack(full(sol.x), base, name)
-    rel, rms = _run_errors([*runs, *check], {"classical": base, "fitted": fitted}, dt,
-                           substeps, nu)
-    settings = {"prior": prior, "fixed": fixed, "dt": dt, "substeps": substeps, "nu": nu,
-                "start": base.name, "runs": [r.label for r in runs],
-                "check": [r.label for r in check]}
-    return FitResult(fitted, base, rel, rms, float(sol.cost), int(sol.nfev), bool(sol.success),
-                     settings)
+    return residual
 
 
 def record_runs(inputs: Sequence[FitRun], grid: Grid = PAPER_GRID, Re: float = 200.0,
