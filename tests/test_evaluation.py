@@ -135,7 +135,7 @@ def test_cache_makes_a_rerun_free(tmp_path, monkeypatch):
     def boom(*a, **k):
         raise AssertionError("re-simulated a cached case")
 
-    monkeypatch.setattr(ev.evaluator, "_run_case", boom)
+    monkeypatch.setattr(ev.evaluator, "_iter_batch_cases", boom)
     again = evaluate({"type": "p", "kp": 5.0}, "single-5", TOY, n_workers=2,
                      cache_dir=tmp_path, progress=False)
     assert again.n_simulated == 0 and again.per_case == first.per_case

@@ -38,7 +38,7 @@ from gustctrl.plant.base import Plant, PlantBatch, PlantList
 from gustctrl.plant.factory import make_plant, make_plant_batch
 from gustctrl.reward import RewardConfig
 from gustctrl.runners import InProcessRunner, ProcessPoolRunner, Runner
-from gustctrl.sim import iter_batch, resolve_steps, simulate
+from gustctrl.sim import iter_batch, resolve_steps
 
 
 @dataclass(frozen=True)
@@ -130,8 +130,9 @@ class EvaluationResult:
                 f"({len(self.cases)} cases, {self.n_simulated} simulated)")
 
 
-# Worker-process caches: one plant per plant key, one controller per spec.
-_WORKER_PLANTS: dict[str, Plant] = {}
+# Worker-process caches: one plant batch per plant key and slot count, one controller per
+# spec.
+_WORKER_PLANTS: dict[str, PlantBatch] = {}
 _WORKER_CONTROLLERS: dict[str, Controller] = {}
 
 
@@ -144,23 +145,6 @@ def _worker_controller(ctrl_factory: Callable[..., Any], spec: dict[str, Any],
         params = {k: v for k, v in spec.items() if k != "type"}
         controller = _WORKER_CONTROLLERS[ctrl_key] = ctrl_factory(**params)
     return controller
-
-
-def _run_case(factory: Callable[[], Plant], plant_key: str, ctrl_factory: Callable[..., Any],
-              spec: dict[str, Any], ctrl_key: str, gusts: list[dict[str, float]],
-              n_steps: int, reward: dict[str, float]) -> dict[str, Any]:
-    """Simulate one case (in a worker or in-process) and return its metrics.
-
-    The controller factory travels with the task (pickled by reference), so types that
-    were registered in the parent after import are known in spawned workers too.
-    """
-    plant = _WORKER_PLANTS.get(plant_key)
-    if plant is None:
-        plant = _WORKER_PLANTS[plant_key] = factory()
-    controller = _worker_controller(ctrl_factory, spec, ctrl_key)
-    traj = simulate(plant, controller, GustSequence.from_list(gusts), n_steps=n_steps,
-                    reward=RewardConfig(**reward))
-    return traj.metrics()
 
 
 _RECORD_METRICS = ("reward", "cl_norm", "action_norm", "n_steps", "cut")
@@ -245,28 +229,29 @@ class Evaluator:
     progress : bool
         Show a tqdm bar while simulating.
     min_pool_work : float
-        Seconds of estimated simulation below which a batch runs in this process even
-        with ``n_workers > 1``: the first case of a batch is timed here, and starting
-        spawned workers (a few seconds) only pays off for longer batches. Set 0 to always
-        use the pool. Results do not depend on where a case runs.
+        Seconds of estimated simulation below which the work runs in this process even
+        with ``n_workers > 1``: the first unit of work (a case, or a chunk of ``batch``
+        cases) is timed here when it is at most one worker's share, and starting spawned
+        workers (a few seconds) only pays off for longer work. Set 0 to always use the
+        pool. Results do not depend on where a case runs.
     runner : gustctrl.runners.Runner, optional
         Runs the cases instead of the pool: an object whose ``map(fn, items)`` yields
         ``(key, fn(*args))`` for each ``(key, args)``, such as `gustctrl.cluster.RayRunner`
         (cases as Ray tasks). Every evaluation runs through one runner
-        (`gustctrl.runners`: in this process, the process pool, or this one), the cases
-        one by one or, with ``batch > 1``, in chunks on batched plants. The cache stays
+        (`gustctrl.runners`: in this process, the process pool, or this one) and one
+        path: chunks of at most ``batch`` cases, each on a plant batch. The cache stays
         with this evaluator: hits are answered and new results written here, exactly as
         with the pool.
     batch : int
-        Plates marched together (`gustctrl.sim.iter_batch`): with ``batch > 1`` the cases
-        run ``batch`` at a time on one batched plant (`make_plant_batch`: one batched
-        solver call per control step for the IBPM plant), in this process or, with
-        ``n_workers > 1``, in one batch per worker. On the IBPM plant this costs about 0.4
-        of the per-case time in float32 (``plant options dtype="float32"``; 2.37x faster
-        in docs/evaluation.md). Results agree with ``batch=1`` to the round-off of the
-        batched solver (bit for bit on plants without a batched implementation); the batch
-        size is part of the cache key, so a batched result never answers an unbatched
-        query.
+        Plates marched together (`gustctrl.sim.iter_batch`): the cases run in chunks of
+        ``batch`` on one plant batch (`make_plant_batch`: one batched solver call per
+        control step for the IBPM plant), in this process or spread over the workers;
+        ``batch=1`` is a batch of one, with the numbers of `gustctrl.sim.simulate`. On
+        the IBPM plant a batch costs about 0.4 of the per-case time in float32 (``plant
+        options dtype="float32"``; 2.37x faster in docs/evaluation.md). Results agree
+        with ``batch=1`` to the round-off of the batched solver (bit for bit on plants
+        without a batched implementation); the batch size is part of the cache key, so a
+        batched result never answers an unbatched query.
     """
 
     def __init__(self, plant: PlantLike = "ibpm", n_workers: int = 2,
@@ -289,6 +274,8 @@ class Evaluator:
         self.plant_key = cache.cache_key(self.plant_config, length=64)
         self.runtime_key = runtime_key(self.plant)
         if batch > 1:
+            # the key of an unbatched result stays what it was before batches existed:
+            # a batch of one gives the same numbers (cache entries stay valid)
             self.runtime_key["batch"] = batch
         self.n_workers = n_workers
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
@@ -304,8 +291,10 @@ class Evaluator:
             except Exception as exc:
                 raise ValueError("with n_workers > 1 the plant factory must be picklable (a "
                                  f"PlantSpec or a module-level function): {exc}") from None
-        # The in-process path shares the worker caches, keyed by this plant.
-        _WORKER_PLANTS[self.plant_key] = self.plant
+        # Work in this process shares the worker caches: this evaluator's plant is the
+        # one-slot batch there (`tests/test_evaluation_engine.py`: the same numbers as
+        # the one-slot batched plant a worker builds).
+        _WORKER_PLANTS[_slot_key(self.plant_key, 1)] = PlantList([self.plant])
 
     # -- pool & cache ------------------------------------------------------------------
     def __enter__(self) -> Evaluator:
@@ -452,25 +441,40 @@ class Evaluator:
     def _results(self, items: list[tuple[str, tuple[Any, ...]]], local: bool
                  ) -> Iterable[tuple[str, dict[str, Any]]]:
         """``(key, metrics)`` of every task, through one runner chosen for them
-        (`_runner_for`). The unit of work is a case, or with ``batch > 1`` a chunk of
-        cases on one batched plant (`deal_batches`: one chunk per worker)."""
-        if self.batch > 1 and not local:
-            chunks = deal_batches(items, self.batch, self.n_workers)
-            work = [(c, (self.factory, self.plant_key, self.batch, chunk))
-                    for c, chunk in enumerate(chunks)]
-            for _, done in self._runner_for(len(chunks), local).map(_iter_batch_cases, work):
-                yield from done
-            return
-        runner = self._runner_for(len(items), local)
+        (`_runner_for`), on one path: chunks of cases, each marched on one plant batch of
+        ``min(batch, len(items))`` slots (`_iter_batch_cases`; with ``batch=1`` a case at
+        a time on a one-slot batch, as `gustctrl.sim.simulate` runs it).
+
+        In this process the cases form one chunk, whose slots take the next case as a run
+        ends; a pool or cluster gets chunks of at most ``batch`` cases, which balance
+        across the workers. Starting spawned workers (a few seconds) pays off only for
+        enough work: a first chunk of one case, or of less than one worker's share, runs
+        here first, timed, and the rest stay here if they are short.
+        """
+        slots = min(self.batch, len(items))
+        n_chunks = -(-len(items) // self.batch)
+        runner = self._runner_for(n_chunks, local)
         if runner is self._pool and not self._pool.started:
-            # starting spawned workers (a few seconds) pays off only for enough work: the
-            # first case runs here, timed, and the rest stay here if they are short
-            t0 = time.perf_counter()
-            yield from InProcessRunner().map(_run_case, items[:1])
-            items = items[1:]
-            if (time.perf_counter() - t0) * len(items) < self.min_pool_work:
-                runner = InProcessRunner()
-        yield from runner.map(_run_case, items)
+            probe = deal_batches(items, self.batch, n_chunks)[0]
+            if len(probe) == 1 or len(probe) * self.n_workers < len(items):
+                t0 = time.perf_counter()
+                yield from _iter_batch_cases(self.factory, self.plant_key, slots, probe)
+                done = {key for key, _ in probe}
+                items = [item for item in items if item[0] not in done]
+                n_chunks -= 1
+                if (time.perf_counter() - t0) * n_chunks < self.min_pool_work:
+                    runner = InProcessRunner()
+        spread = not isinstance(runner, InProcessRunner)
+        chunks = deal_batches(items, self.batch, len(items) if spread else 1)
+        work = [(c, (self.factory, self.plant_key, slots, chunk))
+                for c, chunk in enumerate(chunks) if chunk]
+        for _, done_chunk in runner.map(_iter_batch_cases, work):
+            yield from done_chunk
+
+
+def _slot_key(plant_key: str, slots: int) -> str:
+    """Key of the plant batch of ``slots`` slots of the plant ``plant_key`` (`_WORKER_PLANTS`)."""
+    return f"{plant_key}/batch{slots}"
 
 
 def _plant_batch(factory: Callable[[], Plant], n: int) -> PlantBatch:
@@ -479,16 +483,21 @@ def _plant_batch(factory: Callable[[], Plant], n: int) -> PlantBatch:
     return PlantList([factory() for _ in range(n)])
 
 
-def _iter_batch_cases(factory: Callable[[], Plant], plant_key: str, batch: int,
+def _iter_batch_cases(factory: Callable[[], Plant], plant_key: str, slots: int,
                       items: list[tuple[str, tuple[Any, ...]]]
                       ) -> Iterable[tuple[str, dict[str, Any]]]:
-    """Simulate the cases of ``items`` (``(key, _run_case arguments)``) on one batched
-    plant of at most ``batch`` slots, yielding ``(key, metrics)`` as each run ends."""
-    n = min(batch, len(items))
-    slot_key = f"{plant_key}/batch{n}"
+    """Simulate the cases of ``items`` (``(key, (factory, plant_key, controller factory,
+    spec, controller key, gusts, n_steps, reward))``, in a worker or in this process) on
+    one plant batch of ``slots`` slots, built once per process, yielding ``(key,
+    metrics)`` as each run ends.
+
+    The controller factories travel with the tasks (pickled by reference), so types that
+    were registered in the parent after import are known in spawned workers too.
+    """
+    slot_key = _slot_key(plant_key, slots)
     plants = _WORKER_PLANTS.get(slot_key)
     if plants is None:
-        plants = _WORKER_PLANTS[slot_key] = _plant_batch(factory, n)
+        plants = _WORKER_PLANTS[slot_key] = _plant_batch(factory, slots)
     controllers, gusts, steps = [], [], []
     reward = None
     for _, (_, _, ctrl_factory, spec, ctrl_key, g, n_steps, rew) in items:
