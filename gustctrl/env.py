@@ -53,7 +53,7 @@ from gustctrl.controllers.base import DT_CONTROL
 from gustctrl.controllers.window import ObservationWindow
 from gustctrl.gusts import PAPER_GUST_STRENGTH, TABLE_I, GustSequence, sample_gusts
 from gustctrl.plant.base import Measurement, Plant, check_observation_extras, pivot_offset
-from gustctrl.plant.factory import make_plant
+from gustctrl.plant.factory import make_plant, plant_record
 from gustctrl.reward import RewardConfig, step_reward
 from gustctrl.sim import resolve_steps
 
@@ -143,7 +143,10 @@ def plant_meta(plant: Any, window: int, extras: tuple[str, ...] = ()) -> dict[st
     """What a policy trained on ``plant`` with observation ``window`` and observation
     ``extras`` must know about it to be deployed on another one (a plant or a batch of
     plants). ``observation_size`` is the length of one observation vector the policy
-    reads: the plant's [C_dp, C_L, alpha] and the extras."""
+    reads: the plant's [C_dp, C_L, alpha] and the extras; ``plant`` is the plant itself,
+    a `gustctrl.plant.factory.PlantSpec` dict with its typed settings in full
+    (`plant_record`; absent for a plant without typed settings)."""
+    record = plant_record(plant)
     return {
         "dt_control": float(plant.dt_control),
         "action_limits": [float(v) for v in plant.action_limits],
@@ -153,6 +156,7 @@ def plant_meta(plant: Any, window: int, extras: tuple[str, ...] = ()) -> dict[st
         "observation_extras": list(extras),
         "window": int(window),
         "alpha_limit": float(plant.alpha_limit),
+        **({} if record is None else {"plant": record}),
     }
 
 

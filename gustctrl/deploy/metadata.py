@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
+from gustctrl.plant.factory import PlantSpec, recorded_plant
 
 __all__ = [
     "DIGEST_KEY",
@@ -143,6 +144,13 @@ def _extras(plant_meta: Mapping[str, Any], source: str) -> tuple[str, ...]:
         raise MetadataError(f"{source}: plant_meta {exc}") from None
 
 
+def _plant(plant_meta: Mapping[str, Any], source: str) -> PlantSpec | None:
+    try:
+        return recorded_plant(plant_meta)
+    except ValueError as exc:
+        raise MetadataError(f"{source}: plant_meta plant {exc}") from None
+
+
 def build_metadata(plant_meta: Mapping[str, Any], window: int, n_features: int,
                    action_limits: Sequence[float], encoder: str,
                    training_config: Mapping[str, Any] | None, version: str) -> dict[str, str]:
@@ -244,6 +252,7 @@ class ModelInfo:
         features = parse("features", list)
         plant_meta = parse("plant_meta", dict)
         extras = _extras(plant_meta, source)
+        _plant(plant_meta, source)
         try:
             config = json.loads(meta["training_config"])
         except ValueError:
@@ -284,9 +293,18 @@ class ModelInfo:
         when parsed; none for the paper's observation)."""
         return tuple(self.plant_meta.get("observation_extras") or ())
 
+    @property
+    def trained_plant(self) -> PlantSpec | None:
+        """The plant the policy was trained on as ``plant_meta`` records it (its typed
+        settings in full, ``.settings()``; `gustctrl.plant.factory.plant_record`), or
+        None for a model exported before the record existed."""
+        return _plant(self.plant_meta, "model")
+
     def trained_on(self) -> dict[str, Any]:
         """The task of the training run: plant kind, pivot, gust count (when recorded)."""
         env = (self.training_config or {}).get("env") or {}
-        return {"plant": env.get("plant"), "pivot": env.get("pivot", self.pivot),
+        plant = self.trained_plant
+        return {"plant": env.get("plant") if plant is None else plant.kind,
+                "pivot": env.get("pivot", self.pivot),
                 "pivot_offset": self.pivot, "n_gusts": env.get("n_gusts"),
                 "plant_kwargs": env.get("plant_kwargs") or {}}

@@ -51,9 +51,7 @@ from gustctrl.evaluation.evaluator import (
     EvaluationResult,
     Evaluator,
     PlantLike,
-    PlantSpec,
     evaluate,
-    make_plant,
     plant_factory,
     results_table,
     runtime_key,
@@ -61,6 +59,7 @@ from gustctrl.evaluation.evaluator import (
 from gustctrl.evaluation.paired import PairedComparison, load_results, paired, select_result
 from gustctrl.evaluation.paper import PAPER
 from gustctrl.evaluation.studies import SweepResult, TuneResult, sweep, sweep_kp, tune_pid
+from gustctrl.plant.factory import PlantSpec, make_plant
 
 __all__ = [
     "EVAL_ENTROPY",

@@ -1,6 +1,6 @@
-"""Controllers evaluated on case sets: the plant recipe (`PlantSpec`), the runner
-(`gustctrl.runners`: this process, a worker pool, Ray) of the cases or of batched chunks
-of them, and the on-disk cache of their metrics."""
+"""Controllers evaluated on case sets: the plant recipe (`PlantSpec`, from
+`gustctrl.plant.factory`), the runner (`gustctrl.runners`: this process, a worker pool,
+Ray) of chunks of the cases on plant batches, and the on-disk cache of their metrics."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import platform
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -35,30 +35,10 @@ from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.gusts import GustSequence
 from gustctrl.limits import check_limit
 from gustctrl.plant.base import Plant, PlantBatch, PlantList
-from gustctrl.plant.factory import make_plant, make_plant_batch
+from gustctrl.plant.factory import PlantSpec
 from gustctrl.reward import RewardConfig
 from gustctrl.runners import InProcessRunner, ProcessPoolRunner, Runner
 from gustctrl.sim import iter_batch, resolve_steps
-
-
-@dataclass(frozen=True)
-class PlantSpec:
-    """A picklable recipe for a plant: ``make_plant(kind, pivot, **options)``."""
-
-    kind: str = "ibpm"
-    pivot: str | float = "mid"
-    options: Mapping[str, Any] = field(default_factory=dict)
-
-    def __call__(self) -> Plant:
-        return make_plant(self.kind, self.pivot, **dict(self.options))
-
-    def batch(self, n: int) -> PlantBatch:
-        """``n`` such plants behind the batch interface (`make_plant_batch`)."""
-        return make_plant_batch(self.kind, self.pivot, n, **dict(self.options))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"kind": self.kind, "pivot": self.pivot, "options": dict(self.options)}
-
 
 PlantLike = PlantSpec | Mapping[str, Any] | str | Callable[[], Plant]
 

@@ -20,9 +20,11 @@ from typing import Any
 
 import torch
 
+from gustctrl.plant.factory import PlantSpec, recorded_plant
 from gustctrl.rl.networks import ActorCritic
 
-__all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "load_policy", "save_checkpoint"]
+__all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "load_policy", "save_checkpoint",
+           "trained_plant"]
 
 FORMAT = 1
 _MAGIC = b"gustctrl-checkpoint"
@@ -97,3 +99,21 @@ def load_policy(path_or_state: str | Path | dict[str, Any]) -> ActorCritic:
     for p in policy.parameters():
         p.requires_grad_(False)
     return policy
+
+
+def trained_plant(path_or_state: str | Path | dict[str, Any]) -> PlantSpec | None:
+    """The plant a checkpoint's policy was trained on, as its ``plant_meta`` records it
+    (`gustctrl.plant.factory.plant_record`: the typed settings in full, read back with
+    ``.settings()``); None for a checkpoint written before the record existed, or of a
+    plant without typed settings.
+
+    Raises
+    ------
+    CheckpointError
+        If the record is there but is not a valid plant description.
+    """
+    state = path_or_state if isinstance(path_or_state, dict) else load_checkpoint(path_or_state)
+    try:
+        return recorded_plant(state.get("plant_meta") or {})
+    except ValueError as exc:
+        raise CheckpointError(f"the checkpoint's plant_meta.plant is invalid: {exc}") from None

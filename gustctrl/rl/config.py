@@ -23,6 +23,7 @@ from gustctrl.env import GustLiftEnv
 from gustctrl.errors import file_problem
 from gustctrl.limits import check_limit
 from gustctrl.plant.base import check_observation_extras, pivot_offset
+from gustctrl.plant.factory import PlantSpec
 from gustctrl.reward import RewardConfig
 from gustctrl.sim import episode_duration
 
@@ -86,7 +87,14 @@ def _check_flags(section: str, part: Any) -> None:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Arguments of `gustctrl.env.GustLiftEnv` (see there)."""
+    """Arguments of `gustctrl.env.GustLiftEnv` (see there).
+
+    ``plant`` (the kind), ``pivot``, ``sensor_positions`` and ``plant_kwargs`` describe
+    the plant as one `gustctrl.plant.factory.PlantSpec` (`plant_spec`); ``plant_kwargs``
+    is checked through the plant's typed settings (`gustctrl.plant.ibpm_config.IBPMConfig`
+    for the IBPM plant: unknown or invalid keys are refused by name), which the trained
+    policy's ``plant_meta`` then records in full.
+    """
 
     pivot: str | float = "mid"
     n_gusts: int = 1
@@ -113,6 +121,23 @@ class EnvConfig:
         _positive_int("env", "window", self.window)
         _limited("env", "window", self.window, "window")
         _require(isinstance(self.plant, str), f"env.plant must be a string, got {self.plant!r}")
+        _require(isinstance(self.plant_kwargs, dict),
+                 f"env.plant_kwargs must be a table/object, got {self.plant_kwargs!r}")
+        for key in ("pivot", "sensor_positions"):
+            _require(key not in self.plant_kwargs,
+                     f"env.plant_kwargs.{key}: set env.{key} instead")
+        try:
+            self.plant_spec().settings()
+        except ValueError as exc:
+            raise ValueError(f"env.plant_kwargs: {exc}") from None
+
+    def plant_spec(self) -> PlantSpec:
+        """The plant of this environment as a `PlantSpec`: calling it is the
+        ``make_plant`` call the environment makes."""
+        options = dict(self.plant_kwargs)
+        if self.sensor_positions is not None:
+            options["sensor_positions"] = list(self.sensor_positions)
+        return PlantSpec(self.plant, self.pivot, options)
 
     def env_kwargs(self) -> dict[str, Any]:
         return {

@@ -17,7 +17,7 @@ import torch
 
 from gustctrl.controllers.window import ObservationWindow
 from gustctrl.plant.base import Measurement, Plant, check_observation_extras, check_trained_setup
-from gustctrl.rl.checkpoint import load_checkpoint, load_policy
+from gustctrl.rl.checkpoint import load_checkpoint, load_policy, trained_plant
 from gustctrl.rl.networks import ActorCritic
 
 __all__ = ["PolicyController"]
@@ -61,8 +61,9 @@ class PolicyController:
     def from_checkpoint(cls, checkpoint: str | Path) -> PolicyController:
         """Load the policy of a training checkpoint or a policy-only file."""
         state = load_checkpoint(checkpoint)
+        recorded = trained_plant(state)
         env = (state.get("config") or {}).get("env") or {}
-        plant = env.get("plant")
+        plant = recorded.kind if recorded is not None else env.get("plant")
         return cls(load_policy(state), state.get("plant_meta"), checkpoint,
                    trained_plant=plant if isinstance(plant, str) else None)
 
