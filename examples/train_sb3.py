@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import argparse
 
+import gymnasium as gym
 import numpy as np
 from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import gustctrl
-from gustctrl.env import ObservationWindow
+from gustctrl.controllers.window import ObservationWindow
 
 
 class SB3Controller:
@@ -63,6 +64,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
 
+    gym.register_envs(gustctrl)  # import gustctrl registered the task; this says why it is imported
     envs = make_vec_env("gustctrl/GustLift-v0", n_envs=4, seed=args.seed,
                         env_kwargs={"plant": args.plant})
     model = PPO("MlpPolicy", envs, n_steps=256, batch_size=256, learning_rate=1e-3,

@@ -10,10 +10,10 @@ transformer-based reinforcement learning for lift regulation in highly disturbed
 >>> traj = gustctrl.simulate(gustctrl.LinearPlant("mid"), gustctrl.P(kp=60), gusts)
 
 They load their module on first use, so ``import gustctrl`` stays light: it imports
-neither torch, nor python-control, nor gymnasium. It does register the gymnasium
-environment ``"gustctrl/GustLift-v0"`` (`GustLiftEnv`): at once if gymnasium is already
-imported, else as soon as it is, so ``gymnasium.make("gustctrl/GustLift-v0")`` works after
-``import gustctrl`` in either order.
+neither torch nor python-control. It does import gymnasium, to register the environment
+``"gustctrl/GustLift-v0"`` (`GustLiftEnv`, `gustctrl.envs`) as gymnasium documents
+(``import gustctrl; gymnasium.register_envs(gustctrl)``), so
+``gymnasium.make("gustctrl/GustLift-v0")`` works after ``import gustctrl``.
 
 The layers of the package and their import contract are in docs/architecture.md.
 """
@@ -21,10 +21,9 @@ The layers of the package and their import contract are in docs/architecture.md.
 from __future__ import annotations
 
 import importlib
-import importlib.abc
-import importlib.util
-import sys
 from typing import Any
+
+from gustctrl import envs as _envs  # noqa: F401  (registers "gustctrl/GustLift-v0")
 
 __version__ = "0.1.0"
 
@@ -67,9 +66,9 @@ _API = {
     "PlantSpec": "gustctrl.evaluation",
     "paired": "gustctrl.evaluation",
     # the gymnasium task
-    "ENV_ID": "gustctrl.env",
-    "GustLiftEnv": "gustctrl.env",
-    "make_env": "gustctrl.env",
+    "ENV_ID": "gustctrl.envs",
+    "GustLiftEnv": "gustctrl.envs.single",
+    "make_env": "gustctrl.envs.single",
     # trained and deployed policies
     "load_policy": "gustctrl.rl.checkpoint",
     "PolicyController": "gustctrl.rl.policy_controller",
@@ -78,9 +77,6 @@ _API = {
 }
 
 __all__ = ["__version__", *sorted(_API)]
-
-#: Kept in step with `gustctrl.env.ENV_ID` (tests/test_env.py checks it).
-_ENV_ID = "gustctrl/GustLift-v0"
 
 
 def __getattr__(name: str) -> Any:
@@ -94,44 +90,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return __all__
-
-
-# -- gymnasium registration ----------------------------------------------------------------
-def _register_env(gym: Any) -> None:
-    """Register the task by import path: neither gustctrl.env nor torch is loaded until an
-    environment is made."""
-    if _ENV_ID not in gym.registry:
-        gym.register(id=_ENV_ID, entry_point="gustctrl.env:GustLiftEnv",
-                     vector_entry_point="gustctrl.vector_env:GustLiftVectorEnv")
-
-
-class _RegisterOnGymnasiumImport(importlib.abc.MetaPathFinder):
-    """Finds nothing itself: when gymnasium is first imported, it lets the usual finders
-    locate it and registers the environment right after gymnasium's own module has run.
-
-    Importing gymnasium here would cost every ``import gustctrl`` (the ONNX deployment
-    path included) about a quarter of a second for a registry it may never read.
-    """
-
-    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
-        if fullname != "gymnasium":
-            return None
-        sys.meta_path.remove(self)  # one shot; also keeps find_spec below from recursing
-        spec = importlib.util.find_spec(fullname)
-        loader = getattr(spec, "loader", None)
-        if loader is None or not hasattr(loader, "exec_module"):
-            return spec
-        exec_module = loader.exec_module
-
-        def exec_and_register(module: Any) -> None:
-            exec_module(module)
-            _register_env(module)
-
-        loader.exec_module = exec_and_register
-        return spec
-
-
-if "gymnasium" in sys.modules:
-    _register_env(sys.modules["gymnasium"])
-elif not any(isinstance(f, _RegisterOnGymnasiumImport) for f in sys.meta_path):
-    sys.meta_path.insert(0, _RegisterOnGymnasiumImport())

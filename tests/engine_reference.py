@@ -1,7 +1,7 @@
 """Reference outputs of the closed-loop engine, for bit-for-bit regression tests.
 
 `cases()` runs short, fixed scenarios through the public API only, so that the episode
-loops above the plant (`gustctrl.simulate`, `gustctrl.env.GustLiftEnv`, the `Evaluator`'s
+loops above the plant (`gustctrl.simulate`, `gustctrl.envs.single.GustLiftEnv`, the `Evaluator`'s
 execution paths, pretraining's expert episodes) can be merged into one engine without a
 change in any number they give:
 
@@ -32,10 +32,10 @@ from solver_reference import COARSE, _digest, write
 
 import gustctrl
 from gustctrl.controllers import controller_from_spec
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.vector import GustLiftVectorEnv
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.factory import make_plant
-from gustctrl.vector_env import GustLiftVectorEnv
 
 PATH = Path(__file__).resolve().parent / "data" / "engine_reference.npz"
 ROOT = Path(__file__).resolve().parent.parent

@@ -39,12 +39,14 @@ def _probe(code: str) -> dict:
 
 
 def test_import_gustctrl_is_light_and_registers_the_environment():
+    # gymnasium's documented registration: importing the package registers the task
     got = _probe("""
 import json, sys
-import gustctrl
-heavy = [m for m in ("torch", "gymnasium", "control", "onnxruntime", "gustctrl.env")
-         if m in sys.modules]
 import gymnasium
+import gustctrl
+gymnasium.register_envs(gustctrl)
+heavy = [m for m in ("torch", "control", "onnxruntime", "gustctrl.envs.single",
+                     "gustctrl.envs.vector", "gustctrl.plant.factory") if m in sys.modules]
 env = gymnasium.make("gustctrl/GustLift-v0", pivot="quarter", plant="linear")
 obs, _ = env.reset(seed=0)
 print(json.dumps({"heavy": heavy, "shape": list(obs.shape), "torch": "torch" in sys.modules}))
@@ -53,20 +55,33 @@ print(json.dumps({"heavy": heavy, "shape": list(obs.shape), "torch": "torch" in 
     assert got["shape"] == [20, 12]
 
 
-def test_the_environment_is_registered_when_gymnasium_came_first():
+def test_the_environment_is_registered_by_import_gustctrl_alone():
     got = _probe("""
-import json
-import gymnasium
+import json, sys
 import gustctrl
-print(json.dumps({"registered": "gustctrl/GustLift-v0" in gymnasium.registry}))
+gym = sys.modules["gymnasium"]
+spec = gym.spec("gustctrl/GustLift-v0")
+print(json.dumps({"entry": spec.entry_point, "vector": spec.vector_entry_point}))
 """)
-    assert got["registered"]
+    assert got == {"entry": "gustctrl.envs.single:GustLiftEnv",
+                   "vector": "gustctrl.envs.vector:GustLiftVectorEnv"}
+
+
+def test_the_custom_import_hook_is_gone():
+    # registration is gymnasium.register at import, not a finder on sys.meta_path
+    got = _probe("""
+import json, sys
+before = len(sys.meta_path)
+import gustctrl
+print(json.dumps({"added": len(sys.meta_path) - before}))
+""")
+    assert got["added"] == 0
 
 
 def test_the_top_level_api_resolves_every_name():
-    from gustctrl.env import ENV_ID
+    from gustctrl.envs import ENV_ID
 
-    assert ENV_ID == gustctrl._ENV_ID
+    assert gustctrl.ENV_ID is ENV_ID
     for name in gustctrl.__all__:
         assert getattr(gustctrl, name) is not None, name
     assert gustctrl.P is gustctrl.controllers.P

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from gustctrl.cli import main
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
 from gustctrl.flow.grid import PAPER_GRID
 from gustctrl.gusts import Gust, GustSequence, sample_gusts
 from gustctrl.plant.linear import LinearPlant

@@ -7,15 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-import gustctrl.env  # noqa: F401  (registers the environment)
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.vector import GustLiftVectorEnv
 from gustctrl.flow import FixedAngle, FlowSolver, Grid, ZeroOrderHoldPitch
 from gustctrl.flow.solver import BatchedFlowSolver, resolve_device, resolve_dtype
 from gustctrl.gusts import Gust, sample_gusts
 from gustctrl.plant.ibpm import BatchedIBPMPlant, IBPMPlant
 from gustctrl.rl.config import EnvConfig
 from gustctrl.rl.ppo import make_vector_env
-from gustctrl.vector_env import GustLiftVectorEnv
 
 COARSE = Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)
 IBPM_COARSE = {"grid": COARSE}
@@ -219,6 +218,35 @@ def test_vector_env_reset_takes_gusts_per_slot_as_the_single_env_does():
         venv.reset(options={"gusts": [None]})
     with pytest.raises(ValueError, match="unknown key"):
         venv.reset(options={"wind": 1})
+
+
+def test_vector_env_reset_mask_restarts_only_the_marked_slots_as_sync_vector_env_does():
+    # gymnasium's vector convention: options["reset_mask"] (SyncVectorEnv over GustLiftEnv)
+    n, actions = 3, np.array([[0.3], [-0.2], [0.5]], dtype=np.float32)
+    venv = GustLiftVectorEnv(n, plant="linear", episode_steps=50)
+    sync = gym.vector.SyncVectorEnv([lambda: GustLiftEnv(plant="linear", episode_steps=50)] * n)
+    for env in (venv, sync):
+        env.reset(seed=3)
+        before, *_ = env.step(actions)
+    mask = np.array([False, True, False])
+    got = [env.reset(seed=[None, 11, None], options={"reset_mask": mask})
+           for env in (venv, sync)]
+    (obs, info), (want_obs, want_info) = got
+    np.testing.assert_array_equal(obs, want_obs)
+    np.testing.assert_array_equal(obs[[0, 2]], before[[0, 2]])  # kept their episode
+    assert info["_gusts"].tolist() == want_info["_gusts"].tolist() == mask.tolist()
+    assert info["gusts"][1] == want_info["gusts"][1]
+    for _ in range(3):  # and both go on alike
+        o, r, *_ = venv.step(actions)
+        o2, r2, *_ = sync.step(actions)
+        np.testing.assert_array_equal(o, o2)
+        np.testing.assert_array_equal(r, r2)
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": np.zeros(n, dtype=bool)})
+    with pytest.raises(ValueError, match="reset_mask"):
+        venv.reset(options={"reset_mask": [True, True, True]})
+    with pytest.raises(ValueError, match="first reset"):
+        GustLiftVectorEnv(n, plant="linear").reset(options={"reset_mask": mask})
 
 
 def test_trainer_uses_the_batched_plant_for_ibpm_by_default():

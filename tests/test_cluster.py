@@ -26,7 +26,7 @@ import torch
 
 from gustctrl.cli import main
 from gustctrl.cluster import ClusterError, RayRunner, connect
-from gustctrl.env import CRITIC_STATE_SIZE
+from gustctrl.envs.task import CRITIC_STATE_SIZE
 from gustctrl.evaluation import Evaluator, PlantSpec
 from gustctrl.rl import TrainConfig, load_checkpoint, train
 from gustctrl.rl.config import RayConfig
@@ -237,9 +237,9 @@ def test_ray_config_blocks_and_errors():
 
 
 def test_an_actor_picks_its_vector_env_as_a_local_run_does():
+    from gustctrl.envs.vector import GustLiftVectorEnv
     from gustctrl.flow import Grid
     from gustctrl.rl.config import EnvConfig
-    from gustctrl.vector_env import GustLiftVectorEnv
 
     coarse = {"grid": Grid((-1.395, 2.175), (-0.885, 0.885), 0.03)}  # as tests/test_batched
     ibpm = RolloutWorker(EnvConfig(plant="ibpm", plant_kwargs=coarse, episode_steps=3), 2)

@@ -121,13 +121,13 @@ from gustctrl.plant.linear import LinearPlant
 from gustctrl.sim import simulate
 ctrl = controller_from_spec({{"type": "onnx", "path": {str(onnx_path)!r}}})
 traj = simulate(LinearPlant("mid"), ctrl, sample_gusts(1, np.random.default_rng(11)))
-print(json.dumps({{"torch": "torch" in sys.modules, "gymnasium": "gymnasium" in sys.modules,
-                  "reward": float(traj.rewards.sum())}}))
+print(json.dumps({{"torch": "torch" in sys.modules, "reward": float(traj.rewards.sum())}}))
 """
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120, check=True)
     out = json.loads(res.stdout.strip().splitlines()[-1])
-    assert out["torch"] is False and out["gymnasium"] is False
+    # gymnasium is loaded (import gustctrl registers the task with it), torch is not
+    assert out["torch"] is False
     here = simulate(LinearPlant("mid"), OnnxController(onnx_path),
                     sample_gusts(1, np.random.default_rng(11)))
     assert out["reward"] == pytest.approx(float(here.rewards.sum()), abs=1e-9)

@@ -1,4 +1,4 @@
-"""Tests of the gymnasium environment `gustctrl.env.GustLiftEnv` on the linear plant."""
+"""Tests of the gymnasium environment `gustctrl.envs.single.GustLiftEnv` on the linear plant."""
 
 from __future__ import annotations
 
@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import gustctrl.env  # noqa: F401  (registers the environment)
-from gustctrl.env import ENV_ID, GustLiftEnv, ObservationWindow, default_episode_steps
+from gustctrl.controllers.window import ObservationWindow
+from gustctrl.envs import ENV_ID
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.task import default_episode_steps
 from gustctrl.gusts import Gust, GustSequence, sample_gusts
 from gustctrl.plant.linear import LinearPlant
 from gustctrl.reward import RewardConfig, episode_rewards, step_reward
@@ -213,7 +215,7 @@ def test_sync_and_async_vector_envs_agree_and_autoreset_next_step():
 
 
 def test_critic_state_describes_progress_and_gusts():
-    from gustctrl.env import CRITIC_GUST_SLOTS, CRITIC_STATE_SIZE, critic_state
+    from gustctrl.envs.task import CRITIC_GUST_SLOTS, CRITIC_STATE_SIZE, critic_state
 
     g = GustSequence((Gust(Dy=0.5, y0=0.25, sigma_x=0.1, sigma_y=0.1, t0=0.5),
                       Gust(Dy=-1.0, y0=-0.125, sigma_x=0.05, sigma_y=0.05, t0=1.0)))
@@ -228,7 +230,7 @@ def test_critic_state_describes_progress_and_gusts():
 
 
 def test_env_infos_carry_the_critic_state():
-    from gustctrl.env import critic_state
+    from gustctrl.envs.task import critic_state
 
     env = GustLiftEnv(plant="linear", n_gusts=3, episode_steps=12)
     _, info = env.reset(seed=4)
@@ -240,7 +242,7 @@ def test_env_infos_carry_the_critic_state():
 
 
 def test_a_single_env_is_a_vector_of_one():
-    from gustctrl.vector_env import GustLiftVectorEnv, OneSlotVectorEnv, as_vector_env
+    from gustctrl.envs.vector import GustLiftVectorEnv, OneSlotVectorEnv, as_vector_env
 
     vec = GustLiftVectorEnv(2, plant="linear", episode_steps=3)
     assert as_vector_env(vec) is vec

@@ -15,14 +15,14 @@ import pytest
 from gustctrl.deploy.export import export_checkpoint
 from gustctrl.deploy.metadata import MetadataError, ModelInfo
 from gustctrl.deploy.runtime import OnnxController
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.vector import GustLiftVectorEnv
 from gustctrl.gusts import sample_gusts
 from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
 from gustctrl.plant.linear import LinearPlant
 from gustctrl.rl.config import TrainConfig
 from gustctrl.rl.policy_controller import PolicyController
 from gustctrl.rl.training import PRETRAINED_NAME, pretrain
-from gustctrl.vector_env import GustLiftVectorEnv
 
 EXTRAS = ["alpha_dot", "action"]
 

@@ -148,7 +148,7 @@ def test_onnx_export_with_symbolic_batch(encoder):
 
 
 def test_critic_state_reaches_the_value_head_only():
-    from gustctrl.env import CRITIC_STATE_SIZE
+    from gustctrl.envs.task import CRITIC_STATE_SIZE
 
     p = _policy(critic_state=True)
     assert p.critic_state_size == CRITIC_STATE_SIZE

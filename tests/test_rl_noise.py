@@ -169,7 +169,7 @@ def _linear_reward_rollout(policy: ActorCritic, rho: float, n: int, weights: tor
     one-hot time index, the reward w_t * a_t, so dJ/dmean_t = w_t exactly. Returns the
     rollout (AR(1) exploration drawn as `collect_rollout` draws it) and the returns-to-go
     of the noise alone (a baseline that does not depend on the noise)."""
-    from gustctrl.env import CRITIC_STATE_SIZE
+    from gustctrl.envs.task import CRITIC_STATE_SIZE
     from gustctrl.rl.rollout import Rollout
 
     steps = len(weights)

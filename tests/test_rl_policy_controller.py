@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from gustctrl.controllers import Controller, controller_from_spec
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
 from gustctrl.gusts import sample_gusts
 from gustctrl.plant.linear import LinearPlant
 from gustctrl.rl import PolicyController, TrainConfig, train

@@ -315,7 +315,7 @@ def test_async_vector_training_equals_sync(tmp_path):
 
 # -- asymmetric critic and critic warm-up -----------------------------------------------
 def test_rollout_records_the_critic_states_of_its_observations():
-    from gustctrl.env import critic_state
+    from gustctrl.envs.task import critic_state
     from gustctrl.rl.networks import ActorCritic
 
     cfg = _small()

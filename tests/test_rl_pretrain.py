@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from gustctrl.controllers import P
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
 from gustctrl.rl import TrainConfig, load_checkpoint, load_policy, pretrain, train
 from gustctrl.rl.ppo import Trainer
 from gustctrl.rl.pretrain import (
@@ -79,8 +79,8 @@ def test_expert_data_are_saturated_normalised_actions():
 
 def test_expert_episodes_on_a_vector_env_are_the_single_env_episodes():
     from gustctrl.controllers import PID
+    from gustctrl.envs.vector import GustLiftVectorEnv
     from gustctrl.rl.pretrain import evaluate_policy
-    from gustctrl.vector_env import GustLiftVectorEnv
 
     single = GustLiftEnv(plant="linear", n_gusts=1, episode_steps=30)
     vec = GustLiftVectorEnv(3, plant="linear", n_gusts=1, episode_steps=30)
@@ -139,7 +139,7 @@ def test_transfer_refuses_an_incompatible_policy(tmp_path, pretrained):
 
 
 def test_expert_data_carries_critic_states_for_an_asymmetric_critic():
-    from gustctrl.env import CRITIC_STATE_SIZE
+    from gustctrl.envs.task import CRITIC_STATE_SIZE
     from gustctrl.rl.config import NetworkConfig, PretrainConfig
     from gustctrl.rl.networks import ActorCritic
     from gustctrl.rl.pretrain import pretrain_policy

@@ -1,11 +1,11 @@
 """The observation window of the learned controllers: the last N observation vectors.
 
 It lives beside the controllers, below the environment, because three layers share it:
-`gustctrl.env.GustLiftEnv` builds its observations with it, and the deployed
+`gustctrl.envs.single.GustLiftEnv` builds its observations with it, and the deployed
 `gustctrl.rl.policy_controller.PolicyController` and `gustctrl.deploy.runtime.OnnxController`
 rebuild the same window from measurements, so a policy sees at evaluation exactly the
 layout it was trained on (and the ONNX path needs neither gymnasium nor torch).
-`gustctrl.env` re-exports it.
+(`gustctrl.envs.task.TaskSlot` keeps one per episode.)
 """
 
 from __future__ import annotations

@@ -122,7 +122,7 @@ def _models(onnx_path, checkpoint, tmp: Path) -> tuple[Path, Path, str]:
     import torch
 
     from gustctrl.deploy.export import export_policy
-    from gustctrl.env import GustLiftEnv
+    from gustctrl.envs.single import GustLiftEnv
     from gustctrl.rl.checkpoint import save_checkpoint
     from gustctrl.rl.networks import ActorCritic
     from gustctrl.rl.ppo import policy_state

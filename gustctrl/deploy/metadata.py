@@ -151,7 +151,7 @@ def build_metadata(plant_meta: Mapping[str, Any], window: int, n_features: int,
     Parameters
     ----------
     plant_meta : mapping
-        What the policy was trained on (`gustctrl.env.GustLiftEnv.plant_meta`); needs
+        What the policy was trained on (`gustctrl.envs.single.GustLiftEnv.plant_meta`); needs
         ``pivot``, ``dt_control`` and ``sensor_positions``.
     window, n_features : int
         The input shape ``(N, F)`` of one observation window.

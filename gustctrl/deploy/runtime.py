@@ -4,7 +4,8 @@ This is the deployment path, so nothing on it imports torch (a test checks): the
 file holds the whole policy, its metadata say what plant it expects, and the controller
 keeps the observation window itself, padded exactly as in training
 (`gustctrl.controllers.window.ObservationWindow`, the environment's own: the first
-measurement after `reset` fills the window). Neither torch nor gymnasium is imported.
+measurement after `reset` fills the window). Torch is never imported (gymnasium is, only
+because ``import gustctrl`` registers the task with it).
 
 `OnnxController` implements the `gustctrl.controllers.Controller` protocol and is
 registered as controller type ``"onnx"``, so ``controller_from_spec("onnx:path=m.onnx")``,

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, get_type_hints
 
 from gustctrl.controllers.base import DT_CONTROL as _PAPER_DT
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
 from gustctrl.errors import file_problem
 from gustctrl.limits import check_limit
 from gustctrl.plant.base import check_observation_extras, pivot_offset
@@ -86,7 +86,7 @@ def _check_flags(section: str, part: Any) -> None:
 
 @dataclass(frozen=True)
 class EnvConfig:
-    """Arguments of `gustctrl.env.GustLiftEnv` (see there)."""
+    """Arguments of `gustctrl.envs.single.GustLiftEnv` (see there)."""
 
     pivot: str | float = "mid"
     n_gusts: int = 1
@@ -140,7 +140,7 @@ class NetworkConfig:
     action space the policy acts in).
 
     ``critic_state`` (beyond the paper; default off) makes the critic asymmetric: its head
-    also reads `gustctrl.env.critic_state`, the episode's progress and the parameters and
+    also reads `gustctrl.envs.task.critic_state`, the episode's progress and the parameters and
     timing of its gusts, which the environment knows and the policy does not. The policy,
     and so every exported controller, sees only the observation window either way.
 

@@ -14,7 +14,7 @@ it to the mean of a Gaussian over the normalised action and a value head to V(s)
 `ActorCritic` holds the observation normaliser, so the path raw window -> action has
 no preprocessing outside the module, and no data-dependent Python control flow. With
 ``config.critic_state`` the value head also reads the environment's critic state
-(`gustctrl.env.critic_state`), and with ``config.critic_noise`` the exploration noise
+(`gustctrl.envs.task.critic_state`), and with ``config.critic_noise`` the exploration noise
 carried over from the last step, both given to `ActorCritic.get_value` and
 `ActorCritic.get_action_and_value` as ``state`` (`ActorCritic.critic_input`); the policy
 path never reads them.
@@ -30,7 +30,7 @@ import torch
 from torch import nn
 from torch.distributions import Normal
 
-from gustctrl.env import CRITIC_STATE_SIZE
+from gustctrl.envs.task import CRITIC_STATE_SIZE
 from gustctrl.rl.config import NetworkConfig
 from gustctrl.rl.normalization import ObservationNormalizer
 
@@ -258,7 +258,7 @@ class ActorCritic(nn.Module):
                      ) -> torch.Tensor | None:
         """The state this value head reads, ``(batch, critic_state_size)``, or None.
 
-        ``env_state`` is `gustctrl.env.critic_state`, ``(batch, CRITIC_STATE_SIZE)``;
+        ``env_state`` is `gustctrl.envs.task.critic_state`, ``(batch, CRITIC_STATE_SIZE)``;
         ``noise_offset`` the exploration carried over from the previous step (``(batch,
         1)``, normalised action units, as `gustctrl.rl.rollout.exploration_conditional`
         gives it; None: none, as for an expert's or a deterministic policy's actions).
@@ -405,7 +405,7 @@ class ActorCritic(nn.Module):
     def for_plant(cls, plant_meta: dict[str, Any],
                   config: NetworkConfig | None = None) -> ActorCritic:
         """A new policy for the environment that ``plant_meta`` describes
-        (`gustctrl.env.plant_meta`): its window, observation size and action limits, with
+        (`gustctrl.envs.task.plant_meta`): its window, observation size and action limits, with
         C_L read after the pressure taps."""
         lo, hi = plant_meta["action_limits"]
         pid = (config or NetworkConfig()).base_pid()

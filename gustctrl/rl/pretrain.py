@@ -19,10 +19,10 @@
    sensitive to that; these labels teach the policy the way back from where it drifts.
 
 Each function takes a `GustLiftEnv` (one episode after another) or a
-`gustctrl.vector_env.GustLiftVectorEnv` (``num_envs`` episodes at a time on one batched
+`gustctrl.envs.vector.GustLiftVectorEnv` (``num_envs`` episodes at a time on one batched
 plant, each with its own copy of a stateful expert); both run through one episode loop
 (`_vector_episodes`), a single environment as a vector of one
-(`gustctrl.vector_env.as_vector_env`). Sub-environment i of the vector sees
+(`gustctrl.envs.vector.as_vector_env`). Sub-environment i of the vector sees
 what a single environment seeded alike sees, so both give the same episodes, to the
 round-off of the batched solver.
 """
@@ -38,11 +38,11 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.vector import GustLiftVectorEnv, as_vector_env
 from gustctrl.plant.base import Measurement
 from gustctrl.rl.config import PretrainConfig
 from gustctrl.rl.networks import ActorCritic
-from gustctrl.vector_env import GustLiftVectorEnv, as_vector_env
 
 __all__ = [
     "ExpertData",
@@ -129,7 +129,7 @@ def run_episodes(env: GustLiftEnv | GustLiftVectorEnv, make_act: Callable[[], Ac
                  desc: str = "episodes") -> list[dict[str, Any]]:
     """One episode per seed, each acted on by a fresh ``make_act()`` (see `run_episode`),
     ``num_envs`` at a time (a single environment is a vector of one,
-    `gustctrl.vector_env.as_vector_env`). ``progress`` shows a tqdm bar."""
+    `gustctrl.envs.vector.as_vector_env`). ``progress`` shows a tqdm bar."""
     from gustctrl.progress import progress_bar as tqdm
 
     vec = as_vector_env(env)

@@ -21,10 +21,10 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.vector import GustLiftVectorEnv
 from gustctrl.rl.config import EnvConfig
 from gustctrl.rl.networks import ActorCritic
-from gustctrl.vector_env import GustLiftVectorEnv
 
 __all__ = [
     "LocalCollector",
@@ -73,7 +73,7 @@ class Rollout:
     the value of the observation after the last step. ``episode_returns`` and
     ``episode_cut`` describe the first episode of every environment (NaN / False if it
     did not finish within the rollout). ``critic_states`` are the environments' critic
-    states (`gustctrl.env.critic_state`) beside ``obs``, ``(num_steps, num_envs, K)``.
+    states (`gustctrl.envs.task.critic_state`) beside ``obs``, ``(num_steps, num_envs, K)``.
     ``noise_offsets`` and ``noise_scales`` give the distribution each action was drawn
     from, N(mean + offset, (scale * std)^2): 0 and 1 for white exploration noise, and
     for correlated noise the part carried over from the previous step and the share of

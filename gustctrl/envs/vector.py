@@ -2,8 +2,8 @@
 
 `GustLiftVectorEnv` is what ``gymnasium.make_vec("gustctrl/GustLift-v0", num_envs=N,
 vectorization_mode="vector_entry_point", ...)`` builds. Every sub-environment is the task
-of `gustctrl.env.GustLiftEnv` (same observation window, action scaling, reward,
-termination, truncation and info keys: both step through `gustctrl.env.TaskSlot`); on
+of `gustctrl.envs.single.GustLiftEnv` (same observation window, action scaling, reward,
+termination, truncation and info keys: both step through `gustctrl.envs.task.TaskSlot`); on
 the IBPM plant the N plates are marched by one `gustctrl.plant.ibpm.BatchedIBPMPlant`,
 so one control step of the whole vector is one batched solver call (optionally float32,
 optionally on a GPU through ``plant_kwargs={"dtype": "float32", "device": "cuda"}``).
@@ -32,20 +32,20 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 
-from gustctrl.env import (
-    GustLiftEnv,
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.task import (
     TaskSlot,
-    _reward_config,
     check_task,
     default_episode_steps,
     plant_meta,
+    reward_config,
 )
 from gustctrl.gusts import GustSequence, sample_gusts
 from gustctrl.plant.base import PlantList, check_observation_extras
 from gustctrl.plant.factory import make_plant_batch
 from gustctrl.reward import RewardConfig
 
-__all__ = ["GustLiftVectorEnv", "OneSlotVectorEnv", "as_vector_env", "make_plant_batch"]
+__all__ = ["GustLiftVectorEnv", "OneSlotVectorEnv", "as_vector_env"]
 
 
 class GustLiftVectorEnv(gym.vector.VectorEnv):
@@ -57,7 +57,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
         Number of sub-environments.
     pivot, n_gusts, episode_steps, plant, plant_kwargs, window, sensor_positions, reward,
     cl_ref, render_mode, observation_extras
-        As for `gustctrl.env.GustLiftEnv`; the default plant here is ``"ibpm"``.
+        As for `gustctrl.envs.single.GustLiftEnv`; the default plant here is ``"ibpm"``.
     """
 
     metadata: ClassVar[dict[str, Any]] = {
@@ -79,7 +79,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             raise TypeError(f"plant must be a kind string, got {plant!r}")
         self.num_envs = int(num_envs)
         self.pivot, self.n_gusts = pivot, int(n_gusts)
-        self.reward_config = _reward_config(reward, cl_ref)
+        self.reward_config = reward_config(reward, cl_ref)
         self.render_mode = render_mode
         self.plants = make_plant_batch(plant, pivot, self.num_envs,
                                        sensor_positions=sensor_positions,
@@ -122,7 +122,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
 
     def to_normalised(self, alpha_ddot: float) -> float:
         """Normalised action of a physical pitch acceleration (not clipped), as
-        `gustctrl.env.GustLiftEnv.to_normalised`."""
+        `gustctrl.envs.single.GustLiftEnv.to_normalised`."""
         return (float(alpha_ddot) - self._action_mid) / self._action_half
 
     @property
@@ -134,16 +134,24 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
     # -- gymnasium API ----------------------------------------------------------------------
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode in every sub-environment.
+        """Start an episode in every sub-environment, or in those of ``options["reset_mask"]``.
 
-        ``options={"gusts": [g_0, ..., g_{N-1}]}`` fixes the gusts per sub-environment, as
-        ``reset(options={"gusts": ...})`` of `GustLiftEnv` does for one: each entry a
-        `GustSequence`, a list of gust dicts, or None to sample from that slot's generator.
+        Options, following gymnasium's vector conventions:
+
+        - ``"gusts": [g_0, ..., g_{N-1}]`` fixes the gusts per sub-environment, as
+          ``reset(options={"gusts": ...})`` of `GustLiftEnv` does for one: each entry a
+          `GustSequence`, a list of gust dicts, or None to sample from that slot's generator;
+        - ``"reset_mask"``: a bool array of shape ``(num_envs,)``, as for gymnasium's
+          `SyncVectorEnv`: only the sub-environments it marks start anew (with their
+          ``seed`` and ``gusts`` entries); the others keep their episode, their
+          observations are returned unchanged and their infos left out.
         """
         options = dict(options or {})
-        unknown = set(options) - {"gusts"}
+        unknown = set(options) - {"gusts", "reset_mask"}
         if unknown:
-            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)}; valid: ['gusts']")
+            raise ValueError(f"reset options: unknown key(s) {sorted(unknown)}; valid: "
+                             "['gusts', 'reset_mask']")
+        idx = self._reset_indices(options.get("reset_mask"))
         fixed = options.get("gusts")
         if fixed is not None:
             if isinstance(fixed, GustSequence) or len(fixed) != self.num_envs:
@@ -160,14 +168,29 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
             if len(seeds) != self.num_envs:
                 raise ValueError(f"give one seed per sub-environment ({self.num_envs}), "
                                  f"got {len(seeds)}")
-        for i, s in enumerate(seeds):
-            if s is not None or self._rngs[i] is None:
-                self._rngs[i], _ = seeding.np_random(s)
-        every = list(range(self.num_envs))
-        infos = self._start(every, fixed=fixed)
-        self._autoreset[:] = False
+        for i in idx:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+        infos = self._start(idx, fixed=fixed)
+        self._autoreset[idx] = False
         self._started = True
         return self._obs.copy(), infos
+
+    def _reset_indices(self, mask: Any) -> list[int]:
+        """The sub-environments a reset addresses: all, or those of ``options["reset_mask"]``
+        (checked as gymnasium's `SyncVectorEnv` checks it)."""
+        if mask is None:
+            return list(range(self.num_envs))
+        if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ \
+                or mask.shape != (self.num_envs,):
+            raise ValueError(f"reset options: 'reset_mask' must be a numpy bool array of shape "
+                             f"({self.num_envs},), got {mask!r}")
+        if not mask.any():
+            raise ValueError("reset options: 'reset_mask' marks no sub-environment")
+        if not self._started and not mask.all():
+            raise ValueError("reset options: the first reset must start every "
+                             "sub-environment ('reset_mask' all True or absent)")
+        return np.flatnonzero(mask).tolist()
 
     def step(self, actions: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -225,7 +248,7 @@ class GustLiftVectorEnv(gym.vector.VectorEnv):
 
 
 class OneSlotVectorEnv(gym.vector.VectorEnv):
-    """A `gustctrl.env.GustLiftEnv` seen as a vector environment of one sub-environment,
+    """A `gustctrl.envs.single.GustLiftEnv` seen as a vector environment of one sub-environment,
     so that code written for `GustLiftVectorEnv` drives a single environment too (as
     Stable-Baselines3 wraps one in ``DummyVecEnv``). Its reset and step are the single
     environment's, their results given one leading axis of size one; it does not
@@ -254,11 +277,16 @@ class OneSlotVectorEnv(gym.vector.VectorEnv):
 
     def reset(self, *, seed: int | Sequence[int | None] | None = None,
               options: Mapping[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
-        """``seed`` an int or a list of one; ``options={"gusts": [g]}`` as for
-        `GustLiftVectorEnv.reset`."""
+        """``seed`` an int or a list of one; ``options={"gusts": [g]}`` and
+        ``"reset_mask"`` as for `GustLiftVectorEnv.reset` (a mask must mark the one slot)."""
         if seed is not None and not isinstance(seed, int | np.integer):
             (seed,) = seed
         options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is not None and not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_
+                                     and mask.shape == (1,) and mask[0]):
+            raise ValueError(f"reset options: 'reset_mask' must be np.array([True]) for a "
+                             f"vector of one, got {mask!r}")
         if options.get("gusts") is not None:
             (options["gusts"],) = options["gusts"]
         obs, info = self.env.reset(seed=seed, options=options or None)
