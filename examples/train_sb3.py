@@ -21,7 +21,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.env_util import make_vec_env
 
 import gustctrl
-from gustctrl.controllers.window import ObservationWindow
+from gustctrl.plant.observation import ObservationWindow
 
 
 class SB3Controller:

@@ -37,7 +37,7 @@ _API = {
     # plants
     "Plant": "gustctrl.plant.base",
     "Measurement": "gustctrl.plant.base",
-    "OBSERVATION_EXTRAS": "gustctrl.plant.base",
+    "OBSERVATION_EXTRAS": "gustctrl.plant.observation",
     "DEFAULT_SENSORS": "gustctrl.geometry",
     "IBPMPlant": "gustctrl.plant.ibpm",
     "BatchedIBPMPlant": "gustctrl.plant.ibpm",

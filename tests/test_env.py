@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from gustctrl.controllers.window import ObservationWindow
 from gustctrl.envs import ENV_ID
 from gustctrl.envs.single import GustLiftEnv
 from gustctrl.envs.task import default_episode_steps
 from gustctrl.gusts import Gust, GustSequence, sample_gusts
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.plant.observation import ObservationWindow
 from gustctrl.reward import RewardConfig, episode_rewards, step_reward
 
 

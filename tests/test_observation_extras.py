@@ -18,8 +18,8 @@ from gustctrl.deploy.runtime import OnnxController
 from gustctrl.envs.single import GustLiftEnv
 from gustctrl.envs.vector import GustLiftVectorEnv
 from gustctrl.gusts import sample_gusts
-from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.plant.observation import OBSERVATION_EXTRAS, check_observation_extras
 from gustctrl.rl.config import TrainConfig
 from gustctrl.rl.policy_controller import PolicyController
 from gustctrl.rl.training import PRETRAINED_NAME, pretrain

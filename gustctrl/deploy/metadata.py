@@ -22,7 +22,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
+from gustctrl.plant.observation import check_observation_extras, feature_table
+from gustctrl.plant.observation import n_features as feature_count  # n_features: a key here
 
 __all__ = [
     "DIGEST_KEY",
@@ -34,7 +35,6 @@ __all__ = [
     "ModelInfo",
     "build_metadata",
     "config_hash",
-    "feature_table",
     "graph_sha256",
     "stamp_digest",
 ]
@@ -120,22 +120,6 @@ def stamp_digest(model: Any) -> Any:
     return model
 
 
-def feature_table(sensor_positions: Sequence[float],
-                  extras: Sequence[str] = ()) -> list[dict[str, Any]]:
-    """The observation features in input order: C_dp at each sensor, then C_L, then alpha,
-    then the `gustctrl.plant.base.OBSERVATION_EXTRAS` named in ``extras``."""
-    rows: list[dict[str, Any]] = [
-        {"name": f"cdp_{i + 1}", "x": float(x),
-         "description": "pressure-jump coefficient (P_lower - P_upper) / (0.5 rho U^2) at "
-                        "chord position x from mid-chord (chords, positive downstream)"}
-        for i, x in enumerate(sensor_positions)
-    ]
-    rows.append({"name": "cl", "description": "lift coefficient (inertial frame)"})
-    rows.append({"name": "alpha", "description": "pitch angle (rad), positive = nose down"})
-    rows += [{"name": name, "description": OBSERVATION_EXTRAS[name]} for name in extras]
-    return rows
-
-
 def _extras(plant_meta: Mapping[str, Any], source: str) -> tuple[str, ...]:
     try:
         return check_observation_extras(plant_meta.get("observation_extras"))
@@ -170,9 +154,9 @@ def build_metadata(plant_meta: Mapping[str, Any], window: int, n_features: int,
                             "which pivot, control step and sensors it was trained for")
     sensors = [float(x) for x in plant_meta["sensor_positions"]]
     extras = _extras(plant_meta, "the policy")
-    if len(sensors) + 2 + len(extras) != int(n_features):
+    if feature_count(len(sensors), extras) != int(n_features):
         raise MetadataError(f"plant_meta has {len(sensors)} sensors and the extras "
-                            f"{list(extras)}, so {len(sensors) + 2 + len(extras)} features, "
+                            f"{list(extras)}, so {feature_count(len(sensors), extras)} features, "
                             f"but the policy reads {n_features}")
     config = None if training_config is None else json.loads(json.dumps(training_config))
     meta = {
@@ -250,9 +234,9 @@ class ModelInfo:
             raise MetadataError(f"{source}: metadata 'training_config' is not JSON") from None
         checks = [
             (window >= 1, f"window must be >= 1, got {window}"),
-            (n_features == len(sensors) + 2 + len(extras),
+            (n_features == feature_count(len(sensors), extras),
              f"n_features ({n_features}) must be the sensor count + 2 + the extras "
-             f"{list(extras)} ({len(sensors) + 2 + len(extras)})"),
+             f"{list(extras)} ({feature_count(len(sensors), extras)})"),
             (len(features) == n_features,
              f"features lists {len(features)} entries for n_features = {n_features}"),
             (len(limits) == 2 and all(math.isfinite(float(v)) for v in limits)
@@ -280,7 +264,7 @@ class ModelInfo:
 
     @property
     def observation_extras(self) -> tuple[str, ...]:
-        """The `gustctrl.plant.base.OBSERVATION_EXTRAS` after [C_dp, C_L, alpha] (checked
+        """The `gustctrl.plant.observation.OBSERVATION_EXTRAS` after [C_dp, C_L, alpha] (checked
         when parsed; none for the paper's observation)."""
         return tuple(self.plant_meta.get("observation_extras") or ())
 

@@ -3,7 +3,7 @@
 This is the deployment path, so nothing on it imports torch (a test checks): the model
 file holds the whole policy, its metadata say what plant it expects, and the controller
 keeps the observation window itself, padded exactly as in training
-(`gustctrl.controllers.window.ObservationWindow`, the environment's own: the first
+(`gustctrl.plant.observation.ObservationWindow`, the environment's own: the first
 measurement after `reset` fills the window). Torch is never imported (gymnasium is, only
 because ``import gustctrl`` registers the task with it).
 
@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 import onnxruntime as ort
 
-from gustctrl.controllers.window import ObservationWindow
 from gustctrl.deploy.metadata import (
     DIGEST_KEY,
     MetadataError,
@@ -37,6 +36,7 @@ from gustctrl.deploy.metadata import (
 )
 from gustctrl.errors import TRUST_ENV
 from gustctrl.plant.base import Measurement, Plant, check_trained_setup
+from gustctrl.plant.observation import ObservationWindow
 
 __all__ = ["MetadataError", "OnnxController", "OnnxModelError", "check_digest", "open_session",
            "trusts_unsigned"]

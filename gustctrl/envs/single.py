@@ -7,7 +7,7 @@ commands the pitch acceleration once per control step.
 Observation
     A float32 array of shape ``(window, n_sensors + 2 + len(observation_extras))``: the
     last ``window`` observation vectors [C_dp(1..n), C_L, alpha] (the paper's), oldest
-    first, newest last, each followed by the `gustctrl.plant.base.OBSERVATION_EXTRAS`
+    first, newest last, each followed by the `gustctrl.plant.observation.OBSERVATION_EXTRAS`
     asked for (beyond the paper: ``"alpha_dot"``, ``"action"``, the applied pitch
     acceleration of the step that ended). At reset the window is filled by repeating the
     first observation.
@@ -51,12 +51,12 @@ from gustctrl.envs.task import (
     TaskSlot,
     check_task,
     default_episode_steps,
-    plant_meta,
     reward_config,
 )
 from gustctrl.gusts import GustSequence, sample_gusts
-from gustctrl.plant.base import Measurement, Plant, check_observation_extras
+from gustctrl.plant.base import Measurement, Plant
 from gustctrl.plant.factory import make_plant
+from gustctrl.plant.observation import check_observation_extras, plant_meta
 from gustctrl.reward import RewardConfig
 
 __all__ = ["GustLiftEnv", "make_env"]
@@ -89,7 +89,7 @@ class GustLiftEnv(gym.Env):
     cl_ref : float, optional
         Reference lift (overrides ``reward.cl_ref``).
     observation_extras : sequence of str, optional
-        `gustctrl.plant.base.OBSERVATION_EXTRAS` appended to each observation vector
+        `gustctrl.plant.observation.OBSERVATION_EXTRAS` appended to each observation vector
         (beyond the paper; default none).
     """
 

@@ -18,9 +18,9 @@ from typing import Any
 import numpy as np
 
 from gustctrl.controllers.base import DT_CONTROL
-from gustctrl.controllers.window import ObservationWindow
 from gustctrl.gusts import PAPER_GUST_STRENGTH, TABLE_I, GustSequence
 from gustctrl.plant.base import Measurement, pivot_offset
+from gustctrl.plant.observation import ObservationWindow
 from gustctrl.reward import RewardConfig, step_reward
 from gustctrl.sim import resolve_steps
 
@@ -32,7 +32,6 @@ __all__ = [
     "check_task",
     "critic_state",
     "default_episode_steps",
-    "plant_meta",
     "reward_config",
     "step_info",
 ]
@@ -97,23 +96,6 @@ def check_task(pivot: str | float, n_gusts: int, episode_steps: int | None, wind
     if render_mode not in RENDER_MODES:
         raise ValueError(f"render_mode must be one of {list(RENDER_MODES)}, got {render_mode!r}")
     pivot_offset(pivot)
-
-
-def plant_meta(plant: Any, window: int, extras: tuple[str, ...] = ()) -> dict[str, Any]:
-    """What a policy trained on ``plant`` with observation ``window`` and observation
-    ``extras`` must know about it to be deployed on another one (a plant or a batch of
-    plants). ``observation_size`` is the length of one observation vector the policy
-    reads: the plant's [C_dp, C_L, alpha] and the extras."""
-    return {
-        "dt_control": float(plant.dt_control),
-        "action_limits": [float(v) for v in plant.action_limits],
-        "pivot": float(plant.pivot),
-        "sensor_positions": [float(v) for v in plant.sensor_positions],
-        "observation_size": int(plant.observation_size) + len(extras),
-        "observation_extras": list(extras),
-        "window": int(window),
-        "alpha_limit": float(plant.alpha_limit),
-    }
 
 
 def step_info(m: Measurement, step: int, commanded: float,

@@ -37,12 +37,12 @@ from gustctrl.envs.task import (
     TaskSlot,
     check_task,
     default_episode_steps,
-    plant_meta,
     reward_config,
 )
 from gustctrl.gusts import GustSequence, sample_gusts
-from gustctrl.plant.base import PlantList, check_observation_extras
+from gustctrl.plant.base import PlantList
 from gustctrl.plant.factory import make_plant_batch
+from gustctrl.plant.observation import check_observation_extras, plant_meta
 from gustctrl.reward import RewardConfig
 
 __all__ = ["GustLiftVectorEnv", "OneSlotVectorEnv", "as_vector_env"]

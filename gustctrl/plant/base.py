@@ -21,41 +21,13 @@ from gustctrl.errors import DivergenceError
 from gustctrl.geometry import DEFAULT_SENSORS, PIVOTS, pivot_offset
 from gustctrl.gusts import GustSequence
 
-__all__ = ["DEFAULT_SENSORS", "OBSERVATION_EXTRAS", "PIVOTS", "BatchStep", "Measurement",
-           "PitchLimitReached", "Plant", "PlantBatch", "PlantList", "SensorLayout",
-           "check_observation_extras", "check_plant_kind", "check_trained_setup", "pivot_offset",
-           "plant_kind", "require_plant"]
+# (n_features under another name: check_trained_setup's keyword of that name shadows it)
+from gustctrl.plant.observation import n_features as feature_count
+from gustctrl.plant.observation import observation_vector
 
-#: Entries a policy may read beyond the paper's observation [C_dp(1..n), C_L, alpha], each a
-#: `Measurement` attribute, appended in the order asked for. Both are already in the window
-#: implicitly (differences of alpha), but only through second differences of a small
-#: angle, which a small network resolves poorly; a PID law with full back-calculation is a
-#: function of them and the recent lift alone (its velocity form a_k = a_{k-1} + ...), so a
-#: policy that reads them can imitate one (docs/training.md, "A PID expert the policy can
-#: read").
-OBSERVATION_EXTRAS: dict[str, str] = {
-    "alpha_dot": "pitch rate (rad per convective time unit)",
-    "action": "pitch acceleration applied over the step that ended here (rad per convective "
-              "time unit squared, after saturation; 0 at reset)",
-}
-
-
-def check_observation_extras(extras: Any) -> tuple[str, ...]:
-    """``extras`` as a tuple of names of `OBSERVATION_EXTRAS`, or ValueError naming the bad
-    one (a sequence of distinct names; None or empty for the paper's observation)."""
-    if extras is None:
-        return ()
-    if isinstance(extras, str | bytes) or not isinstance(extras, Sequence):
-        raise ValueError(f"observation_extras must be a list of names from "
-                         f"{sorted(OBSERVATION_EXTRAS)}, got {extras!r}")
-    bad = [e for e in extras if not isinstance(e, str) or e not in OBSERVATION_EXTRAS]
-    if bad:
-        raise ValueError(f"observation_extras: unknown entry {bad[0]!r}; valid: "
-                         f"{sorted(OBSERVATION_EXTRAS)}")
-    if len(set(extras)) != len(extras):
-        raise ValueError(f"observation_extras lists an entry twice: {list(extras)}")
-    return tuple(extras)
-
+__all__ = ["DEFAULT_SENSORS", "PIVOTS", "BatchStep", "Measurement", "PitchLimitReached", "Plant",
+           "PlantBatch", "PlantList", "SensorLayout", "check_plant_kind", "check_trained_setup",
+           "pivot_offset", "plant_kind", "require_plant"]
 
 class PitchLimitReached(RuntimeError):
     """Raised when a plant whose run ended at the pitch limit is stepped again."""
@@ -90,10 +62,9 @@ class Measurement:
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     def observation(self, extras: tuple[str, ...] = ()) -> np.ndarray:
-        """The paper's observation vector [C_dp(1..n), C_L, alpha] (float64), followed by
-        the `OBSERVATION_EXTRAS` named in ``extras`` (checked by the caller)."""
-        return np.concatenate([np.asarray(self.cdp, dtype=float), [self.cl, self.alpha],
-                               [float(getattr(self, name)) for name in extras]])
+        """The observation vector of this measurement
+        (`gustctrl.plant.observation.observation_vector`)."""
+        return observation_vector(self, extras)
 
     def nonfinite(self) -> str | None:
         """Which value is NaN or infinite (``"C_L = inf"``), or None if all are finite."""
@@ -132,7 +103,7 @@ class SensorLayout:
     @property
     def observation_size(self) -> int:
         """Length of the observation vector [C_dp(1..n), C_L, alpha]."""
-        return self.n_sensors + 2
+        return feature_count(self.n_sensors)
 
 
 class Plant(SensorLayout, ABC):
@@ -351,7 +322,7 @@ def check_trained_setup(what: str, plant: Plant, *, n_features: int,
     require_plant(plant, batch=True)
     have = plant.observation_size
     if have + len(extras) != n_features:
-        n_sensors = n_features - 2 - len(extras)
+        n_sensors = n_features - feature_count(0, extras)
         raise ValueError(f"{what} reads {n_features} observation features ({n_sensors}"
                          " sensors + C_L + alpha" + "".join(f" + {e}" for e in extras)
                          + f"), the plant gives {have}" + (" + the extras" if extras else ""))

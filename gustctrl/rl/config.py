@@ -22,7 +22,8 @@ from gustctrl.controllers.base import DT_CONTROL as _PAPER_DT
 from gustctrl.envs.single import GustLiftEnv
 from gustctrl.errors import file_problem
 from gustctrl.limits import check_limit
-from gustctrl.plant.base import check_observation_extras, pivot_offset
+from gustctrl.plant.base import pivot_offset
+from gustctrl.plant.observation import check_observation_extras
 from gustctrl.reward import RewardConfig
 from gustctrl.sim import episode_duration
 

@@ -405,8 +405,8 @@ class ActorCritic(nn.Module):
     def for_plant(cls, plant_meta: dict[str, Any],
                   config: NetworkConfig | None = None) -> ActorCritic:
         """A new policy for the environment that ``plant_meta`` describes
-        (`gustctrl.envs.task.plant_meta`): its window, observation size and action limits, with
-        C_L read after the pressure taps."""
+        (`gustctrl.plant.observation.plant_meta`): its window, observation size and action
+        limits, with C_L read after the pressure taps."""
         lo, hi = plant_meta["action_limits"]
         pid = (config or NetworkConfig()).base_pid()
         if pid is not None and abs(pid.dt_control - float(plant_meta["dt_control"])) > 1e-12:

@@ -15,8 +15,8 @@ from typing import Any
 
 import torch
 
-from gustctrl.controllers.window import ObservationWindow
-from gustctrl.plant.base import Measurement, Plant, check_observation_extras, check_trained_setup
+from gustctrl.plant.base import Measurement, Plant, check_trained_setup
+from gustctrl.plant.observation import ObservationWindow, check_observation_extras
 from gustctrl.rl.checkpoint import load_checkpoint, load_policy
 from gustctrl.rl.networks import ActorCritic
 
