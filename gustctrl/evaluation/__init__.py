@@ -60,7 +60,7 @@ from gustctrl.evaluation.evaluator import (
 )
 from gustctrl.evaluation.paired import PairedComparison, load_results, paired, select_result
 from gustctrl.evaluation.paper import PAPER
-from gustctrl.evaluation.studies import SweepResult, TuneResult, sweep, sweep_kp, tune_pid
+from gustctrl.evaluation.sweeps import SweepResult, TuneResult, sweep, sweep_kp, tune_pid
 
 __all__ = [
     "EVAL_ENTROPY",

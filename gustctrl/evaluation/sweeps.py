@@ -1,4 +1,5 @@
-"""Parameter studies over a case set: P-gain sweeps and the budgeted PID tuner."""
+"""Parameter sweeps over a case set: `sweep` (any one-parameter family of controllers),
+`sweep_kp` (the paper's P-gain sweep) and `tune_pid`, the budgeted PID gain search."""
 
 from __future__ import annotations
 
@@ -167,8 +168,6 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "ibpm", *,
     evaluator : Evaluator, optional
         Reuse a pool and cache; otherwise one is made from ``plant`` and ``kw``.
     """
-    import scipy.optimize
-
     if method not in ("nelder-mead", "random"):
         raise ValueError(f"method must be 'nelder-mead' or 'random', got {method!r}")
     if isinstance(max_evals, bool) or not isinstance(max_evals, int) or max_evals < 1:
@@ -177,99 +176,132 @@ def tune_pid(cases: Any = "train:single-30", plant: PlantLike = "ibpm", *,
     t_start = time.perf_counter()
     own = evaluator is None
     ev = Evaluator(plant, **kw) if own else evaluator
-    cases = parse_cases(cases)
-    sims_before = ev.n_simulated
-    history: list[dict[str, float]] = []
-    best: dict[str, Any] = {"reward": -math.inf}
-
-    def gains(u: np.ndarray) -> tuple[float, float, float]:
-        return tuple(0.0 if ui <= _LOG_FLOOR else float(10.0**ui) for ui in u)
-
-    def spec_of(g: tuple[float, float, float]) -> dict[str, Any]:
-        s = {"type": "pid", "kp": g[0], "ki": g[1], "kd": g[2]}
-        if tf is not None:
-            s["tf"] = tf
-        return s
-
-    seen: dict[tuple[float, float, float], float] = {}
-    stable = _stability_check(ev, stable_on, tf)
-    rejected = [0]
-
-    def objective(u: np.ndarray) -> float:
-        g = gains(np.asarray(u))
-        if g in seen:  # Nelder-Mead revisits points; they cost nothing
-            return seen[g]
-        if not stable(g):
-            rejected[0] += 1
-            seen[g] = _REJECTED
-            return _REJECTED
-        if len(history) >= max_evals:
-            raise _BudgetSpent
-        res = ev.evaluate(spec_of(g), cases)
-        r = res.mean["reward"]
-        history.append({"kp": g[0], "ki": g[1], "kd": g[2], "reward": r,
-                        "std": res.std["reward"]})
-        if r > best["reward"]:
-            best.update(reward=r, std=res.std["reward"], spec=res.controller)
-        seen[g] = -r
-        return -r
-
     try:
-        if x0 is None:
-            # One parallel batch over a coarse grid; integral-dominant points matter at the
-            # quarter chord, where the proportional loop alone goes unstable near Kp = 2.5.
-            grid = [(kp, ratio * kp, kp / 100.0) for kp in _START_KP for ratio in _START_KI]
-            grid = [g for g in grid if stable(g)]
-            rejected[0] += len(_START_KP) * len(_START_KI) - len(grid)
-            if not grid:
-                raise ValueError(f"no point of the start grid is stable on the {stable_on} "
-                                 "model; give x0")
-            coarse = ev.evaluate_many([spec_of(g) for g in grid], cases)
-            for g, res in zip(grid, coarse, strict=True):
-                seen[g] = -res.mean["reward"]
-                history.append({"kp": g[0], "ki": g[1], "kd": g[2], "std": res.std["reward"],
-                                "reward": res.mean["reward"]})
-                if res.mean["reward"] > best["reward"]:
-                    best.update(reward=res.mean["reward"], std=res.std["reward"],
-                                spec=res.controller)
-            x0 = grid[int(np.argmax([r.mean["reward"] for r in coarse]))]
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (3,) or not np.all(np.isfinite(x0)) or np.any(x0 < 0):
-            raise ValueError(f"x0 must be three non-negative gains (kp, ki, kd), got {x0!r}")
-        u0 = np.log10(np.maximum(x0, 10.0**_LOG_FLOOR))
-        if not stable(gains(u0)):
-            raise ValueError(f"x0 = {tuple(x0)} is not a stable loop on the {stable_on} "
-                             "model; start from stable gains")
-        left = max_evals - len(history)
-        if left < 1:
-            raise ValueError(f"max_evals = {max_evals} leaves no budget after the "
-                             f"{len(history)} start-point evaluations")
-        # rejected points cost no simulation, so they get their own, generous allowance
-        tries = left + 10 * max_evals
+        search = _PidSearch(ev, parse_cases(cases), tf, max_evals, stable_on)
+        u0 = search.start(x0)
         try:
             if method == "nelder-mead":
-                simplex = np.vstack([u0] + [u0 + 0.5 * np.eye(3)[i] for i in range(3)])
-                scipy.optimize.minimize(objective, u0, method="Nelder-Mead",
-                                        options={"maxfev": left if stable_on is None else tries,
-                                                 "initial_simplex": simplex,
-                                                 "xatol": 0.01, "fatol": 0.01})
+                search.nelder_mead(u0)
             else:
-                rng = np.random.default_rng(seed)
-                objective(u0)
-                for _ in range(tries - 1):  # ends with _BudgetSpent once max_evals are spent
-                    objective(u0 + rng.uniform(-1.0, 1.0, size=3))
+                search.random(u0, seed)
         except _BudgetSpent:
             pass
     finally:
         if own:
             ev.close()
-    n_evals = len(history)
-    return TuneResult(spec=best["spec"], mean_reward=float(best["reward"]),
-                      std_reward=float(best["std"]), n_evaluations=n_evals,
-                      n_simulations=ev.n_simulated - sims_before,
-                      wall_time=time.perf_counter() - t_start, history=history, method=method,
-                      cases=[c.name for c in cases], stable_on=stable_on,
-                      n_rejected=rejected[0])
+    return search.result(method, time.perf_counter() - t_start)
+
+
+class _PidSearch:
+    """The state of one `tune_pid` search: the evaluations so far (``history``), the best
+    point, the points already answered (``seen``) and the count of rejected ones."""
+
+    def __init__(self, ev: Evaluator, cases: list, tf: float | None, max_evals: int,
+                 stable_on: str | None) -> None:
+        self.ev, self.cases, self.tf, self.max_evals = ev, cases, tf, max_evals
+        self.stable_on = stable_on
+        self.sims_before = ev.n_simulated
+        self.history: list[dict[str, float]] = []
+        self.best: dict[str, Any] = {"reward": -math.inf}
+        self.seen: dict[tuple[float, float, float], float] = {}
+        self.stable = _stability_check(ev, stable_on, tf)
+        self.rejected = 0
+
+    @staticmethod
+    def gains(u: np.ndarray) -> tuple[float, float, float]:
+        return tuple(0.0 if ui <= _LOG_FLOOR else float(10.0**ui) for ui in u)
+
+    def spec_of(self, g: tuple[float, float, float]) -> dict[str, Any]:
+        s = {"type": "pid", "kp": g[0], "ki": g[1], "kd": g[2]}
+        if self.tf is not None:
+            s["tf"] = self.tf
+        return s
+
+    def record(self, g: tuple[float, float, float], res: EvaluationResult) -> float:
+        """Keep the evaluation ``res`` of the gains ``g``; return its mean reward."""
+        r = res.mean["reward"]
+        self.history.append({"kp": g[0], "ki": g[1], "kd": g[2], "reward": r,
+                             "std": res.std["reward"]})
+        if r > self.best["reward"]:
+            self.best.update(reward=r, std=res.std["reward"], spec=res.controller)
+        self.seen[g] = -r
+        return r
+
+    def objective(self, u: np.ndarray) -> float:
+        """Minus the mean reward of the log-gains ``u`` (`_BudgetSpent` once the budget is
+        used; rejected and revisited points are free)."""
+        g = self.gains(np.asarray(u))
+        if g in self.seen:  # Nelder-Mead revisits points; they cost nothing
+            return self.seen[g]
+        if not self.stable(g):
+            self.rejected += 1
+            self.seen[g] = _REJECTED
+            return _REJECTED
+        if len(self.history) >= self.max_evals:
+            raise _BudgetSpent
+        return -self.record(g, self.ev.evaluate(self.spec_of(g), self.cases))
+
+    def start(self, x0: Sequence[float] | None) -> np.ndarray:
+        """The log-gains to start from: ``x0``, or the best of the start grid."""
+        if x0 is None:
+            # One parallel batch over a coarse grid; integral-dominant points matter at the
+            # quarter chord, where the proportional loop alone goes unstable near Kp = 2.5.
+            grid = [(kp, ratio * kp, kp / 100.0) for kp in _START_KP for ratio in _START_KI]
+            grid = [g for g in grid if self.stable(g)]
+            self.rejected += len(_START_KP) * len(_START_KI) - len(grid)
+            if not grid:
+                raise ValueError(f"no point of the start grid is stable on the "
+                                 f"{self.stable_on} model; give x0")
+            coarse = self.ev.evaluate_many([self.spec_of(g) for g in grid], self.cases)
+            rewards = [self.record(g, res) for g, res in zip(grid, coarse, strict=True)]
+            x0 = grid[int(np.argmax(rewards))]
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (3,) or not np.all(np.isfinite(x0)) or np.any(x0 < 0):
+            raise ValueError(f"x0 must be three non-negative gains (kp, ki, kd), got {x0!r}")
+        u0 = np.log10(np.maximum(x0, 10.0**_LOG_FLOOR))
+        if not self.stable(self.gains(u0)):
+            raise ValueError(f"x0 = {tuple(x0)} is not a stable loop on the {self.stable_on} "
+                             "model; start from stable gains")
+        if self.left < 1:
+            raise ValueError(f"max_evals = {self.max_evals} leaves no budget after the "
+                             f"{len(self.history)} start-point evaluations")
+        return u0
+
+    @property
+    def left(self) -> int:
+        return self.max_evals - len(self.history)
+
+    @property
+    def tries(self) -> int:
+        """Objective calls allowed after the start: rejected points cost no simulation,
+        so they get their own, generous allowance."""
+        return self.left + 10 * self.max_evals
+
+    def nelder_mead(self, u0: np.ndarray) -> None:
+        import scipy.optimize
+
+        simplex = np.vstack([u0] + [u0 + 0.5 * np.eye(3)[i] for i in range(3)])
+        scipy.optimize.minimize(self.objective, u0, method="Nelder-Mead",
+                                options={"maxfev": self.left if self.stable_on is None
+                                         else self.tries,
+                                         "initial_simplex": simplex,
+                                         "xatol": 0.01, "fatol": 0.01})
+
+    def random(self, u0: np.ndarray, seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        tries = self.tries
+        self.objective(u0)
+        for _ in range(tries - 1):  # ends with _BudgetSpent once max_evals are spent
+            self.objective(u0 + rng.uniform(-1.0, 1.0, size=3))
+
+    def result(self, method: str, wall_time: float) -> TuneResult:
+        return TuneResult(spec=self.best["spec"], mean_reward=float(self.best["reward"]),
+                          std_reward=float(self.best["std"]),
+                          n_evaluations=len(self.history),
+                          n_simulations=self.ev.n_simulated - self.sims_before,
+                          wall_time=wall_time, history=self.history, method=method,
+                          cases=[c.name for c in self.cases], stable_on=self.stable_on,
+                          n_rejected=self.rejected)
 
 
 # The objective of a rejected (unstable) point: worse than any simulated reward.
