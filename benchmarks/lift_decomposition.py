@@ -35,7 +35,7 @@ from gustctrl.evaluation import parse_cases
 from gustctrl.plant.decomposition import decompose_lift
 from gustctrl.plant.factory import make_plant
 from gustctrl.sim import simulate
-from gustctrl.viz import plot_vorticity
+from gustctrl.vorticity_plots import plot_vorticity
 
 PARTS = (("cl", "$C_L$", "k"), ("added_mass_alpha_ddot", r"$C_{L,\ddot\alpha}$", "tab:blue"),
          ("added_mass_alpha_dot", r"$C_{L,\dot\alpha}$", "tab:cyan"),

@@ -24,7 +24,7 @@ from gustctrl.evaluation import (
     sweep_kp,
     tune_pid,
 )
-from gustctrl.plots import describe, plot_histories
+from gustctrl.result_plots import describe, plot_histories
 from gustctrl.sim import simulate
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from gustctrl.flow import FlowSolver, FlowState, PrescribedPitch
 from gustctrl.gusts import PAPER_GUST_STRENGTH, Gust
 from gustctrl.plant.base import DEFAULT_SENSORS
-from gustctrl.viz import save_vorticity
+from gustctrl.vorticity_plots import save_vorticity
 
 
 def build(amplitude_deg: float, frequency: float) -> FlowSolver:

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gustctrl.evaluation import Evaluator, PlantSpec, sweep_kp, tune_pid
-from gustctrl.plots import describe
+from gustctrl.result_plots import describe
 
 
 def main() -> None:

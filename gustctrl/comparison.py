@@ -94,7 +94,7 @@ def compare(controllers: Mapping[str, Any] | Sequence[Any], cases: Any = "single
     roles = ["best classical" if label == reference else "" for label in labels]
     summary = summarize(rows, roles if reference is not None else None)
     if out is not None:
-        from gustctrl.plots import plot_histories
+        from gustctrl.result_plots import plot_histories
 
         out = Path(out)
         for name, runs in trajectories.items():

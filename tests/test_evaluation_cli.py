@@ -13,7 +13,7 @@ from gustctrl.cli.compare import split_pivot
 from gustctrl.cli.sweep import parse_values
 from gustctrl.controllers import P
 from gustctrl.evaluation import case_set, sweep_kp
-from gustctrl.plots import describe, plot_histories, plot_sweep
+from gustctrl.result_plots import describe, plot_histories, plot_sweep
 from gustctrl.sim import Trajectory, simulate
 
 TOY = ["--plant", "test_sim_plants:toy_factory", "--no-progress", "--workers", "1"]
@@ -153,7 +153,7 @@ def test_plot_functions_return_figures(tmp_path):
 
 
 def test_every_line_gets_a_colour_of_its_own():
-    from gustctrl.plots import COLORS, _styles
+    from gustctrl.result_plots import COLORS, _styles
 
     # a policy checkpoint and an ONNX model are both RL: the first takes the paper's blue,
     # the others a colour of their own, so no two lines are told apart by dashes alone

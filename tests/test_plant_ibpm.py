@@ -170,7 +170,7 @@ def test_lift_decomposition_adds_up_and_matches_the_added_mass_formula(plants):
 
 @pytest.mark.slow
 def test_render_and_animation_are_written(plants, tmp_path):
-    from gustctrl.viz import FrameRecorder, animate
+    from gustctrl.vorticity_plots import FrameRecorder, animate
 
     plant = plants["mid"]
     rec = FrameRecorder(plant, every=2)

@@ -133,7 +133,7 @@ def run(args: argparse.Namespace) -> int:
 
 def describe_run(traj: Trajectory, pivot: str | float | None) -> str:
     """The default legend label of a run: its controller, and its pivot if not --pivot's."""
-    from gustctrl.plots import describe
+    from gustctrl.result_plots import describe
 
     label = describe(traj.meta["controller"])
     return label if pivot is None else f"{label} @{pivot}"
@@ -239,7 +239,7 @@ def _simulate_chunk(plant_spec, specs: list[str], gusts: list, n_steps: list, ba
 
 
 def _write_case(args, case, runs: dict, out: Path) -> list[dict]:
-    from gustctrl.plots import plot_histories
+    from gustctrl.result_plots import plot_histories
 
     out.mkdir(parents=True, exist_ok=True)
     plot_histories(runs, title=f"{case.name}, plant {args.plant}", path=out / "compare.png")

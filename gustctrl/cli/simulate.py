@@ -144,7 +144,7 @@ def run_episode(args: argparse.Namespace) -> int:
     import numpy as np
 
     from gustctrl.gusts import sample_gusts
-    from gustctrl.plots import plot_histories, save_figure
+    from gustctrl.result_plots import plot_histories, save_figure
     from gustctrl.sim import simulate
 
     out = _args.output_dir(args.out, "--out")
@@ -163,7 +163,7 @@ def run_episode(args: argparse.Namespace) -> int:
         plant = LinearPlant(pivot=args.pivot)
     runner = plant
     if args.animate and args.plant == "ibpm":
-        from gustctrl.viz import FrameRecorder
+        from gustctrl.vorticity_plots import FrameRecorder
 
         runner = FrameRecorder(plant, every=2)
     traj = simulate(runner, controller, gusts, duration=args.duration,
@@ -180,7 +180,7 @@ def run_episode(args: argparse.Namespace) -> int:
         plant.render(out / "vorticity.png")
         written.append("vorticity.png")
         if args.animate:
-            from gustctrl.viz import animate
+            from gustctrl.vorticity_plots import animate
 
             animate(runner, out / "animation.gif")
             written.append("animation.gif")
@@ -214,7 +214,7 @@ def run_flow(args: argparse.Namespace) -> int:
     from gustctrl.gusts import GustSequence
     from gustctrl.plant.base import pivot_offset
     from gustctrl.progress import progress_bar as tqdm
-    from gustctrl.viz import save_vorticity
+    from gustctrl.vorticity_plots import save_vorticity
 
     out = _args.output_dir(args.out, "--out")
     motion = _motion(args)

@@ -132,7 +132,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_kp(args: argparse.Namespace) -> int:
     from gustctrl.evaluation import PAPER, Evaluator, sweep_kp
-    from gustctrl.plots import plot_sweep
+    from gustctrl.result_plots import plot_sweep
 
     cases = cases_from_args(args.cases)
     if args.out is not None:

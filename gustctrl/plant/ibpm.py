@@ -405,7 +405,7 @@ class IBPMPlant(Plant):
 
     def render(self, path: str | Path, pressure_arrows: bool = True, **kw: Any) -> None:
         """Write a vorticity picture with the plate, pivot, sensors and pressure jumps."""
-        from gustctrl.viz import save_vorticity
+        from gustctrl.vorticity_plots import save_vorticity
 
         save_vorticity(
             self.solver, path, sensors=self.sensor_positions, pressure_arrows=pressure_arrows,

@@ -154,7 +154,7 @@ def plot_comparison(results: Sequence[ComparisonResult], path: str | Path | None
     model's relative error in the legend. Returns the matplotlib Figure."""
     from matplotlib.figure import Figure
 
-    from gustctrl.plots import save_figure
+    from gustctrl.result_plots import save_figure
 
     if not results:
         raise ValueError("plot_comparison needs at least one result")

@@ -1,4 +1,6 @@
-"""Paper-style figures: lift and action histories of several controllers, and gain sweeps.
+"""Paper-style figures of closed-loop results: lift and action histories of several
+controllers (`plot_histories`), and gain sweeps (`plot_sweep`). Pictures of the flow field
+itself are drawn by `gustctrl.vorticity_plots`.
 
 Colours follow the paper: no control red, P control green, RL control blue (PID purple,
 linear designs brown, open loop grey); a second line of a type gets a colour of its own.

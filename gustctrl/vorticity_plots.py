@@ -1,4 +1,7 @@
-"""Pictures of the flow: vorticity with the plate, pivot, sensors and pressure-jump arrows.
+"""Pictures of the flow field: vorticity with the plate, pivot, sensors and pressure-jump
+arrows (`plot_vorticity`, `save_vorticity`), and GIFs of an episode (`FrameRecorder`,
+`animate`). The closed-loop results (lift and action histories, gain sweeps) are drawn by
+`gustctrl.result_plots`.
 
 Drawn in the inertial frame (the body-frame grid is rotated back), with a symmetric
 colour scale so that positive (counter-clockwise) and negative vorticity read alike.
