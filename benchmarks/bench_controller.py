@@ -1,6 +1,6 @@
 """Per-decision latency of the deployable controllers: ONNX vs torch policy vs PID vs P.
 
-The same measurement as ``gustctrl bench controller`` (`gustctrl.deploy.bench`, options in
+The same measurement as ``gustctrl bench controller`` (`gustctrl.bench.controllers`, options in
 `gustctrl.cli.bench`):
 median and p99 microseconds per ``controller(measurement)`` call, batch 1, one thread,
 for the first shipped ONNX controller and its torch checkpoint; the bar is an ONNX

@@ -16,8 +16,9 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
-import resource
 import time
+
+from gustctrl.bench.machine import peak_rss_mb
 
 
 def _measure(dx: float, cold: bool) -> dict:
@@ -36,7 +37,7 @@ def _measure(dx: float, cold: bool) -> dict:
     nodes = grid.node_shape[0] * grid.node_shape[1]
     return {"dx": dx, "nodes": list(grid.node_shape), "points": body.n, "seconds": seconds,
             "traced_peak_mb": peak / 1e6,
-            "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+            "max_rss_mb": peak_rss_mb(),
             "dense_mb": 3 * 2 * body.n * nodes * 8 / 1e6}
 
 

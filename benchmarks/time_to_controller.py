@@ -44,7 +44,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
@@ -53,6 +52,7 @@ from typing import Any
 
 import torch
 
+from gustctrl.bench.machine import machine_info
 from gustctrl.errors import UsageError
 from gustctrl.evaluation import Evaluator, PlantSpec, parse_cases
 from gustctrl.rl.config import TrainConfig, load_config, warm_start_stage
@@ -116,24 +116,6 @@ class _Probing:
     def __exit__(self, *exc: Any) -> None:
         self.clock.probe_s += time.perf_counter() - self.t0
         self.clock.probe_cpu_s += time.process_time() - self.c0
-
-
-def machine_info() -> dict[str, Any]:
-    """Cores, thread settings, CPU model, nice value and the load average now."""
-    model = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpus": os.cpu_count(), "cpu_model": model, "machine": platform.machine(),
-            "python": platform.python_version(), "torch": torch.__version__,
-            "torch_threads": torch.get_num_threads(),
-            "threads_env": {v: os.environ.get(v) for v in
-                            ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")},
-            "nice": os.nice(0), "loadavg_start": list(os.getloadavg())}
 
 
 def write_json_atomic(path: Path, data: dict[str, Any]) -> None:

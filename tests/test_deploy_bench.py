@@ -7,9 +7,9 @@ import json
 
 import pytest
 
+from gustctrl.bench.controllers import BAR_US, bench_controllers, control_period_s
 from gustctrl.cli import main
 from gustctrl.cli.bench import register
-from gustctrl.deploy.bench import BAR_US, bench_controllers, control_period_s
 
 
 def test_control_period_of_the_dimensional_plate():

@@ -1,7 +1,7 @@
 """``gustctrl bench``: timing benchmarks of the solver, the plant and the deployed controllers.
 
 The options and the printed tables are here; the measurements are in
-`gustctrl.benchmarking` (solver, plant) and `gustctrl.deploy.bench` (controllers).
+`gustctrl.bench.solver` (solver, plant) and `gustctrl.bench.controllers` (controllers).
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_solver(args: argparse.Namespace) -> int:
-    from gustctrl.benchmarking import bench_solver, profile_step
+    from gustctrl.bench.solver import bench_solver, profile_step
 
     res = bench_solver(steps=args.steps, repeats=args.repeats)
     res["bar_ms"] = BAR_MS
@@ -91,7 +91,7 @@ def _batches(text: str) -> tuple[int, ...]:
 
 
 def run_batched_plant(args: argparse.Namespace) -> int:
-    from gustctrl.benchmarking import bench_batched_plant
+    from gustctrl.bench.solver import bench_batched_plant
 
     res = bench_batched_plant(args.batch, args.dtype, args.device, args.steps, args.repeats)
     if args.json:
@@ -112,7 +112,7 @@ def run_batched_plant(args: argparse.Namespace) -> int:
 def run_plant(args: argparse.Namespace) -> int:
     if args.batch is not None:
         return run_batched_plant(args)
-    from gustctrl.benchmarking import bench_plant
+    from gustctrl.bench.solver import bench_plant
 
     res = bench_plant(repeats=args.repeats)
     res["bar_s"] = PLANT_BAR_S
@@ -131,7 +131,7 @@ def run_plant(args: argparse.Namespace) -> int:
 def _register_controller(targets: argparse._SubParsersAction) -> None:
     """Add the ``controller`` target to ``gustctrl bench``'s sub-parsers."""
     # numpy and the standard library only: torch and onnxruntime load when it runs
-    from gustctrl.deploy.bench import BAR_US, CHORD_M, SPEED_M_S
+    from gustctrl.bench.controllers import BAR_US, CHORD_M, SPEED_M_S
 
     c = targets.add_parser(
         "controller", help="microseconds per decision: ONNX vs torch policy vs PID vs P",
@@ -151,7 +151,7 @@ def _register_controller(targets: argparse._SubParsersAction) -> None:
 
 
 def run_controller(args: argparse.Namespace) -> int:
-    from gustctrl.deploy.bench import bench_controllers
+    from gustctrl.bench.controllers import bench_controllers
 
     # a bad pair (missing file, another policy) is the CLI's one-line error, exit 2
     res = bench_controllers(args.onnx, args.checkpoint, decisions=args.decisions,

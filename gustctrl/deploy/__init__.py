@@ -9,7 +9,6 @@ Modules:
   controller spec type ``"onnx"`` builds one (registered by import path in
   `gustctrl.controllers.spec`).
 - `registry`: the shipped controllers listed in ``controllers/registry.json``.
-- `bench`: per-decision latency of the ONNX controller, the torch policy, PID and P.
 
 Importing this package is cheap and never imports torch or onnxruntime; the names below
 load their module on first use.
@@ -34,7 +33,6 @@ _LAZY = {
     "default_comparison": "gustctrl.deploy.registry",
     "default_comparison_specs": "gustctrl.deploy.registry",
     "comparison_lineup": "gustctrl.deploy.registry",
-    "bench_controllers": "gustctrl.deploy.bench",
 }
 
 

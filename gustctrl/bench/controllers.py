@@ -12,7 +12,6 @@ period of a real plate, dt_control * c / U, for c = 0.1 m at U = 10 m/s.
 
 from __future__ import annotations
 
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from gustctrl.bench.machine import pin_threads
 from gustctrl.limits import check_limit
 
 __all__ = ["BAR_US", "CHORD_M", "SPEED_M_S", "bench_controllers", "control_period_s"]
@@ -61,8 +61,7 @@ def bench_controllers(onnx_path: str | Path | None = None,
     check_limit("threads", threads, "threads")
     if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
         raise ValueError(f"warmup must be an integer >= 0, got {warmup!r}")
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-        os.environ.setdefault(var, str(threads))
+    pin_threads(threads)
     import torch
 
     from gustctrl.controllers import PID, P

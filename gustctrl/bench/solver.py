@@ -1,9 +1,9 @@
-"""Timing benchmarks of the flow solver (used by ``gustctrl bench`` and benchmarks/)."""
+"""Timings of the flow solver and the IBPM plant: per solver step (fixed and pitching
+plate), a step's profile, per plant episode, and the batched plant's plate-steps per second
+(``gustctrl bench solver|plant|batched-plant``, benchmarks/)."""
 
 from __future__ import annotations
 
-import os
-import resource
 import statistics
 import time
 from collections.abc import Callable
@@ -11,21 +11,12 @@ from typing import ParamSpec, TypeVar
 
 import numpy as np
 
-__all__ = ["bench_solver"]
+from gustctrl.bench.machine import cpu_name, peak_rss_mb, pin_threads
+
+__all__ = ["bench_batched_plant", "bench_plant", "bench_solver", "profile_step"]
 
 _P = ParamSpec("_P")
 _R = TypeVar("_R")
-
-
-def _pin_threads() -> None:
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
-    try:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(1)
-    except ImportError:
-        pass
 
 
 def bench_solver(steps: int = 200, repeats: int = 5, warmup: int = 20) -> dict:
@@ -35,7 +26,7 @@ def bench_solver(steps: int = 200, repeats: int = 5, warmup: int = 20) -> dict:
     machine noise affects both alike. Also reports the set-up time (cold, without the
     on-disk LGF cache, and warm) and the peak resident memory.
     """
-    _pin_threads()
+    pin_threads()
     from gustctrl.flow import FlowSolver, ZeroOrderHoldPitch
     from gustctrl.flow.lgf import lgf_table
 
@@ -62,7 +53,7 @@ def bench_solver(steps: int = 200, repeats: int = 5, warmup: int = 20) -> dict:
                 solver.step()
                 times.append(time.perf_counter() - a)
             per_step[name].append(statistics.median(times))
-    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak_mb = peak_rss_mb()
     fixed_ms = 1e3 * statistics.median(per_step["fixed"])
     pitch_ms = 1e3 * statistics.median(per_step["pitching"])
     return {
@@ -83,7 +74,7 @@ def bench_solver(steps: int = 200, repeats: int = 5, warmup: int = 20) -> dict:
 
 def profile_step(steps: int = 100) -> list[tuple[str, float]]:
     """Where a pitching-plate step spends its time (ms per step by component)."""
-    _pin_threads()
+    pin_threads()
     from gustctrl.flow import FlowSolver, ZeroOrderHoldPitch
 
     solver = FlowSolver(motion=ZeroOrderHoldPitch(), pivot=-0.25)
@@ -117,7 +108,7 @@ def profile_step(steps: int = 100) -> list[tuple[str, float]]:
 
 def _one_episode(seed: int = 0) -> float:
     """Wall time of reset + 100 uncontrolled steps of a single-gust episode (paper grid)."""
-    _pin_threads()
+    pin_threads()
     from gustctrl.gusts import sample_gusts
     from gustctrl.plant.ibpm import IBPMPlant
 
@@ -169,7 +160,7 @@ def bench_batched_plant(batches: tuple[int, ...] = (24,), dtype: str = "float32"
     path) alternate in the same process, so the ratio is measured, not remembered.
     Reports the median block of each, and the peak resident memory of the process.
     """
-    _pin_threads()
+    pin_threads()
     import torch
 
     from gustctrl.gusts import sample_gusts
@@ -218,24 +209,11 @@ def bench_batched_plant(batches: tuple[int, ...] = (24,), dtype: str = "float32"
     return {
         "dtype": dtype, "device": device,
         "device_name": (torch.cuda.get_device_name(torch.device(device))
-                        if device != "cpu" else _cpu_name()),
+                        if device != "cpu" else cpu_name()),
         "torch_threads": torch.get_num_threads(),
         "control_steps_per_block": steps, "blocks": repeats,
         "single_float64_ms_per_step": single_ms,
         "single_float64_block_s": times["single"],
         "batched": rows,
-        "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+        "peak_rss_mb": peak_rss_mb(),
     }
-
-
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or "cpu"
