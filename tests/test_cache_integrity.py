@@ -68,7 +68,7 @@ def test_one_root_with_named_subfolders(root, monkeypatch):
     monkeypatch.delenv("GUSTCTRL_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(root.parent / "xdg"))
     assert cache.cache_dir("evaluation") == root.parent / "xdg" / "gustctrl" / "evaluation"
-    from gustctrl.cli.evaluate import default_cache_dir
+    from gustctrl.cli._common import default_cache_dir
     from gustctrl.flow.lgf import cache_dir
 
     assert default_cache_dir() == cache.cache_dir("evaluation") and cache_dir() == cache.cache_dir()

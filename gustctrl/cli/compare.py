@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gustctrl.cli import _args
-from gustctrl.cli.evaluate import (
+from gustctrl.cli._common import (
     add_common_args,
     cases_from_args,
     check_batch_or_ray,

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from gustctrl.cli import _args
-from gustctrl.cli.evaluate import (
+from gustctrl.cli._common import (
     add_common_args,
     cases_from_args,
     evaluator_options,

@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from gustctrl.cli import _args
-from gustctrl.cli.evaluate import add_ray_arg
+from gustctrl.cli._common import add_ray_arg
 from gustctrl.errors import UsageError
 
 
