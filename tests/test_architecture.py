@@ -100,6 +100,17 @@ def test_the_linear_models_have_one_home():
             importlib.import_module(f"gustctrl.linear.{old}")
 
 
+def test_every_module_says_in_its_first_lines_what_it_is_for():
+    import ast
+
+    bare = []
+    for path in sorted((REPO / "gustctrl").rglob("*.py")):
+        doc = ast.get_docstring(ast.parse(path.read_text()))
+        if not doc or len(doc.splitlines()[0].split()) < 4:
+            bare.append(str(path.relative_to(REPO)))
+    assert bare == []
+
+
 def test_nothing_refers_to_files_outside_the_repository():
     # a user of the package has neither the session's notes nor its shared folder
     banned = ("../shared", "shared/reference", "NOTES.md", "NOTES §")

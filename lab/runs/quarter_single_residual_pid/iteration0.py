@@ -11,7 +11,7 @@ from pathlib import Path
 
 import torch
 
-from gustctrl.env import plant_meta
+from gustctrl.plant.observation import plant_meta
 from gustctrl.plant.factory import make_plant
 from gustctrl.rl.checkpoint import save_checkpoint
 from gustctrl.rl.config import load_config
