@@ -259,3 +259,8 @@ def test_a_single_env_is_a_vector_of_one():
         assert np.array_equal(obs[0], w) and r.tolist() == [wr]
         assert (term[0], trunc[0]) == (wterm, wtrunc)
     assert trunc[0] and one.measurements[0] is one.env.measurement
+    # gymnasium's reset_mask: a vector of one restarts its one slot, or refuses
+    obs, _ = one.reset(seed=[5], options={"reset_mask": np.array([True])})
+    assert np.array_equal(obs[0], twin.reset(seed=5)[0])
+    with pytest.raises(ValueError, match="reset_mask"):
+        one.reset(options={"reset_mask": np.array([False])})
