@@ -6,9 +6,8 @@ import ast
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "gustctrl"
-#: Definitions still over the bar, by "path:name". tune_pid is split by task C of issue 38
-#: (evaluation/studies.py -> sweeps.py); the lead removes this exemption at the merge.
-EXEMPT = {"gustctrl/evaluation/studies.py:tune_pid"}
+#: Definitions allowed over the bar, by "path:name" (none).
+EXEMPT: set[str] = set()
 
 
 def _long_definitions(path: Path, functions: bool, root: Path = PACKAGE.parent) -> list[str]:

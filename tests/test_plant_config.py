@@ -58,11 +58,11 @@ def test_every_shipped_and_lab_config_passes_the_check():
 def test_the_settings_travel_from_a_config_file_to_solver_checkpoint_and_onnx(tmp_path):
     from gustctrl.deploy.export import export_checkpoint
     from gustctrl.deploy.runtime import OnnxController
+    from gustctrl.envs.vector import GustLiftVectorEnv
     from gustctrl.rl.checkpoint import save_checkpoint, trained_plant
     from gustctrl.rl.networks import ActorCritic
     from gustctrl.rl.policy_controller import PolicyController
     from gustctrl.rl.ppo import policy_state
-    from gustctrl.vector_env import GustLiftVectorEnv
 
     path = tmp_path / "run.json"
     path.write_text(json.dumps({"env": {"plant": "ibpm", "pivot": "quarter",

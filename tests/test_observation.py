@@ -1,12 +1,15 @@
-"""Observation extras (pitch rate, last applied action) beyond the paper's observation.
+"""The observation contract (`gustctrl.plant.observation`): one layout for the vector, its
+feature table, the plant record and the window, each with one home; and the observation
+extras (pitch rate, last applied action) beyond the paper's observation.
 
-The same names reach the environment, the vector environment, the training config, the
+The same extras reach the environment, the vector environment, the training config, the
 torch policy controller and the exported ONNX controller; each appends the same values in
 the same order, and exported metadata whose extras disagree with its input width is refused.
 """
 
 from __future__ import annotations
 
+import importlib
 import json
 
 import numpy as np
@@ -15,14 +18,22 @@ import pytest
 from gustctrl.deploy.export import export_checkpoint
 from gustctrl.deploy.metadata import MetadataError, ModelInfo
 from gustctrl.deploy.runtime import OnnxController
-from gustctrl.env import GustLiftEnv
+from gustctrl.envs.single import GustLiftEnv
+from gustctrl.envs.vector import GustLiftVectorEnv
 from gustctrl.gusts import sample_gusts
-from gustctrl.plant.base import OBSERVATION_EXTRAS, check_observation_extras
 from gustctrl.plant.linear import LinearPlant
+from gustctrl.plant.observation import (
+    OBSERVATION_EXTRAS,
+    ObservationWindow,
+    check_observation_extras,
+    feature_table,
+    n_features,
+    observation_vector,
+    plant_meta,
+)
 from gustctrl.rl.config import TrainConfig
 from gustctrl.rl.policy_controller import PolicyController
 from gustctrl.rl.training import PRETRAINED_NAME, pretrain
-from gustctrl.vector_env import GustLiftVectorEnv
 
 EXTRAS = ["alpha_dot", "action"]
 
@@ -135,3 +146,50 @@ def test_metadata_that_disagrees_with_its_extras_is_refused(extras_policy):
     meta["plant_meta"] = json.dumps(plant_meta)
     with pytest.raises(MetadataError, match="jerk"):
         ModelInfo.from_metadata(meta)
+
+
+# -- the contract in one module ---------------------------------------------------------
+@pytest.mark.parametrize("extras", [(), ("action",), ("alpha_dot", "action")])
+def test_the_vector_the_feature_table_and_the_plant_record_agree(extras):
+    plant = LinearPlant("quarter")
+    plant.reset(sample_gusts(1, np.random.default_rng(0)))
+    m, _ = plant.step(3.0)
+    vec = observation_vector(m, extras)
+    names = [row["name"] for row in feature_table(plant.sensor_positions, extras)]
+    meta = plant_meta(plant, 20, extras)
+    assert len(vec) == len(names) == n_features(plant.n_sensors, extras) \
+        == meta["observation_size"] == plant.observation_size + len(extras)
+    assert vec[names.index("cl")] == m.cl and vec[names.index("alpha")] == m.alpha
+    np.testing.assert_array_equal(vec[:plant.n_sensors], m.cdp)
+    for name in extras:
+        assert vec[names.index(name)] == getattr(m, name)
+    np.testing.assert_array_equal(m.observation(extras), vec)
+    assert meta["observation_extras"] == list(extras) and meta["window"] == 20
+
+
+def test_the_environment_observes_through_the_contract():
+    env = GustLiftEnv(plant="linear", window=4, observation_extras=["alpha_dot"])
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_array_equal(obs, np.repeat(
+        observation_vector(env.measurement, ("alpha_dot",))[None].astype(np.float32), 4, 0))
+    obs, *_ = env.step(np.array([0.4], dtype=np.float32))
+    np.testing.assert_array_equal(
+        obs[-1], observation_vector(env.measurement, ("alpha_dot",)).astype(np.float32))
+    assert env.plant_meta == plant_meta(env.plant, 4, ("alpha_dot",))
+    assert set(OBSERVATION_EXTRAS) == {"alpha_dot", "action"}
+
+
+def test_the_contract_has_one_home():
+    import gustctrl
+    from gustctrl.deploy import runtime
+    from gustctrl.envs import task
+    from gustctrl.rl import policy_controller
+
+    for module in (task, runtime, policy_controller):
+        assert module.ObservationWindow is ObservationWindow
+    assert gustctrl.OBSERVATION_EXTRAS is OBSERVATION_EXTRAS
+    for old in ("gustctrl.controllers.window", "gustctrl.env", "gustctrl.vector_env"):
+        with pytest.raises(ModuleNotFoundError):
+            importlib.import_module(old)
+    with pytest.raises(ValueError, match="window expects 3"):
+        ObservationWindow(2, 3).reset(np.zeros(4))
