@@ -16,7 +16,7 @@ actor parameters only). With batch gradients g_i = g + n_i it prints
 A small SNR says that an update's direction is mostly the noise of its batch (see
 docs/training.md, "Gradient signal and noise"). The environment, gamma and lambda come
 from the checkpoint's config unless given. ``--scores recorded,exogenous`` computes each
-row under both ways of scoring correlated exploration (``ppo.exogenous_noise``) on the
+row under both ways of scoring correlated exploration (``variants.exploration.exogenous``) on the
 same rollouts; the reference is then the exogenous Monte Carlo gradient, the unbiased
 one, and ``expected cos`` compares each row's expected direction with it (from cross
 products of different batches; docs/training.md, "Scoring correlated exploration").
@@ -43,6 +43,7 @@ from gustctrl.rl.config import TrainConfig
 from gustctrl.rl.ppo import compute_gae, flat_samples, make_vector_env, score_samples
 from gustctrl.rl.rollout import collect_rollout
 from gustctrl.rl.seeding import env_seeds, stream_seed
+from gustctrl.rl.variants import Variants
 
 
 def batch_gradient(policy: torch.nn.Module, samples: dict[str, torch.Tensor],
@@ -50,9 +51,14 @@ def batch_gradient(policy: torch.nn.Module, samples: dict[str, torch.Tensor],
                    exogenous_noise: bool = False) -> torch.Tensor:
     """Flattened gradient of PPO's surrogate loss at ratio 1 over a rollout's valid
     samples (`gustctrl.rl.ppo.flat_samples`) with their advantages ``adv``, the action
-    scored as the trainer scores it (`gustctrl.rl.ppo.score_samples`)."""
+    scored as the trainer scores it (`gustctrl.rl.ppo.score_samples`), with the
+    ``exploration`` variant's ``exogenous`` set to ``exogenous_noise``."""
     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-    logprob, _, _ = score_samples(policy, samples, torch.arange(len(adv)), exogenous_noise)
+    spec = policy.variants.spec()
+    if "exploration" in spec:
+        spec["exploration"] = {**spec["exploration"], "exogenous": exogenous_noise}
+    policy.variants = Variants(spec)
+    logprob, _, _ = score_samples(policy, samples, torch.arange(len(adv)))
     # d/dtheta of -mean(A * ratio) at ratio 1 is -mean(A * dlogpi/dtheta)
     loss = -(adv * logprob).mean()
     grads = torch.autograd.grad(loss, params, allow_unused=True)
@@ -104,7 +110,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gamma", type=float, default=None, help="default: the run's")
     ap.add_argument("--scores", default=None,
                     help="how correlated exploration is scored, comma-separated: recorded "
-                         "(the rollout's offsets), exogenous (ppo.exogenous_noise); default: "
+                         "(the rollout's offsets), exogenous (variants.exploration.exogenous); "
+                         "default: "
                          "the run's. The reference gradient is exogenous lambda 1 if given")
     ap.add_argument("--seed", type=int, default=1000,
                     help="seed of the gusts and noise (default 1000, not a training seed)")
@@ -135,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"gradient_snr: {exc}", file=sys.stderr)
         return 2
     gamma = config.ppo.gamma if args.gamma is None else args.gamma
-    scores = (args.scores or ("exogenous" if config.ppo.exogenous_noise else "recorded")
+    exploration = config.variants.get("exploration", {})
+    scores = (args.scores or ("exogenous" if exploration.get("exogenous") else "recorded")
               ).split(",")
     if not scores or any(x not in ("recorded", "exogenous") for x in scores):
         print(f"gradient_snr: --scores must list recorded and/or exogenous, got {args.scores!r}",
@@ -199,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.checkpoint}: {args.batches} batches of {args.envs} x {steps} steps, "
           f"gamma {gamma}, {sum(p.numel() for p in params)} actor parameters, "
           f"explained variance {np.mean(explained):.2f}, noise_correlation "
-          f"{policy.config.noise_correlation}, std {float(policy.action_std().detach()):.3f}")
+          f"{exploration.get('correlation', 0.0)}, std {float(policy.action_std().detach()):.3f}")
     print("| score | lambda | signal | noise | SNR of one batch | batches for cos 0.5 | mean cos "
           "(sem) | per coordinate (Adam): SNR | mean cos | "
           f"{ref_key[0]} lambda {ref_key[1]:g} gradient along it (sem) | expected cos with "

@@ -401,10 +401,12 @@ def test_a_static_batch_or_wrong_output_is_refused(exported, tmp_path):
 
 def test_a_policy_with_an_asymmetric_critic_exports_its_actor_alone(tmp_path):
     torch.manual_seed(5)
-    policy = ActorCritic(WINDOW, 12, NetworkConfig(encoder="mlp", critic_state=True))
+    policy = ActorCritic(WINDOW, 12, NetworkConfig(encoder="mlp"),
+                         variants={"critic": {"state": True}})
     cfg = TrainConfig.from_dict({"name": "cs",
                                  "env": {"plant": "linear", "pivot": "mid", "window": WINDOW},
-                                 "network": {"encoder": "mlp", "critic_state": True}})
+                                 "network": {"encoder": "mlp"},
+                                 "variants": {"critic": {"state": True}}})
     save_checkpoint(tmp_path / "run" / "checkpoint.pt", policy_state(policy, META, cfg))
     ctrl = OnnxController(export_checkpoint(tmp_path / "run", tmp_path / "cs.onnx"))
     x = np.random.default_rng(0).normal(size=(3, WINDOW, 12)).astype(np.float32)

@@ -14,14 +14,15 @@ from torch.distributions import Normal
 from gustctrl.rl.config import NetworkConfig
 from gustctrl.rl.networks import ActorCritic, SelfAttentionLayer
 from gustctrl.rl.normalization import ObservationNormalizer
+from gustctrl.rl.variants import Variants
 
 torch.set_num_threads(1)
 ENCODERS = ["transformer", "lstm", "mlp"]
 
 
-def _policy(encoder="transformer", **kw):
+def _policy(encoder="transformer", variants=None, **kw):
     torch.manual_seed(0)
-    return ActorCritic(20, 12, NetworkConfig(encoder=encoder, **kw))
+    return ActorCritic(20, 12, NetworkConfig(encoder=encoder, **kw), variants=variants)
 
 
 @pytest.mark.parametrize("encoder", ENCODERS)
@@ -150,7 +151,7 @@ def test_onnx_export_with_symbolic_batch(encoder):
 def test_critic_state_reaches_the_value_head_only():
     from gustctrl.env import CRITIC_STATE_SIZE
 
-    p = _policy(critic_state=True)
+    p = _policy(variants={"critic": {"state": True}})
     assert p.critic_state_size == CRITIC_STATE_SIZE
     x = torch.randn(8, 20, 12)
     s1, s2 = torch.zeros(8, CRITIC_STATE_SIZE), torch.randn(8, CRITIC_STATE_SIZE)
@@ -165,11 +166,12 @@ def test_critic_state_reaches_the_value_head_only():
         p.get_value(x)
     with pytest.raises(ValueError, match="critic state"):
         p.get_value(x, s1[:, :3])
-    # the switch rebuilds the head (and only the head)
+    # the variant rebuilds the head (and only the head)
     q = _policy()
     mean = q.action_mean(x).clone()
-    q.reset_value_head(critic_state=True)
-    assert q.config.critic_state and q.get_value(x, s2).shape == (8,)
+    q.variants = Variants({"critic": {"state": True}})
+    q.reset_value_head()
+    assert q.critic_state_size and q.get_value(x, s2).shape == (8,)
     torch.testing.assert_close(q.action_mean(x), mean)
     assert {id(t) for t in q.critic_parameters()} == {
         id(t) for n, t in q.named_parameters() if n.startswith("critic.")}

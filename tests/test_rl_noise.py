@@ -1,5 +1,6 @@
-"""Correlated exploration noise (`NetworkConfig.noise_correlation`): the AR(1) process the
-rollout draws, the conditional likelihood PPO scores it by, and its configuration."""
+"""Correlated exploration noise (the ``exploration`` variant,
+`gustctrl.rl.variants.exploration`): the AR(1) process the rollout draws, the conditional
+likelihood PPO scores it by, and its configuration."""
 
 from __future__ import annotations
 
@@ -12,7 +13,8 @@ import torch
 from gustctrl.rl import TrainConfig
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.ppo import Trainer, collect_rollout, draw_noise, make_vector_env
-from gustctrl.rl.rollout import exploration_conditional
+from gustctrl.rl.variants import Variants
+from gustctrl.rl.variants.exploration import exogenous_offsets, exploration_conditional
 
 torch.set_num_threads(1)
 
@@ -25,15 +27,16 @@ SMALL = {
 }
 
 
-def _cfg(rho: float) -> TrainConfig:
-    return TrainConfig.from_dict(SMALL).override(**{"network.noise_correlation": rho})
+def _cfg(rho: float, **params) -> TrainConfig:
+    explore = {"exploration": {"correlation": rho, **params}} if rho else {}
+    return TrainConfig.from_dict({**SMALL, "variants": explore})
 
 
 def _rollout(rho: float, steps: int = 45, n: int = 3, seed: int = 0):
     cfg = _cfg(rho)
     envs = make_vector_env(cfg.env, n)
     torch.manual_seed(0)
-    policy = ActorCritic(20, 12, cfg.network)
+    policy = ActorCritic(20, 12, cfg.network, variants=cfg.variants)
     noise = draw_noise(torch.Generator().manual_seed(seed), steps, n)
     ro = collect_rollout(envs, policy, steps, list(range(1, n + 1)), noise=noise)
     envs.close()
@@ -41,10 +44,15 @@ def _rollout(rho: float, steps: int = 45, n: int = 3, seed: int = 0):
 
 
 def test_config_bounds():
-    assert _cfg(0.9).network.noise_correlation == 0.9
+    assert _cfg(0.9).variants == {"exploration": {"correlation": 0.9, "exogenous": False}}
     for bad in (1.0, -0.1, float("nan"), True):
-        with pytest.raises(ValueError, match=r"network\.noise_correlation must lie in \[0"):
+        with pytest.raises(ValueError,
+                           match=r"variants\.exploration\.correlation must lie in \[0"):
             _cfg(bad)
+    with pytest.raises(ValueError, match=r"variants\.exploration\.correlation must be > 0"):
+        TrainConfig.from_dict({**SMALL, "variants": {"exploration": {"exogenous": True}}})
+    with pytest.raises(ValueError, match=r"variants\.exploration\.exogenous must be true"):
+        _cfg(0.5, exogenous="yes")
 
 
 def test_conditional_is_stationary_at_episode_starts():
@@ -119,14 +127,14 @@ def test_a_transferred_policy_explores_as_the_run_says(tmp_path):
     src.train()
     src.close()
     policy, _ = Trainer.initial_policy(_cfg(0.8), tmp_path / "src" / "checkpoint.pt")
-    assert policy.config.noise_correlation == 0.8
+    assert policy.variants.get("exploration").correlation == 0.8
 
 
 def test_training_with_correlated_noise_is_deterministic_and_resumes(tmp_path):
     """Two iterations with rho = 0.8 twice give the same parameters; the checkpoint's spec
     keeps the correlation."""
     resumed = _train_twice_and_resume(_cfg(0.8), tmp_path)
-    assert resumed.policy.config.noise_correlation == 0.8
+    assert resumed.policy.variants.get("exploration").correlation == 0.8
     resumed.close()
 
 
@@ -196,7 +204,7 @@ def _linear_reward_rollout(policy: ActorCritic, rho: float, n: int, weights: tor
 @pytest.mark.parametrize("rho", [0.0, 0.9])
 def test_exogenous_score_is_unbiased_and_the_recorded_one_is_filtered(rho):
     """The likelihood-ratio gradient over 20,000 toy episodes, scored as PPO scores it:
-    with ``exogenous_noise`` it estimates the true dJ/dtheta = sum_t dmean_t/dtheta w_t;
+    with ``exogenous`` it estimates the true dJ/dtheta = sum_t dmean_t/dtheta w_t;
     with the recorded offsets, sum_t dmean_t/dtheta sum_k rho^k w_{t+k}, which here points
     elsewhere. With white noise the two scores are the same."""
     from gustctrl.rl.config import NetworkConfig
@@ -205,7 +213,7 @@ def test_exogenous_score_is_unbiased_and_the_recorded_one_is_filtered(rho):
     steps, n = 6, 20000
     torch.manual_seed(0)
     policy = ActorCritic(1, steps, NetworkConfig(encoder="mlp", init_action_std=2.0,
-                                                 noise_correlation=rho, normalize_obs=False))
+                                                 normalize_obs=False))
     weights = torch.tensor([0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
     ro, to_go = _linear_reward_rollout(policy, rho, n, weights)
     samples = flat_samples(ro)
@@ -213,7 +221,9 @@ def test_exogenous_score_is_unbiased_and_the_recorded_one_is_filtered(rho):
                                                                             "actor_mean."))]
 
     def gradient(exogenous: bool) -> torch.Tensor:
-        logp, _, _ = score_samples(policy, samples, torch.arange(steps * n), exogenous)
+        policy.variants = Variants(
+            {"exploration": {"correlation": rho, "exogenous": exogenous}} if rho else {})
+        logp, _, _ = score_samples(policy, samples, torch.arange(steps * n))
         return torch.cat([g.reshape(-1) for g in torch.autograd.grad(
             (to_go.reshape(-1) * logp).sum() / n, params)])
 
@@ -230,24 +240,23 @@ def test_exogenous_score_is_unbiased_and_the_recorded_one_is_filtered(rho):
     if rho:
         assert (recorded - true).norm() > 0.5 * true.norm()
         # at the rollout policy the exogenous offsets are the recorded ones
-        from gustctrl.rl.rollout import exogenous_offsets
-
         with torch.no_grad():
             torch.testing.assert_close(
                 exogenous_offsets(policy, samples["prev_obs"], samples["prev_actions"],
-                                  samples["fresh"]), samples["offsets"], rtol=1e-5, atol=1e-6)
+                                  samples["fresh"], rho), samples["offsets"],
+                rtol=1e-5, atol=1e-6)
     else:
         torch.testing.assert_close(exo, recorded)
 
 
 def test_a_critic_that_reads_the_carried_over_noise(tmp_path):
-    """``network.critic_noise``: the value head reads rho * eps_{t-1} in units of the
+    """The ``critic`` variant's ``noise``: the value head reads rho * eps_{t-1} in units of the
     initial std (0 at an episode's first step), needs correlated noise, and a run from a
     checkpoint whose critic does not read it needs a new value head."""
-    with pytest.raises(ValueError, match=r"network\.critic_noise needs correlated"):
-        _cfg(0.0).override(**{"network.critic_noise": True})
-    cfg = _cfg(0.8).override(**{"network.critic_noise": True, "ppo.exogenous_noise": True})
-    policy = ActorCritic(20, 12, cfg.network)
+    with pytest.raises(ValueError, match=r"variants\.critic\.noise needs correlated"):
+        _cfg(0.0).override(**{"variants.critic": {"noise": True}})
+    cfg = _cfg(0.8, exogenous=True).override(**{"variants.critic": {"noise": True}})
+    policy = ActorCritic(20, 12, cfg.network, variants=cfg.variants)
     assert policy.critic_state_size == 1
     env_state, offset = torch.zeros((2, 5)), torch.tensor([[0.1], [-0.2]])
     unit = 2.0 / 10.0                                  # init_action_std / action half-range
@@ -259,18 +268,20 @@ def test_a_critic_that_reads_the_carried_over_noise(tmp_path):
         v0, v1 = (policy.get_value(obs, policy.critic_input(env_state, o))
                   for o in (torch.zeros(2, 1), torch.full((2, 1), 0.5)))
     assert not torch.allclose(v0, v1)
-    with pytest.raises(ValueError, match="critic_noise"):
+    with pytest.raises(ValueError, match=r"variants\.critic"):
         policy.get_value(obs, None)
     # two iterations train and resume; the same seed gives the same parameters
     resumed = _train_twice_and_resume(cfg, tmp_path)
-    assert resumed.policy.config.critic_noise and resumed.config.ppo.exogenous_noise
+    assert resumed.policy.variants.get("critic").noise
+    assert resumed.policy.variants.get("exploration").exogenous
     resumed.close()
     # transfer: from a critic that does not read the noise to one that does
     plain = Trainer(_cfg(0.8), tmp_path / "plain")
     plain.train()
     plain.close()
-    with pytest.raises(ValueError, match=r"network\.critic_noise is true .*init\.keep_value_head"):
+    with pytest.raises(ValueError, match=r"variants\.critic is .*'noise': True.* reads "
+                       r"nothing beyond the window; set init\.keep_value_head"):
         Trainer.initial_policy(cfg, tmp_path / "plain" / "checkpoint.pt")
     fresh, _ = Trainer.initial_policy(cfg.override(**{"init.keep_value_head": False}),
                                       tmp_path / "plain" / "checkpoint.pt")
-    assert fresh.critic_state_size == 1 and fresh.config.critic_noise
+    assert fresh.critic_state_size == 1 and fresh.variants.get("critic").noise

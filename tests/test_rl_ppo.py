@@ -334,8 +334,8 @@ def test_rollout_records_the_critic_states_of_its_observations():
 
 
 def test_critic_warmup_moves_the_value_head_only(tmp_path):
-    cfg = _small(**{"ppo.critic_warmup_iterations": 2, "ppo.iterations": 3,
-                    "network.critic_state": True, "ppo.clip_vloss": False})
+    cfg = _small(**{"variants.critic_warmup": {"iterations": 2}, "ppo.iterations": 3,
+                    "variants.critic": {"state": True}, "ppo.clip_vloss": False})
     trainer = Trainer(cfg, tmp_path / "run")
     before = _params(trainer)
     trainer.run_iteration()
@@ -361,11 +361,11 @@ def test_transfer_to_a_critic_state_needs_a_new_value_head(tmp_path):
     src.run_iteration()
     src.close()
     ckpt = tmp_path / "src" / "checkpoint.pt"
-    cfg = _small(**{"network.critic_state": True, "init.checkpoint": str(ckpt)})
+    cfg = _small(**{"variants.critic": {"state": True}, "init.checkpoint": str(ckpt)})
     with pytest.raises(ValueError, match="keep_value_head"):
         Trainer.initial_policy(cfg, ckpt)
     policy, _ = Trainer.initial_policy(cfg.override(**{"init.keep_value_head": False}), ckpt)
-    assert policy.config.critic_state and policy.critic_state_size > 0
+    assert policy.variants.get("critic").state and policy.critic_state_size > 0
     x = torch.randn(3, 20, 12)
     torch.testing.assert_close(policy.action_mean(x), load_policy(load_checkpoint(ckpt))
                                .action_mean(x))
@@ -389,14 +389,16 @@ def test_transfer_resets_the_log_std_to_the_runs_own_initial_std(tmp_path):
 
 
 def test_warmup_starts_by_calibrating_the_value_to_zero_mean_advantage(tmp_path):
-    cfg = _small(**{"ppo.critic_warmup_iterations": 1, "ppo.iterations": 2})
+    from gustctrl.rl.variants.warmup import calibrate_value
+
+    cfg = _small(**{"variants.critic_warmup": {"iterations": 1}, "ppo.iterations": 2})
     trainer = Trainer(cfg, tmp_path / "run")
     seeds = [11, 12, 13]
     rollout = trainer.collector.collect(trainer.policy, trainer.num_steps, seeds,
                                         torch.Generator().manual_seed(0))
     bias = trainer.policy.critic[-1].bias.clone()
     values = rollout.values.clone()
-    trainer._calibrate_value(rollout)
+    calibrate_value(trainer, rollout)
     adv, _ = compute_gae(rollout.rewards, rollout.values, rollout.terminated, rollout.truncated,
                          rollout.valid, rollout.next_value, cfg.ppo.gamma, cfg.ppo.gae_lambda)
     shift = (trainer.policy.critic[-1].bias - bias).item()
@@ -418,7 +420,7 @@ def test_advantage_lambda_sets_the_policys_advantages_and_leaves_the_value_targe
         return real(policy, optimizer, rollout, advantages, returns, cfg, rng, critic_only)
 
     monkeypatch.setattr(ppo, "ppo_update", spy)
-    cfg = _small(**{"ppo.iterations": 1, "ppo.advantage_lambda": 0.0})
+    cfg = _small(**{"ppo.iterations": 1, "variants.advantage_lambda": {"gae_lambda": 0.0}})
     trainer = Trainer(cfg, tmp_path / "run")
     trainer.run_iteration()
     trainer.close()
@@ -429,5 +431,6 @@ def test_advantage_lambda_sets_the_policys_advantages_and_leaves_the_value_targe
     torch.testing.assert_close(adv, gae[0][0])          # TD errors for the policy
     torch.testing.assert_close(ret, gae[1][1])          # lambda-returns for the critic
     assert not torch.allclose(adv, gae[1][0])           # which differ from the GAE ones
-    with pytest.raises(ValueError, match=r"ppo.advantage_lambda must lie in \[0.0, 1.0\]"):
-        _small(**{"ppo.advantage_lambda": 1.5}).validate()
+    with pytest.raises(ValueError, match=r"variants\.advantage_lambda\.gae_lambda must lie in "
+                                         r"\[0\.0, 1\.0\]"):
+        _small(**{"variants.advantage_lambda": {"gae_lambda": 1.5}}).validate()

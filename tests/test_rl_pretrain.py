@@ -149,7 +149,7 @@ def test_expert_data_carries_critic_states_for_an_asymmetric_critic():
     assert data.critic_states.shape == (90, CRITIC_STATE_SIZE)
     np.testing.assert_allclose(data.critic_states[:30, 0], np.arange(30) / 30, atol=1e-6)
     torch.manual_seed(0)
-    policy = ActorCritic(20, 12, NetworkConfig(critic_state=True))
+    policy = ActorCritic(20, 12, NetworkConfig(), variants={"critic": {"state": True}})
     report = pretrain_policy(policy, data, PretrainConfig(expert="p:kp=20", epochs=3))
     assert report.value_mse is not None and np.isfinite(report.value_mse)
 

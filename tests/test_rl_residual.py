@@ -1,6 +1,6 @@
-"""Residual policies: a fixed base law under the network's output, the P law of
-``network.residual_kp`` or the PID of ``network.residual_pid`` (its velocity form on the
-observation window), in torch and ONNX."""
+"""Residual policies (the ``residual`` variant, `gustctrl.rl.variants.residual`): a fixed
+base law under the network's output, the P law of ``kp`` or the PID of ``pid`` (its
+velocity form on the observation window), in torch and ONNX."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from gustctrl.rl import PolicyController, TrainConfig, load_checkpoint, load_pol
 from gustctrl.rl.checkpoint import save_checkpoint
 from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.ppo import Trainer, policy_state
+from gustctrl.rl.variants import Residual
 from gustctrl.sim import simulate
 
 torch.set_num_threads(1)
@@ -26,7 +27,7 @@ KP = 20.0
 # so a wrong column (the default obs_size - 2) would read alpha_dot instead of C_L.
 CFG = {"seed": 3, "env": {"plant": "linear", "pivot": "mid", "n_gusts": 1,
                           "observation_extras": ["alpha_dot", "action"]},
-       "network": {"residual_kp": KP},
+       "variants": {"residual": {"kp": KP}},
        "ppo": {"num_envs": 2, "iterations": 1, "update_epochs": 1}}
 
 
@@ -34,7 +35,7 @@ CFG = {"seed": 3, "env": {"plant": "linear", "pivot": "mid", "n_gusts": 1,
 PID_SPEC = ("pid:kp=5.425375041170585,ki=285.46830835943086,kd=0.04611685804459731,tf=0.03,"
             "kt=33.333333333333336")
 PID_CFG = {**CFG, "env": {**CFG["env"], "pivot": "quarter"},
-           "network": {"residual_pid": PID_SPEC}}
+           "variants": {"residual": {"pid": PID_SPEC}}}
 
 
 def _trained(tmp_path_factory, cfg_dict, name):
@@ -76,7 +77,8 @@ def test_zero_correction_is_the_p_law_in_torch_and_onnx(run, tmp_path):
 
 
 def test_fresh_residual_policy_is_its_p_law():
-    policy = ActorCritic(4, 14, TrainConfig.from_dict(CFG).network, cl_index=10)
+    cfg = TrainConfig.from_dict(CFG)
+    policy = ActorCritic(4, 14, cfg.network, cl_index=10, variants=cfg.variants)
     obs = torch.randn(64, 4, 14) * 0.1
     p_law = torch.clamp(KP * obs[:, -1, 10:11], -10, 10)
     with torch.no_grad():
@@ -96,25 +98,40 @@ def test_the_zero_output_layer_learns(run):
 
 
 def test_spec_round_trip_and_old_specs():
-    policy = ActorCritic(4, 14, TrainConfig.from_dict(CFG).network, cl_index=10)
+    cfg = TrainConfig.from_dict(CFG)
+    policy = ActorCritic(4, 14, cfg.network, cl_index=10, variants=cfg.variants)
     again = ActorCritic.from_spec(policy.spec())
-    assert again.cl_index == 10 and again.config.residual_kp == KP
-    old = {k: v for k, v in ActorCritic(4, 12).spec().items() if k != "cl_index"}
-    assert ActorCritic.from_spec(old).cl_index == 10
+    assert again.cl_index == 10 and again.variants.get("residual").kp == KP
+    old = {k: v for k, v in ActorCritic(4, 12).spec().items()
+           if k not in ("cl_index", "variants")}
+    assert ActorCritic.from_spec(old).cl_index == 10 and not old.get("variants")
+    # a spec saved before the variants: the gain was a flat key of the network config
+    flat = {k: v for k, v in policy.spec().items() if k != "variants"}
+    flat["config"] = {**flat["config"], "residual_kp": KP, "residual_pid": ""}
+    legacy = ActorCritic.from_spec(flat)
+    legacy.load_state_dict(policy.state_dict())
+    obs = torch.randn(8, 4, 14)
+    with torch.no_grad():
+        torch.testing.assert_close(legacy(obs), policy(obs), rtol=0, atol=0)
     with pytest.raises(ValueError, match="cl_index"):
         ActorCritic(4, 12, cl_index=12)
 
 
 def test_transfer_keeps_the_base_law(run):
     out = run[0]
-    plain = TrainConfig.from_dict({**CFG, "network": {}})
-    with pytest.raises(ValueError, match="residual_kp"):
+    plain = TrainConfig.from_dict({**CFG, "variants": {}})
+    with pytest.raises(ValueError, match=r"variants\.residual is none but the policy .* "
+                                         r"was trained with \{'kp': 20\.0"):
         Trainer.initial_policy(plain, out / "checkpoint.pt")
 
 
 def test_bad_residual_gain_is_refused():
-    with pytest.raises(ValueError, match=r"network\.residual_kp"):
-        TrainConfig.from_dict({**CFG, "network": {"residual_kp": -1}}).validate()
+    with pytest.raises(ValueError, match=r"variants\.residual\.kp must lie in"):
+        TrainConfig.from_dict({**CFG, "variants": {"residual": {"kp": -1}}}).validate()
+    with pytest.raises(ValueError, match=r"variants\.residual needs a base law"):
+        TrainConfig.from_dict({**CFG, "variants": {"residual": {}}}).validate()
+    with pytest.raises(ValueError, match=r"variants\.residual: unknown key\(s\) \['gain'\]"):
+        TrainConfig.from_dict({**CFG, "variants": {"residual": {"gain": 2}}}).validate()
 
 
 def test_zero_correction_is_the_pid_in_torch_and_onnx(run_pid, tmp_path):
@@ -140,11 +157,12 @@ def test_zero_correction_is_the_pid_in_torch_and_onnx(run_pid, tmp_path):
 
 
 def test_fresh_policy_is_the_velocity_form_on_random_windows():
-    net = TrainConfig.from_dict(PID_CFG).network
-    policy = ActorCritic(20, 14, net, cl_index=10, action_index=13)
+    cfg = TrainConfig.from_dict(PID_CFG)
+    policy = ActorCritic(20, 14, cfg.network, cl_index=10, action_index=13,
+                         variants=cfg.variants)
     obs = torch.randn(64, 20, 14, dtype=torch.float64) * 0.1
     obs[:, :, 13] = torch.randn(64, 20, dtype=torch.float64) * 8
-    w = torch.as_tensor(net.base_pid().window_weights(20))
+    w = torch.as_tensor(Residual(pid=PID_SPEC).base_pid().window_weights(20))
     law = torch.clamp(obs[:, -1, 13] + obs[:, :, 10] @ w, -10, 10).unsqueeze(-1)
     with torch.no_grad():
         torch.testing.assert_close(policy(obs.float()).double(), law, rtol=0, atol=2e-5)
@@ -152,10 +170,11 @@ def test_fresh_policy_is_the_velocity_form_on_random_windows():
 
 
 def test_pid_spec_round_trip_and_bad_setups(run_pid):
-    policy = ActorCritic(20, 14, TrainConfig.from_dict(PID_CFG).network, cl_index=10,
-                         action_index=13)
+    cfg = TrainConfig.from_dict(PID_CFG)
+    policy = ActorCritic(20, 14, cfg.network, cl_index=10, action_index=13,
+                         variants=cfg.variants)
     again = ActorCritic.from_spec(policy.spec())
-    assert again.action_index == 13 and again.config.residual_pid == PID_SPEC
+    assert again.action_index == 13 and again.variants.get("residual").pid == PID_SPEC
     torch.testing.assert_close(again.pid_weights, policy.pid_weights)
     assert "pid_weights" not in policy.state_dict()     # rebuilt from the config
     # the applied action must be in the observation
@@ -163,14 +182,15 @@ def test_pid_spec_round_trip_and_bad_setups(run_pid):
     with pytest.raises(ValueError, match="observation_extras"):
         train(TrainConfig.from_dict(no_action), run_pid[0] / "no_action")
     # a PID that is not a function of the window, or two base laws
-    for network, match in (({"residual_pid": "pid:kp=5,ki=285,kt=10"}, "kt = 1/dt"),
-                           ({"residual_pid": "p:kp=2"}, "not a pid"),
-                           ({"residual_pid": PID_SPEC, "residual_kp": 2.0}, "set one")):
-        with pytest.raises(ValueError, match=r"network\.residual_"):
-            TrainConfig.from_dict({**PID_CFG, "network": network}).validate()
+    for residual, match in (({"pid": "pid:kp=5,ki=285,kt=10"}, "kt = 1/dt"),
+                            ({"pid": "p:kp=2"}, "not a pid"),
+                            ({"pid": PID_SPEC, "kp": 2.0}, "set one")):
+        variants = {"residual": residual}
+        with pytest.raises(ValueError, match=r"variants\.residual\.(pid|kp)"):
+            TrainConfig.from_dict({**PID_CFG, "variants": variants}).validate()
         with pytest.raises(ValueError, match=match):
-            TrainConfig.from_dict({**PID_CFG, "network": network}).validate()
+            TrainConfig.from_dict({**PID_CFG, "variants": variants}).validate()
     # a transfer keeps the base law
-    with pytest.raises(ValueError, match="residual_pid"):
-        Trainer.initial_policy(TrainConfig.from_dict({**PID_CFG, "network": {}}),
+    with pytest.raises(ValueError, match=r"variants\.residual is none .*'pid': 'pid:kp=5\.4"):
+        Trainer.initial_policy(TrainConfig.from_dict({**PID_CFG, "variants": {}}),
                                run_pid[0] / "checkpoint.pt")

@@ -1,5 +1,5 @@
-"""Return scaling (`ppo.scale_rewards`): the statistics, their checkpoint, and invariance of
-training to the size of the rewards."""
+"""Return scaling (the ``reward_scaling`` variant, `gustctrl.rl.variants.returns`): the
+statistics, their checkpoint, and invariance of training to the size of the rewards."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ SMALL = {
     "name": "small", "seed": 3,
     "env": {"plant": "linear", "n_gusts": 1, "episode_steps": 20},
     "ppo": {"num_envs": 3, "iterations": 3, "update_epochs": 2, "num_minibatches": 2,
-            "learning_rate": 1e-3, "scale_rewards": True},
+            "learning_rate": 1e-3},
+    "variants": {"reward_scaling": {}},
 }
 
 
@@ -54,7 +55,8 @@ def test_discounted_returns_restart_with_each_episode():
 
 def _trained_params(tmp_path, name: str, scale: bool, factor: float) -> dict:
     """Parameters after 2 iterations, with every reward multiplied by ``factor``."""
-    config = TrainConfig.from_dict(SMALL).override(**{"ppo.scale_rewards": scale})
+    config = TrainConfig.from_dict(SMALL).override(
+        variants={"reward_scaling": {}} if scale else {})
     trainer = Trainer(config, tmp_path / name)
     collect = trainer.collector.collect
 
@@ -96,6 +98,9 @@ def test_return_statistics_resume_exactly(tmp_path):
 
 
 def test_bad_flag_values_are_refused():
+    # the flat key of older configurations is still read, and checked
+    assert "reward_scaling" in TrainConfig.from_dict(
+        {**SMALL, "variants": {}, "ppo": {**SMALL["ppo"], "scale_rewards": True}}).variants
     with pytest.raises(ValueError, match=r"ppo\.scale_rewards must be true or false"):
         TrainConfig.from_dict({**SMALL, "ppo": {**SMALL["ppo"], "scale_rewards": "false"}}
                               ).validate()

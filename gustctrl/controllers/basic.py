@@ -249,7 +249,7 @@ class PID(BaseController):
         truncated derivative memory, (tf / (tf + dt))^(length - 1) of D; at the first call
         the bumpless PID returns a_{-1} and a window padded by repetition gives a_{-1} +
         dt ki y_0. A residual policy puts this law under its learned correction
-        (`gustctrl.rl.config.NetworkConfig.residual_pid`).
+        (the ``residual`` variant, `gustctrl.rl.variants.residual`).
         """
         if isinstance(length, bool) or not isinstance(length, int) or length < 2:
             raise ValueError(f"length must be an integer >= 2, got {length!r}")

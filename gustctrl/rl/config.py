@@ -3,8 +3,9 @@
 A `TrainConfig` holds everything that defines a run: the environment (`EnvConfig`), the
 network (`NetworkConfig`), PPO (`PPOConfig`), optional expert pretraining
 (`PretrainConfig`), the initial policy for transfer (`InitConfig`), an optional cheaper
-stage that trains first and hands its policy over (`WarmStartConfig`, multi-fidelity) and, for
-``ppo.vector = "ray"``, where the rollouts run (`RayConfig`). The shipped
+stage that trains first and hands its policy over (`WarmStartConfig`, multi-fidelity), for
+``ppo.vector = "ray"`` where the rollouts run (`RayConfig`), and the training variants beyond
+the paper (``variants``, `gustctrl.rl.variants`). The shipped
 configurations of the paper's Table II are in ``configs/``. Unknown keys and out-of-range
 values are refused with a message that names the key and its valid range.
 """
@@ -12,7 +13,6 @@ values are refused with a message that names the key and its valid range.
 from __future__ import annotations
 
 import json
-import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
@@ -24,6 +24,9 @@ from gustctrl.errors import file_problem
 from gustctrl.limits import check_limit
 from gustctrl.plant.base import check_observation_extras, pivot_offset
 from gustctrl.reward import RewardConfig
+from gustctrl.rl.variants import Variants, translate_legacy
+from gustctrl.rl.variants.base import in_range as _in_range
+from gustctrl.rl.variants.base import require as _require
 from gustctrl.sim import episode_duration
 
 #: Vector environments `gustctrl.rl.rollout.make_vector_env` builds in one process tree; a
@@ -49,11 +52,6 @@ __all__ = [
 ]
 
 
-def _require(ok: bool, message: str) -> None:
-    if not ok:
-        raise ValueError(message)
-
-
 def _positive_int(section: str, name: str, value: Any) -> None:
     _require(isinstance(value, int) and not isinstance(value, bool) and value >= 1,
              f"{section}.{name} must be an integer >= 1, got {value!r}")
@@ -62,15 +60,6 @@ def _positive_int(section: str, name: str, value: Any) -> None:
 def _limited(section: str, name: str, value: Any, kind: str) -> None:
     """``section.name`` is at most the limit ``kind`` of `gustctrl.limits.LIMITS`."""
     check_limit(kind, value, f"{section}.{name}")
-
-
-def _in_range(section: str, name: str, value: Any, lo: float, hi: float,
-              lo_open: bool = False, hi_open: bool = False) -> None:
-    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
-    ok = ok and (lo < value if lo_open else lo <= value)
-    ok = ok and (value < hi if hi_open else value <= hi)
-    left, right = "(" if lo_open else "[", ")" if hi_open else "]"
-    _require(ok, f"{section}.{name} must lie in {left}{lo}, {hi}{right}, got {value!r}")
 
 
 def _check_flags(section: str, part: Any) -> None:
@@ -139,44 +128,9 @@ class NetworkConfig:
     alpha_ddot (the paper's 1, i.e. 0.1 of the half-range [-10, 10] in the normalised
     action space the policy acts in).
 
-    ``critic_state`` (beyond the paper; default off) makes the critic asymmetric: its head
-    also reads `gustctrl.env.critic_state`, the episode's progress and the parameters and
-    timing of its gusts, which the environment knows and the policy does not. The policy,
-    and so every exported controller, sees only the observation window either way.
-
-    ``residual_kp`` (beyond the paper; default 0, none) puts a fixed P law under the
-    policy: its mean is ``residual_kp * C_L`` (the newest lift of the window, physical
-    alpha_ddot) plus what the network adds, so that a new policy starts as that P
-    controller (the network's last layer starts at zero) and learns a correction to it
-    (residual policy learning, Silver et al. 2018; Johannink et al. 2019), and a window
-    unlike any seen in training still gets the P law's answer plus a bounded correction.
-
-    ``residual_pid`` (beyond the paper; default "", none) puts a PID under the policy
-    instead: a PID spec (``"pid:kp=...,ki=...,kd=...,tf=...,kt=33.333333333333336"``)
-    whose back-calculation is full (kt = 1/dt_control) and whose reference is 0, so that
-    the PID is a function of the window: its velocity form a_{k-1} + w @ (the window's
-    lifts) (`gustctrl.controllers.PID.window_weights`), with a_{k-1} the applied action
-    the window holds (``env.observation_extras`` must list ``"action"``). A new policy is
-    that PID (exactly from its second step on); the network learns a correction to it.
-    The exported controller carries the PID in these weights, with no state of its own.
-
-    ``noise_correlation`` (beyond the paper; default 0, white) is the correlation rho of
-    the exploration noise from one control step to the next. The noise is then the AR(1)
-    process eps_t = rho * eps_{t-1} + sqrt(1 - rho^2) * std * xi_t (an Ornstein-Uhlenbeck
-    process sampled at the control step, as in DDPG's exploration), stationary with
-    standard deviation ``std`` from the first step of every episode; the policy scored by
-    PPO is the Gaussian N(mean + rho * eps_{t-1}, (1 - rho^2) std^2) given the previous
-    step's noise, which the rollout records. White noise at the control rate is what the
-    |Delta alpha_ddot| term of the reward charges most and what excites a P loop's
-    control-rate mode (`gustctrl.linear.analysis.control_rate_pole`); correlated noise of
-    the same amplitude explores at the gusts' time scales instead. The deterministic
-    policy, and so every exported controller, is the same either way.
-
-    ``critic_noise`` (beyond the paper; default off; needs ``noise_correlation``) lets the
-    critic also read the part of this step's exploration carried over from the last step,
-    rho * eps_{t-1} (in units of ``init_action_std``). With correlated noise that part is
-    state: it moves the next ~1 / (1 - rho) actions, so a critic that cannot see it
-    leaves its effect on the return in every advantage as noise.
+    The research options beyond the paper that change the network (a residual base
+    law, a privileged critic, correlated exploration) are variants
+    (`gustctrl.rl.variants`, the configuration's ``variants`` table).
     """
 
     encoder: str = "transformer"
@@ -193,11 +147,6 @@ class NetworkConfig:
     init_action_std: float = 1.0
     normalize_obs: bool = True
     obs_clip: float = 10.0
-    critic_state: bool = False
-    residual_kp: float = 0.0
-    residual_pid: str = ""
-    noise_correlation: float = 0.0
-    critic_noise: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mlp_hidden", tuple(self.mlp_hidden))
@@ -220,33 +169,6 @@ class NetworkConfig:
                      f"network.{name} must be a non-empty list of integers >= 1, got {sizes!r}")
         _in_range("network", "init_action_std", self.init_action_std, 0.0, 1e3, lo_open=True)
         _in_range("network", "obs_clip", self.obs_clip, 0.0, 1e6, lo_open=True)
-        _in_range("network", "residual_kp", self.residual_kp, 0.0, 1e4)
-        if self.residual_pid:
-            _require(not self.residual_kp, "network.residual_pid and network.residual_kp "
-                     "are two base laws: set one")
-            self.base_pid()
-        _in_range("network", "noise_correlation", self.noise_correlation, 0.0, 1.0,
-                  hi_open=True)
-        _require(not self.critic_noise or self.noise_correlation > 0,
-                 "network.critic_noise needs correlated exploration (network.noise_correlation "
-                 "> 0): with white noise nothing is carried over for the critic to read")
-
-
-    def base_pid(self) -> Any:
-        """The `gustctrl.controllers.PID` of ``residual_pid`` (None without one), checked
-        to be a function of the observation window; ValueError naming the key if not."""
-        if not self.residual_pid:
-            return None
-        from gustctrl.controllers import PID, controller_from_spec
-
-        try:
-            pid = controller_from_spec(self.residual_pid)
-            if not isinstance(pid, PID):
-                raise ValueError(f"it is a {pid.type_name!r} spec, not a pid")
-            pid.window_weights(2)
-        except (ValueError, TypeError, KeyError) as exc:
-            raise ValueError(f"network.residual_pid {self.residual_pid!r}: {exc}") from None
-        return pid
 
 
 @dataclass(frozen=True)
@@ -268,30 +190,10 @@ class PPOConfig:
     policy (docs/training.md, "The value clip"). From scratch, where the first returns are
     O(-1000), the unclipped value loss dominates the clipped gradient norm of a shared
     encoder and the policy stops learning, so the clip stays the default.
-    ``update_obs_norm`` false freezes the observation statistics (those of a pretrained
-    policy stay as it was fitted with). For the first ``critic_warmup_iterations``
-    iterations only the value head (and a separate critic encoder) learns, the policy and
-    the shared encoder are left as they are: a new critic, such as the asymmetric one of
-    ``network.critic_state`` on a pretrained actor, first learns the values of the policy
-    it is to judge. ``scale_rewards`` divides the rewards PPO learns from by the running
-    standard deviation of the discounted return (`gustctrl.rl.normalization.ReturnScaler`,
-    as gymnasium's ``NormalizeReward``), so values are O(1) from scratch as well; the
-    learning curve still reports the task's own rewards.
-    ``advantage_lambda`` (absent: ``gae_lambda``) is the GAE lambda of the advantages the
-    policy learns from, while the value targets keep ``gae_lambda`` (beyond the paper): a
-    small lambda credits an action with its TD error instead of its noisy return, which on
-    the mid-chord plant gives the same expected direction with several times the
-    signal-to-noise ratio per parameter (`benchmarks/gradient_snr.py`; docs/training.md,
-    "Gradient signal and noise").
-    ``exogenous_noise`` (default off, as every run before it) scores correlated
-    exploration (``network.noise_correlation``) as what it is, noise outside the policy
-    added to its mean: the log-probability of a_t is that of the AR(1) process given the
-    previous action, N(mean(s_t) + rho * (a_{t-1} - mean(s_{t-1})), (1 - rho^2) std^2),
-    with both means those of the policy being updated. Off, the carried-over part is held
-    at the rollout's value, and the update then follows sum_k rho^k dJ/da_{t+k} at each
-    step instead of dJ/da_t: a bump of the mean is credited with the effect of a
-    perturbation that lasts ~1 / (1 - rho) steps (docs/training.md, "Scoring correlated
-    exploration").
+    The research options beyond the paper that change what an update does (critic
+    warm-up, frozen observation statistics, reward scaling, the advantages' own lambda,
+    exogenous exploration) are variants (`gustctrl.rl.variants`, the configuration's
+    ``variants`` table).
     """
 
     iterations: int = 200
@@ -308,14 +210,9 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     gamma: float = 0.99
     gae_lambda: float = 0.95
-    advantage_lambda: float | None = None
     norm_adv: bool = True
     target_kl: float | None = None
     vector: str | None = None
-    update_obs_norm: bool = True
-    critic_warmup_iterations: int = 0
-    scale_rewards: bool = False
-    exogenous_noise: bool = False
 
     def validate(self) -> None:
         for name in ("iterations", "num_envs", "update_epochs", "num_minibatches"):
@@ -326,11 +223,6 @@ class PPOConfig:
         for name, kind in (("iterations", "iterations"), ("num_envs", "num_envs"),
                            ("update_epochs", "epochs"), ("num_minibatches", "rollout_samples")):
             _limited("ppo", name, getattr(self, name), kind)
-        _require(isinstance(self.critic_warmup_iterations, int)
-                 and not isinstance(self.critic_warmup_iterations, bool)
-                 and 0 <= self.critic_warmup_iterations < self.iterations,
-                 "ppo.critic_warmup_iterations must be an integer from 0 to iterations - 1, "
-                 f"got {self.critic_warmup_iterations!r}")
         _in_range("ppo", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         _in_range("ppo", "clip_coef", self.clip_coef, 0.0, 1.0, lo_open=True)
         for name in ("vf_coef", "ent_coef"):
@@ -338,8 +230,6 @@ class PPOConfig:
         _in_range("ppo", "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
         for name in ("gamma", "gae_lambda"):
             _in_range("ppo", name, getattr(self, name), 0.0, 1.0)
-        if self.advantage_lambda is not None:
-            _in_range("ppo", "advantage_lambda", self.advantage_lambda, 0.0, 1.0)
         if self.target_kl is not None:
             _in_range("ppo", "target_kl", self.target_kl, 0.0, 1e3, lo_open=True)
         _require(self.vector is None or self.vector in VECTOR_MODES,
@@ -520,7 +410,12 @@ class RayConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """A complete training run."""
+    """A complete training run.
+
+    ``variants`` names the research options beyond the paper that the run uses, with
+    their parameters (`gustctrl.rl.variants`), e.g. ``{"residual": {"kp": 50}}``; the flat
+    keys they had in the network and ppo sections of older files are translated on load.
+    """
 
     name: str = "run"
     seed: int = 1
@@ -531,6 +426,7 @@ class TrainConfig:
     init: InitConfig = field(default_factory=InitConfig)
     warm_start: WarmStartConfig | None = None
     ray: RayConfig = field(default_factory=RayConfig)
+    variants: dict[str, dict[str, Any]] = field(default_factory=dict)
     torch_threads: int = 1
     tensorboard: bool = False
 
@@ -553,6 +449,7 @@ class TrainConfig:
                     detail=f"{self.ppo.num_envs} x {steps}")
         if self.ppo.vector == "ray":
             self.ray.blocks(self.ppo.num_envs)
+        Variants(self.variants).check(self)
         if self.warm_start is not None:
             _require(self.pretrain is None, "give either a warm_start or a pretrain "
                      "section: both would set the run's first policy")
@@ -618,6 +515,13 @@ def _build(cls: type, data: Any, where: str) -> Any:
         raise ValueError(f"{where}: unknown key(s) {sorted(unknown)}; valid keys: {sorted(names)}")
     kwargs = dict(data)
     if cls is TrainConfig:
+        # Research switches of older configurations and checkpoints (flat keys of the
+        # network and ppo sections) are variants now; the table is kept canonical.
+        for key in ("network", "ppo"):
+            if isinstance(kwargs.get(key), dict):
+                kwargs[key] = dict(kwargs[key])
+        variants = translate_legacy(kwargs, kwargs.get("variants"))
+        kwargs["variants"] = Variants(variants).spec()
         for key, sub in _SECTIONS.items():
             if key in kwargs and kwargs[key] is not None:
                 kwargs[key] = _build(sub, kwargs[key], key)

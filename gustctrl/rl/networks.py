@@ -12,12 +12,12 @@ it to the mean of a Gaussian over the normalised action and a value head to V(s)
 - `MLPEncoder`: the flattened window through an MLP.
 
 `ActorCritic` holds the observation normaliser, so the path raw window -> action has
-no preprocessing outside the module, and no data-dependent Python control flow. With
-``config.critic_state`` the value head also reads the environment's critic state
-(`gustctrl.env.critic_state`), and with ``config.critic_noise`` the exploration noise
-carried over from the last step, both given to `ActorCritic.get_value` and
+no preprocessing outside the module, and no data-dependent Python control flow. The
+policy's training variants (`gustctrl.rl.variants`: a residual base law under the mean,
+what the value head reads beyond the window, correlated exploration) are hooks it calls;
+what a critic reads beyond the window is given to `ActorCritic.get_value` and
 `ActorCritic.get_action_and_value` as ``state`` (`ActorCritic.critic_input`); the policy
-path never reads them.
+path never reads it.
 """
 
 from __future__ import annotations
@@ -30,9 +30,10 @@ import torch
 from torch import nn
 from torch.distributions import Normal
 
-from gustctrl.env import CRITIC_STATE_SIZE
 from gustctrl.rl.config import NetworkConfig
 from gustctrl.rl.normalization import ObservationNormalizer
+from gustctrl.rl.variants import Variants, translate_legacy
+from gustctrl.rl.variants.residual import meta_action_index
 
 __all__ = [
     "ActorCritic",
@@ -184,28 +185,29 @@ class ActorCritic(nn.Module):
         Physical action limits; the policy acts in [-1, 1] mapped linearly onto them.
     cl_index : int, optional
         Column of C_L in the observation vector (default ``obs_size - 2``: the paper's
-        [C_dp(1..n), C_L, alpha] without extras); read by ``config.residual_kp`` and
-        ``config.residual_pid``.
+        [C_dp(1..n), C_L, alpha] without extras); read by the ``residual`` variant.
     action_index : int, optional
-        Column of the applied action (the observation extra ``"action"``); needed by
-        ``config.residual_pid``, whose velocity form starts from it.
+        Column of the applied action (the observation extra ``"action"``); needed by the
+        ``residual`` variant's PID, whose velocity form starts from it.
+    variants : Variants or dict, optional
+        The policy's training variants (those that travel with it, `Variants.policy_part`).
 
     Notes
     -----
     `forward` is the deployable path: raw window -> normalisation -> encoder -> policy mean
-    -> clip to [-1, 1] -> physical alpha_ddot, shape ``(batch, 1)``. With
-    ``config.residual_kp`` the policy mean is the fixed P law on the newest raw C_L plus the
-    network's output (both in the normalised action space); with ``config.residual_pid``
-    it is the PID's velocity form on the raw window (the last applied action plus fixed
-    weights on the window's lifts) plus the network's output.
+    -> clip to [-1, 1] -> physical alpha_ddot, shape ``(batch, 1)``. With a ``residual``
+    variant the policy mean is its fixed law on the raw window plus the network's output
+    (both in the normalised action space).
     """
 
     def __init__(self, window: int, obs_size: int, config: NetworkConfig | None = None,
                  action_low: float = -10.0, action_high: float = 10.0,
-                 cl_index: int | None = None, action_index: int | None = None) -> None:
+                 cl_index: int | None = None, action_index: int | None = None,
+                 variants: Variants | dict[str, Any] | None = None) -> None:
         super().__init__()
         config = config or NetworkConfig()
         config.validate()
+        self.variants = Variants(variants).policy_part()
         if not action_high > action_low:
             raise ValueError(f"action_high ({action_high}) must exceed action_low ({action_low})")
         self.cl_index = int(obs_size) - 2 if cl_index is None else int(cl_index)
@@ -213,13 +215,6 @@ class ActorCritic(nn.Module):
             raise ValueError(f"cl_index must lie in [0, {int(obs_size) - 1}], got {cl_index!r}")
         self.config, self.window, self.obs_size = config, int(window), int(obs_size)
         self.action_index = None if action_index is None else int(action_index)
-        pid = config.base_pid()
-        if pid is not None:
-            if self.action_index is None or not 0 <= self.action_index < self.obs_size:
-                raise ValueError("network.residual_pid reads the applied action: list "
-                                 "\"action\" in env.observation_extras")
-            if self.action_index == self.cl_index:
-                raise ValueError(f"action_index and cl_index are both {self.cl_index}")
         self.action_low, self.action_high = float(action_low), float(action_high)
         self.normalizer = ObservationNormalizer(obs_size, clip=config.obs_clip,
                                                 enabled=config.normalize_obs)
@@ -229,17 +224,7 @@ class ActorCritic(nn.Module):
         )
         hidden = [self.encoder.out_size, *config.head_hidden]
         self.actor_mean = _mlp(hidden, 1, out_std=0.01)
-        # the PID's weights on the window's lifts (none without residual_pid): a buffer
-        # rebuilt from the config, not saved (state dicts of earlier policies lack it), and
-        # a constant of the exported ONNX graph
-        self.register_buffer("pid_weights", torch.as_tensor(
-            pid.window_weights(self.window) if pid is not None else [],
-            dtype=torch.float32), persistent=False)
-        if config.residual_kp or pid is not None:
-            # A new residual policy is its base law exactly: CleanRL's 0.01 output scale would
-            # add an offset of ~0.1 alpha_ddot, which costs ~0.1 of reward on three gusts.
-            # The last layer still learns (its gradient is the features, not zero).
-            nn.init.zeros_(self.actor_mean[-1].weight)
+        self.variants.setup_policy(self)
         self.critic = self._value_head()
         self.register_buffer("action_mid", torch.tensor(0.5 * (action_high + action_low)))
         self.register_buffer("action_half", torch.tensor(0.5 * (action_high - action_low)))
@@ -248,11 +233,9 @@ class ActorCritic(nn.Module):
     # -- building blocks ------------------------------------------------------------------
     @property
     def critic_state_size(self) -> int:
-        """Length of the state the value head reads beside the window (0: none): the
-        environment's critic state (``config.critic_state``), then the carried-over
-        exploration noise (``config.critic_noise``)."""
-        return ((CRITIC_STATE_SIZE if self.config.critic_state else 0)
-                + (1 if self.config.critic_noise else 0))
+        """Length of the state the value head reads beside the window (0: none; the
+        ``critic`` variant's environment state and carried-over exploration noise)."""
+        return self.variants.critic_size(self)
 
     def critic_input(self, env_state: torch.Tensor, noise_offset: torch.Tensor | None
                      ) -> torch.Tensor | None:
@@ -263,13 +246,7 @@ class ActorCritic(nn.Module):
         1)``, normalised action units, as `gustctrl.rl.rollout.exploration_conditional`
         gives it; None: none, as for an expert's or a deterministic policy's actions).
         """
-        parts = []
-        if self.config.critic_state:
-            parts.append(env_state)
-        if self.config.critic_noise:
-            unit = self.config.init_action_std / float(self.action_half)
-            parts.append(torch.zeros((env_state.shape[0], 1)) if noise_offset is None
-                         else noise_offset.reshape(-1, 1) / unit)
+        parts = self.variants.critic_parts(self, env_state, noise_offset)
         return torch.cat([p.to(torch.float32) for p in parts], dim=-1) if parts else None
 
     def _value_head(self) -> nn.Sequential:
@@ -285,7 +262,7 @@ class ActorCritic(nn.Module):
         if self.critic_state_size:
             if state is None or state.shape != (*belief_v.shape[:-1], self.critic_state_size):
                 raise ValueError(
-                    f"this critic reads a critic state (network.critic_state, critic_noise): "
+                    f"this critic reads a critic state (variants.critic): "
                     f"give one of "
                     f"shape {(*belief_v.shape[:-1], self.critic_state_size)}, got "
                     f"{None if state is None else tuple(state.shape)}")
@@ -294,22 +271,13 @@ class ActorCritic(nn.Module):
 
     def _mean(self, obs: torch.Tensor, belief_pi: torch.Tensor) -> torch.Tensor:
         mean = self.actor_mean(belief_pi)
-        if self.config.residual_kp or self.config.residual_pid:
-            mean = mean + self.base_law(obs)
-        return mean
+        law = self.base_law(obs)
+        return mean if law is None else mean + law
 
-    def base_law(self, obs: torch.Tensor) -> torch.Tensor:
-        """The residual policy's fixed law (``config.residual_kp``: P; ``residual_pid``:
-        the PID's velocity form) in the normalised action space, ``(batch, 1)``: the
-        policy mean less the network's correction."""
-        # On the raw (not normalised) window.
-        if self.config.residual_pid:
-            lifts = obs[..., :, self.cl_index].to(self.pid_weights.dtype)
-            law = (obs[..., -1, self.action_index:self.action_index + 1].to(lifts.dtype)
-                   + (lifts @ self.pid_weights).unsqueeze(-1))
-        else:
-            law = self.config.residual_kp * obs[..., -1, self.cl_index:self.cl_index + 1]
-        return (law.to(self.action_half.dtype) - self.action_mid) / self.action_half
+    def base_law(self, obs: torch.Tensor) -> torch.Tensor | None:
+        """The fixed law of a ``residual`` variant in the normalised action space,
+        ``(batch, 1)``: the policy mean less the network's correction (None: none)."""
+        return self.variants.base_law(self, obs)
 
     def action_mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in the normalised action space, ``(batch, 1)``."""
@@ -339,7 +307,7 @@ class ActorCritic(nn.Module):
         state, for a critic that reads it. ``noise_offset`` and ``noise_scale`` (``(batch,
         1)``, given by the rollout) make the distribution N(mean + noise_offset, (noise_scale
         * std)^2), the conditional of correlated exploration given the previous step's noise
-        (`NetworkConfig.noise_correlation`).
+        (the ``exploration`` variant).
         """
         belief_pi, belief_v = self._beliefs(obs)
         mean = self._mean(obs, belief_pi)
@@ -372,22 +340,14 @@ class ActorCritic(nn.Module):
         """Log-std in the normalised action space for ``config.init_action_std`` (physical)."""
         return math.log(self.config.init_action_std / float(self.action_half))
 
-    def reset_value_head(self, critic_state: bool | None = None,
-                         critic_noise: bool | None = None) -> None:
-        """Re-initialise the value head (and a separate critic encoder) for a new task;
-        ``critic_state`` and ``critic_noise`` (if given) also set what the new head reads
-        (`critic_input`)."""
-        reads = {k: bool(v) for k, v in (("critic_state", critic_state),
-                                         ("critic_noise", critic_noise))
-                 if v is not None and bool(v) != getattr(self.config, k)}
-        if reads:
-            from dataclasses import replace
-
-            self.config = replace(self.config, **reads)
-            self.config.validate()
-            self.critic = self._value_head()
+    def reset_value_head(self) -> None:
+        """Re-initialise the value head (and a separate critic encoder) for a new task,
+        reading what the policy's variants now say (`critic_input`)."""
+        head = self._value_head()
+        if head[0].in_features != self.critic[0].in_features:
+            self.critic = head
         else:
-            self.critic.load_state_dict(self._value_head().state_dict())
+            self.critic.load_state_dict(head.state_dict())
         if self.critic_encoder is not None:
             new = make_encoder(self.config, self.window, self.obs_size)
             self.critic_encoder.load_state_dict(new.state_dict())
@@ -399,35 +359,29 @@ class ActorCritic(nn.Module):
         return {"window": self.window, "obs_size": self.obs_size,
                 "config": asdict(self.config), "action_low": self.action_low,
                 "action_high": self.action_high, "cl_index": self.cl_index,
-                "action_index": self.action_index}
+                "action_index": self.action_index, "variants": self.variants.spec()}
 
     @classmethod
-    def for_plant(cls, plant_meta: dict[str, Any],
-                  config: NetworkConfig | None = None) -> ActorCritic:
+    def for_plant(cls, plant_meta: dict[str, Any], config: NetworkConfig | None = None,
+                  variants: Variants | dict[str, Any] | None = None) -> ActorCritic:
         """A new policy for the environment that ``plant_meta`` describes
         (`gustctrl.env.plant_meta`): its window, observation size and action limits, with
         C_L read after the pressure taps."""
         lo, hi = plant_meta["action_limits"]
-        pid = (config or NetworkConfig()).base_pid()
-        if pid is not None and abs(pid.dt_control - float(plant_meta["dt_control"])) > 1e-12:
-            raise ValueError(f"network.residual_pid has dt_control {pid.dt_control:g}, the "
-                             f"plant's control step is {plant_meta['dt_control']:g}")
+        variants = Variants(variants).policy_part()
+        variants.check_plant(plant_meta)
         return cls(plant_meta["window"], plant_meta["observation_size"], config, lo, hi,
                    cl_index=len(plant_meta["sensor_positions"]),
-                   action_index=meta_action_index(plant_meta))
+                   action_index=meta_action_index(plant_meta), variants=variants)
 
     @classmethod
     def from_spec(cls, spec: dict[str, Any]) -> ActorCritic:
-        # Specs saved before cl_index (action_index) existed have no residual law (PID).
-        return cls(spec["window"], spec["obs_size"], NetworkConfig(**spec["config"]),
+        # Specs saved before cl_index (action_index) existed have no residual law (PID);
+        # specs saved before the variants hold their switches as flat keys of the config.
+        config = dict(spec["config"])
+        sections = {"network": config}
+        variants = translate_legacy(sections, spec.get("variants"))
+        return cls(spec["window"], spec["obs_size"], NetworkConfig(**config),
                    spec["action_low"], spec["action_high"], spec.get("cl_index"),
-                   spec.get("action_index"))
+                   spec.get("action_index"), variants)
 
-
-def meta_action_index(plant_meta: dict[str, Any]) -> int | None:
-    """Column of the applied action in the observation vector of ``plant_meta``: after
-    [C_dp(1..n), C_L, alpha] at its place among the extras; None if it is not one."""
-    extras = list(plant_meta.get("observation_extras") or [])
-    if "action" not in extras:
-        return None
-    return len(plant_meta["sensor_positions"]) + 2 + extras.index("action")

@@ -9,6 +9,12 @@ a collector (`make_collector`): `LocalCollector` over a vector environment of th
 machine, or, for ``ppo.vector = "ray"``, `gustctrl.rl.distributed.RayRolloutCollector`
 over Ray actors; both return the same `Rollout` for the same seeds and policy.
 
+This module is the paper's PPO. The research options beyond it are training variants
+(`gustctrl.rl.variants`, named in the configuration's ``variants`` table), whose hooks the
+Trainer calls at fixed points of an iteration: the rollout PPO learns from, whether the
+update moves only the critic, before and after the advantages, the curve's extra columns,
+whether the observation statistics are updated, and what a checkpoint keeps.
+
 Conventions (paper Sec. II.B, Table II; CleanRL):
 
 - Every iteration starts all ``num_envs`` environments from a fresh reset, with gusts
@@ -47,18 +53,17 @@ from gustctrl import __version__
 from gustctrl.rl import curves
 from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_checkpoint
 from gustctrl.rl.config import PPOConfig, TrainConfig
-from gustctrl.rl.networks import ActorCritic, meta_action_index
-from gustctrl.rl.normalization import ReturnScaler
+from gustctrl.rl.networks import ActorCritic
 from gustctrl.rl.rollout import (
     LocalCollector,
     Rollout,
     collect_rollout,
     draw_noise,
-    exogenous_offsets,
     make_vector_env,
     previous_steps,
 )
 from gustctrl.rl.seeding import env_seeds, stream_seed
+from gustctrl.rl.variants import Variants
 
 __all__ = [
     "LocalCollector",
@@ -130,20 +135,17 @@ def flat_samples(rollout: Rollout) -> dict[str, torch.Tensor]:
             "fresh": flat(fresh)}
 
 
-def score_samples(policy: ActorCritic, samples: dict[str, torch.Tensor], idx: torch.Tensor,
-                  exogenous_noise: bool = False
+def score_samples(policy: ActorCritic, samples: dict[str, torch.Tensor], idx: torch.Tensor
                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Log-probability, entropy and value of the samples ``idx`` under ``policy``.
 
     The value head reads the rollout's state (`ActorCritic.critic_input`). The action's
-    distribution carries the rollout's exploration offset, or with ``exogenous_noise``
-    the offset recomputed under ``policy`` (`exogenous_offsets`; ``ppo.exogenous_noise``).
+    distribution carries the exploration offset the policy's variants score it with
+    (`Variants.score_offsets`: the rollout's, unless the ``exploration`` variant is
+    exogenous).
     """
-    offsets = samples["offsets"][idx]
-    state = policy.critic_input(samples["states"][idx], offsets)
-    if exogenous_noise and policy.config.noise_correlation:
-        offsets = exogenous_offsets(policy, samples["prev_obs"][idx],
-                                    samples["prev_actions"][idx], samples["fresh"][idx])
+    state = policy.critic_input(samples["states"][idx], samples["offsets"][idx])
+    offsets = policy.variants.score_offsets(policy, samples, idx)
     _, logprob, entropy, value = policy.get_action_and_value(
         samples["obs"][idx], samples["actions"][idx], state=state, noise_offset=offsets,
         noise_scale=samples["scales"][idx])
@@ -156,7 +158,7 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
     """``cfg.update_epochs`` passes of clipped-surrogate PPO over the valid samples.
 
     With ``critic_only`` the loss is the value loss alone and only
-    `ActorCritic.critic_parameters` move (the critic warm-up).
+    `ActorCritic.critic_parameters` move (the ``critic_warmup`` variant).
     """
     samples = flat_samples(rollout)
     b_logprobs, b_values = samples["logprobs"], samples["values"]
@@ -172,8 +174,7 @@ def ppo_update(policy: ActorCritic, optimizer: torch.optim.Optimizer, rollout: R
     for _ in range(cfg.update_epochs):
         for mb in np.array_split(rng.permutation(batch), n_mb):
             mb = torch.as_tensor(mb)
-            newlogprob, entropy, newvalue = score_samples(policy, samples, mb,
-                                                          cfg.exogenous_noise)
+            newlogprob, entropy, newvalue = score_samples(policy, samples, mb)
             logratio = newlogprob - b_logprobs[mb]
             ratio = logratio.exp()
             with torch.no_grad():
@@ -246,11 +247,17 @@ class Trainer:
         random.seed(seed)
         torch.manual_seed(seed)
 
+        self.variants = Variants(config.variants)
+        self.variants.start(config)
         self.collector = make_collector(config)
         self.plant_meta = dict(self.collector.env_attr("plant_meta")[0])
         self.num_steps = config.ppo.num_steps or int(self.collector.env_attr("episode_steps")[0])
         if policy is None:
-            policy = ActorCritic.for_plant(self.plant_meta, config.network)
+            policy = ActorCritic.for_plant(self.plant_meta, config.network, self.variants)
+        # The policy's variants must shape it as the run's do (a resumed old checkpoint,
+        # a transfer, pretraining); it then samples and is scored as the run says.
+        policy.variants.transfer_to(self.variants.policy_part(), "the given policy", True)
+        policy.variants = self.variants.policy_part()
         check_policy_fits(policy, self.plant_meta)
         self.policy = policy.train()
         for p in self.policy.parameters():
@@ -267,7 +274,6 @@ class Trainer:
         self.global_step = 0
         self.curve: list[dict[str, float]] = []
         self.extra = dict(extra or {})
-        self.return_scaler = ReturnScaler(config.ppo.gamma) if config.ppo.scale_rewards else None
         self._writer = None
 
     # -- construction -------------------------------------------------------------------
@@ -294,11 +300,7 @@ class Trainer:
         torch.set_rng_state(rng["torch"])
         trainer.rng.bit_generator.state = rng["update"]
         trainer.generator.set_state(rng["generator"])
-        if trainer.return_scaler is not None:
-            if "return_scaler" not in state:
-                raise ValueError(f"{out_dir}: ppo.scale_rewards is on but the checkpoint holds "
-                                 "no return statistics")
-            trainer.return_scaler.load_state_dict(state["return_scaler"])
+        trainer.variants.load_state_dict(state, str(out_dir))
         return trainer
 
     @staticmethod
@@ -315,35 +317,14 @@ class Trainer:
         init = config.init
         if plant_meta is not None:
             check_policy_fits(policy, plant_meta)
-        if config.network.residual_kp != policy.config.residual_kp:
-            # The network's output is a correction to its base law: under another law it
-            # would mean something else, so the run must keep the checkpoint's.
-            raise ValueError(
-                f"network.residual_kp is {config.network.residual_kp:g} but the policy of "
-                f"{checkpoint} was trained with residual_kp = {policy.config.residual_kp:g}; "
-                "set network.residual_kp to the checkpoint's")
-        if config.network.residual_pid != policy.config.residual_pid:
-            raise ValueError(
-                f"network.residual_pid is {config.network.residual_pid!r} but the policy of "
-                f"{checkpoint} was trained with residual_pid = "
-                f"{policy.config.residual_pid!r}; set network.residual_pid to the "
-                "checkpoint's")
-        # How the run explores is the run's choice; the policy's function does not depend
-        # on it. Set first: a value head that reads the noise needs it correlated.
-        policy.config = replace(policy.config,
-                                noise_correlation=config.network.noise_correlation)
-        # What the value head reads is the run's; a head that reads otherwise is replaced.
-        reads = {"critic_state": "the critic state", "critic_noise": "the carried-over noise"}
-        changed = {k: getattr(config.network, k) for k in reads
-                   if getattr(config.network, k) != getattr(policy.config, k)}
-        if changed and init.keep_value_head:
-            k, wants = next(iter(changed.items()))
-            raise ValueError(
-                f"network.{k} is {str(wants).lower()} but the critic of {checkpoint} "
-                f"{'does not read' if wants else 'reads'} {reads[k]}; "
-                "set init.keep_value_head = false for a new value head")
-        if changed or not init.keep_value_head:
-            policy.reset_value_head(**changed)
+        # The run's variants: a base law must be the checkpoint's; how the run explores is
+        # the run's choice (the policy's function does not depend on it); a value head
+        # that reads otherwise is replaced (`Variant.on_transfer`).
+        run = Variants(config.variants).policy_part()
+        new_head = policy.variants.transfer_to(run, str(checkpoint), init.keep_value_head)
+        policy.variants = run
+        if new_head or not init.keep_value_head:
+            policy.reset_value_head()
         if not init.keep_obs_norm:
             policy.normalizer.reset_statistics()
         if not init.keep_log_std:
@@ -372,27 +353,16 @@ class Trainer:
         seeds = env_seeds(self.config.seed, "rollout", self.iteration, cfg.num_envs)
         rollout = self.collector.collect(self.policy, self.num_steps, seeds, self.generator)
         t_rollout = time.perf_counter() - start
-        learn = rollout  # what PPO learns from; `rollout` keeps the task's rewards for the curve
-        if self.return_scaler is not None:
-            self.return_scaler.update(rollout.rewards, rollout.valid,
-                                      rollout.terminated | rollout.truncated)
-            learn = replace(rollout, rewards=rollout.rewards * self.return_scaler.scale)
-        warmup = self.iteration < cfg.critic_warmup_iterations
-        if warmup and self.iteration == 0:
-            self._calibrate_value(learn)
-        advantages, returns = compute_gae(learn.rewards, learn.values, learn.terminated,
-                                          learn.truncated, learn.valid, learn.next_value,
-                                          cfg.gamma, cfg.gae_lambda)
-        if cfg.advantage_lambda is not None and cfg.advantage_lambda != cfg.gae_lambda:
-            # the policy's advantages with their own lambda; the critic keeps its targets
-            advantages, _ = compute_gae(learn.rewards, learn.values, learn.terminated,
-                                        learn.truncated, learn.valid, learn.next_value,
-                                        cfg.gamma, cfg.advantage_lambda)
+        # what PPO learns from; `rollout` keeps the task's rewards for the curve
+        learn = self.variants.learning_rollout(self, rollout)
+        critic_only = self.variants.critic_only(self.iteration)
+        self.variants.before_advantages(self, learn)
+        advantages, returns = self.gae(learn)
+        advantages = self.variants.advantages(self, learn, advantages)
         stats = ppo_update(self.policy, self.optimizer, learn, advantages, returns, cfg,
-                           self.rng, critic_only=warmup)
-        if self.return_scaler is not None:
-            stats["reward_scale"] = self.return_scaler.scale
-        if cfg.update_obs_norm and not warmup:
+                           self.rng, critic_only=critic_only)
+        stats.update(self.variants.update_stats())
+        if not self.variants.freezes_obs_norm(self.iteration):
             # After the update, so the stored log-probs belong to the policy that acted.
             self.policy.normalizer.update(rollout.obs[rollout.valid][:, -1])
 
@@ -422,31 +392,14 @@ class Trainer:
         self._log_tensorboard(row)
         return row
 
-    @torch.no_grad()
-    def _calibrate_value(self, rollout: Rollout) -> None:
-        """Shift the value head's output by the constant that makes the mean advantage of
-        the first rollout zero (the rollout's values are shifted alike).
-
-        A new value head starts near 0 where the values are O(10-100), and Adam moves the
-        output bias by about the learning rate per step: at 1e-4 and 64 steps an
-        iteration, tens of iterations of warm-up would go to the mean alone. GAE is
-        linear in the values, so two evaluations give the shift exactly.
-        """
+    def gae(self, rollout: Rollout, gae_lambda: float | None = None
+            ) -> tuple[torch.Tensor, torch.Tensor]:
+        """`compute_gae` of ``rollout`` with the run's gamma and ``gae_lambda`` (default
+        ``ppo.gae_lambda``): advantages and value targets."""
         cfg = self.config.ppo
-
-        def mean_advantage(shift: float) -> float:
-            adv, _ = compute_gae(rollout.rewards, rollout.values + shift, rollout.terminated,
-                                 rollout.truncated, rollout.valid, rollout.next_value + shift,
-                                 cfg.gamma, cfg.gae_lambda)
-            return float(adv[rollout.valid].double().mean())
-
-        a0, a1 = mean_advantage(0.0), mean_advantage(1.0)
-        if a0 == a1:   # gamma = 1 and no bootstrap: a shift changes no advantage
-            return
-        shift = a0 / (a0 - a1)
-        rollout.values += shift
-        rollout.next_value += shift
-        self.policy.critic[-1].bias += shift
+        return compute_gae(rollout.rewards, rollout.values, rollout.terminated,
+                           rollout.truncated, rollout.valid, rollout.next_value, cfg.gamma,
+                           cfg.gae_lambda if gae_lambda is None else gae_lambda)
 
     def train(self, iterations: int | None = None, progress: bool = False,
               callback: Any = None) -> list[dict[str, float]]:
@@ -491,8 +444,7 @@ class Trainer:
             },
             "curve": self.curve,
             "extra": self.extra,
-            **({} if self.return_scaler is None
-               else {"return_scaler": self.return_scaler.state_dict()}),
+            **self.variants.state_dict(),
         }
 
     def save(self) -> None:
@@ -571,12 +523,5 @@ def check_policy_fits(policy: ActorCritic, plant_meta: dict[str, Any]) -> None:
     if not np.allclose(limits, plant_meta["action_limits"]):
         raise ValueError(f"the policy's action limits {limits} differ from the plant's "
                          f"{plant_meta['action_limits']}")
-    n_sensors = len(plant_meta.get("sensor_positions", []))
-    if (policy.config.residual_kp or policy.config.residual_pid) and policy.cl_index != n_sensors:
-        raise ValueError(f"the policy's residual law reads C_L in column {policy.cl_index}, "
-                         f"the environment puts it in column {n_sensors}")
-    if policy.config.residual_pid and policy.action_index != meta_action_index(plant_meta):
-        raise ValueError(f"the policy's residual PID reads the applied action in column "
-                         f"{policy.action_index}, the environment puts it in column "
-                         f"{meta_action_index(plant_meta)}")
+    policy.variants.check_fits(policy, plant_meta)
 

@@ -13,7 +13,6 @@ rollout (NEXT_STEP autoreset, invalid steps, bootstrap values) are in `gustctrl.
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,8 +30,6 @@ __all__ = [
     "Rollout",
     "collect_rollout",
     "draw_noise",
-    "exogenous_offsets",
-    "exploration_conditional",
     "make_vector_env",
     "previous_steps",
 ]
@@ -77,7 +74,7 @@ class Rollout:
     ``noise_offsets`` and ``noise_scales`` give the distribution each action was drawn
     from, N(mean + offset, (scale * std)^2): 0 and 1 for white exploration noise, and
     for correlated noise the part carried over from the previous step and the share of
-    fresh noise (`exploration_conditional`).
+    fresh noise (the ``exploration`` variant, `Variants.noise_conditional`).
     """
 
     obs: torch.Tensor
@@ -111,38 +108,6 @@ def draw_noise(generator: torch.Generator | None, num_steps: int, num_envs: int)
                         for _ in range(num_steps)])
 
 
-def exploration_conditional(rho: float, previous: torch.Tensor, fresh: torch.Tensor
-                            ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Offset and scale of this step's exploration given the previous step's noise.
-
-    The noise of `gustctrl.rl.config.NetworkConfig.noise_correlation` is the AR(1) process
-    eps_t = rho * eps_{t-1} + sqrt(1 - rho^2) * std * xi_t; given eps_{t-1} (``previous``,
-    normalised action units) the action is N(mean + rho * eps_{t-1}, (1 - rho^2) std^2),
-    i.e. offset ``rho * previous`` and scale ``sqrt(1 - rho^2)``. At the first step of an
-    episode (``fresh``) it is N(mean, std^2), so the process is stationary from the start.
-    """
-    offset = torch.where(fresh, torch.zeros_like(previous), rho * previous)
-    scale = torch.where(fresh, torch.ones_like(previous),
-                        torch.full_like(previous, math.sqrt(1.0 - rho * rho)))
-    return offset, scale
-
-
-def exogenous_offsets(policy: ActorCritic, prev_obs: torch.Tensor, prev_actions: torch.Tensor,
-                      fresh: torch.Tensor) -> torch.Tensor:
-    """The carried-over exploration rho * (a_{t-1} - mean(s_{t-1})) under ``policy``.
-
-    Correlated exploration as noise outside the policy (``ppo.exogenous_noise``): the
-    carried-over part is the previous action's distance from *this* policy's mean there,
-    so its gradient holds the -rho * dmean(s_{t-1}) term of the AR(1) process's score.
-    Under the rollout's policy it equals the rollout's ``noise_offsets`` (to round-off).
-    ``prev_obs``, ``prev_actions`` and ``fresh`` (``(batch, ...)``) come from
-    `previous_steps`; the offset is 0 where ``fresh``.
-    """
-    rho = float(policy.config.noise_correlation)
-    carried = rho * (prev_actions - policy.action_mean(prev_obs))
-    return torch.where(fresh.reshape(-1, 1), torch.zeros_like(carried), carried)
-
-
 @torch.no_grad()
 def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: int,
                     seeds: list[int], generator: torch.Generator | None = None,
@@ -150,7 +115,7 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     """Reset ``envs`` with ``seeds`` and run ``policy`` (sampling) for ``num_steps`` steps.
 
     The action noise comes from ``generator``, or from ``noise`` (``(num_steps, num_envs,
-    1)``, see `draw_noise`) when given; with the policy's ``noise_correlation`` these
+    1)``, see `draw_noise`) when given; under the policy's ``exploration`` variant these
     standard normal draws are the innovations of the correlated noise.
     """
     n = envs.num_envs
@@ -167,7 +132,6 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
     first_return = np.full(n, np.nan)
     first_length = np.zeros(n, dtype=int)
     first_cut = np.zeros(n, dtype=bool)
-    rho = float(policy.config.noise_correlation)
     offsets, scales = torch.zeros((num_steps, n)), torch.ones((num_steps, n))
     previous = torch.zeros((n, 1))   # last step's exploration noise, normalised units
     fresh = torch.ones((n, 1), dtype=torch.bool)
@@ -177,15 +141,15 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
         valid[t] = torch.as_tensor(~autoreset)
         # One (n, 1) draw per step, as get_action_and_value would make it itself.
         xi = torch.randn((n, 1), generator=generator) if noise is None else noise[t]
-        offset = scale = None
-        if rho:
-            offset, scale = exploration_conditional(rho, previous, fresh)
+        # this step's exploration given the last step's noise (None, None: white)
+        offset, scale = policy.variants.noise_conditional(previous, fresh)
+        if offset is not None:
             offsets[t], scales[t] = offset[:, 0], scale[:, 0]
         action, logprob, _, value = policy.get_action_and_value(
             next_obs, noise=xi, state=policy.critic_input(next_state, offset),
             noise_offset=offset, noise_scale=scale)
         actions[t], logprobs[t], values[t] = action, logprob, value
-        if rho:
+        if offset is not None:
             previous = offset + scale * policy.action_std() * xi
             # An autoreset step's action is ignored; the step after it starts an episode.
             fresh = ~valid[t].reshape(n, 1)
@@ -202,7 +166,7 @@ def collect_rollout(envs: gym.vector.VectorEnv, policy: ActorCritic, num_steps: 
         autoreset = done
         next_obs, next_state = torch.as_tensor(o), _critic_states(info, n)
 
-    offset = exploration_conditional(rho, previous, fresh)[0] if rho else None
+    offset = policy.variants.noise_conditional(previous, fresh)[0]
     next_value = policy.get_value(next_obs, policy.critic_input(next_state, offset))
     return Rollout(obs, actions, logprobs, values, rewards, terminated, truncated, valid,
                    next_value, first_return, first_length, first_cut, states, offsets,
@@ -213,7 +177,8 @@ def previous_steps(rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, torch.
     """Each step's predecessor in its environment: its window ``(steps, envs, N, F)``,
     its action ``(steps, envs, 1)``, and ``fresh`` ``(steps, envs)``, True where there is
     none (the rollout's first step, and the first step after an autoreset), as
-    `collect_rollout` decides where correlated exploration starts afresh."""
+    `collect_rollout` decides where correlated exploration starts afresh
+    (`gustctrl.rl.variants.exploration.exogenous_offsets` reads them)."""
     prev_obs = torch.cat([rollout.obs[:1], rollout.obs[:-1]])
     prev_actions = torch.cat([rollout.actions[:1], rollout.actions[:-1]])
     fresh = torch.cat([torch.ones_like(rollout.valid[:1]), ~rollout.valid[:-1]])

@@ -81,7 +81,7 @@ def _pretrain(config: TrainConfig, cfg: Any, out_dir: str | Path | None, eval_ep
     meta = env.plant_meta
     env.close()
     torch.manual_seed(config.seed)
-    policy = ActorCritic.for_plant(meta, config.network)
+    policy = ActorCritic.for_plant(meta, config.network, config.variants)
     fit_seed = stream_seed(config.seed, "pretrain", 2)
     report = pretrain_policy(policy, data, cfg, seed=fit_seed, progress=progress)
     expert_reward = report.expert_mean_reward

@@ -3,7 +3,7 @@
 Runs the first policy given, deterministically, on ``--envs`` three-gust episodes of the
 plant (seeded 0, 1, ...), keeps every window it saw, and prints for each policy on those
 windows: the rms of its deterministic action, the rms difference from the first policy's
-action, and for a residual policy (``network.residual_kp``) the mean, rms and largest
+action, and for a residual policy (the ``residual`` variant) the mean, rms and largest
 magnitude of the network's correction to its P law, all in physical alpha_ddot. A
 policy's KL per PPO iteration bounds how fast that correction can grow; this measures
 how far it did.
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
             act = pol(w)[:, 0]
             first = act if first is None else first
             cells = [f"{act.pow(2).mean().sqrt():.3f}", f"{(act - first).pow(2).mean().sqrt():.4f}"]
-            if pol.config.residual_kp:
+            if pol.base_law(w) is not None:
                 corr = (pol.action_mean(w) - pol.base_law(w))[:, 0] * pol.action_half
                 cells += [f"{corr.mean():+.4f}", f"{corr.pow(2).mean().sqrt():.4f}",
                           f"{corr.abs().max():.4f}"]
