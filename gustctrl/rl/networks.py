@@ -243,8 +243,8 @@ class ActorCritic(nn.Module):
 
         ``env_state`` is `gustctrl.env.critic_state`, ``(batch, CRITIC_STATE_SIZE)``;
         ``noise_offset`` the exploration carried over from the previous step (``(batch,
-        1)``, normalised action units, as `gustctrl.rl.rollout.exploration_conditional`
-        gives it; None: none, as for an expert's or a deterministic policy's actions).
+        1)``, normalised action units, as the ``exploration`` variant gives it; None: none,
+        as for an expert's or a deterministic policy's actions).
         """
         parts = self.variants.critic_parts(self, env_state, noise_offset)
         return torch.cat([p.to(torch.float32) for p in parts], dim=-1) if parts else None

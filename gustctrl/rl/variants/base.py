@@ -160,8 +160,7 @@ def register(cls: type[Variant]) -> type[Variant]:
 
 
 def build(name: str, params: Any) -> Variant:
-    """The variant ``name`` with ``params``; ValueError naming an unknown name or key."""
-    require(name in REGISTRY, f"variants: unknown variant {name!r}; known: {sorted(REGISTRY)}")
+    """The registered variant ``name`` with ``params``; ValueError naming an unknown key."""
     cls = REGISTRY[name]
     require(isinstance(params, dict), f"variants.{name} must be a table of parameters, got "
             f"{type(params).__name__}")
