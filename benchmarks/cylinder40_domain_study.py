@@ -12,7 +12,7 @@ sponge of width SPONGE (0 = none), and prints the steady C_D of each (mean over 
 
 Usage: python benchmarks/cylinder40_domain_study.py --dx 0.05 --t-end 40
            --runs 6:0:2.5,12:4:4,20:6:4,...
-Results are merged into docs/results/cylinder40/study.json, one row per
+Results are merged into lab/results/validation/cylinder40_study.json, one row per
 (dx, t_end, edge, sponge, ylim, solver revision).
 """
 
@@ -26,7 +26,7 @@ from pathlib import Path
 from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.studies.validation import steady_drag
 
-OUT = Path("docs/results/cylinder40/study.json")
+OUT = Path("lab/results/validation/cylinder40_study.json")
 
 
 def main() -> None:

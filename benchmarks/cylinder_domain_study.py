@@ -38,6 +38,8 @@ from gustctrl.flow.solver import SOLVER_REVISION
 from gustctrl.studies.validation import WakeRun, shedding_cycles, shedding_stats
 
 OUT = Path("docs/results/cylinder100")
+#: The study's tables (run records, not user pages) go to the research folder.
+RECORDS = Path("lab/results/validation")
 # flow-state checkpoints of runs in progress (git-ignored; a run that finds its file resumes)
 CHECKPOINTS = Path("runs/cylinder100")
 
@@ -111,7 +113,8 @@ def main() -> None:
     # one record per grid, updated in place: a row is replaced only by the same run
     # evaluated over the same window by the same solver revision (rows without one are
     # revision 1)
-    record = OUT / f"study_dx{args.dx:g}.json"
+    RECORDS.mkdir(parents=True, exist_ok=True)
+    record = RECORDS / f"cylinder100_study_dx{args.dx:g}.json"
     old = json.loads(record.read_text()) if record.exists() else []
     new = {(r["label"], r["t_from"], r["solver"]) for r in rows}
     kept = [r for r in old if (r["label"], r.get("t_from"), r.get("solver", 1)) not in new]

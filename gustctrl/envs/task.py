@@ -57,7 +57,8 @@ def critic_state(gusts: GustSequence, step: int, episode_steps: int,
 
     The policy never sees this: it is for an asymmetric actor-critic, whose value
     function knows the gusts still to come, so that the advantages of a step no longer
-    carry the unpredictable size of the next gust (`gustctrl.rl`, ``network.critic_state``).
+    carry the unpredictable size of the next gust (`gustctrl.rl.variants.critic`,
+    ``variants.critic.state``).
     """
     out = np.zeros(CRITIC_STATE_SIZE, dtype=np.float32)
     out[0] = step / episode_steps
