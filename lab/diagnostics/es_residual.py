@@ -14,9 +14,10 @@ encoder and the hidden layers, come from the starting checkpoint and stay fixed)
 search space is small (33 numbers for the 32-wide head); the policy stays a transformer
 controller whose correction is refined by ES. Every iteration: ``--pairs`` antithetic
 pairs, each pair on one fresh training-split gust case (``train@<iteration>:single-N``,
-never an evaluation case), all 2 x pairs episodes batched on one IBPM plant; the gradient
-estimate of the centred-rank returns drives Adam. Every ``--eval-every`` iterations the
-current policy is saved and scored on ``--cases`` (float64 IBPM, as ``gustctrl evaluate``).
+or ``three-N`` for a three-gust run; never an evaluation case), all 2 x pairs episodes
+batched on one IBPM plant; the gradient estimate of the centred-rank returns drives
+Adam. Every ``--eval-every`` iterations the current policy is saved and scored on
+``--cases`` (float64 IBPM, as ``gustctrl evaluate``).
 
     python lab/diagnostics/es_residual.py CHECKPOINT --out lab/runs/quarter_single_es/run \
         [--iterations 100] [--pairs 12] [--sigma 0.003] [--lr 0.002] [--zero-head]
@@ -137,12 +138,14 @@ def main() -> None:
         log.append(row)
         print(f"[es] it {it:4d} {args.cases} {row['eval_mean']:.3f}", flush=True)
 
+    # the training cases: the case family of the run's gust count (single, three, eight)
+    family = {1: "single", 3: "three", 8: "eight"}[env_cfg.n_gusts]
     evaluate(0)
     t0 = time.perf_counter()
     for it in range(1, args.iterations + 1):
         eps = torch.as_tensor(rng.standard_normal((n, theta.numel())))
         weights = torch.cat([theta + args.sigma * eps, theta - args.sigma * eps]).float()
-        gusts = [c.gusts for c in parse_cases(f"train@{1000 + it}:single-{n}")]
+        gusts = [c.gusts for c in parse_cases(f"train@{1000 + it}:{family}-{n}")]
         ret = episode_returns(policy, env, weights, gusts + gusts, steps)
         plus, minus = ret[:n], ret[n:]
         ranks = centred_ranks(ret)
