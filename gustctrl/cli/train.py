@@ -100,8 +100,18 @@ def run_train(args: argparse.Namespace) -> int:
               "continue with --resume", file=sys.stderr)
         return 130
     last = trainer.curve[-1] if trainer.curve else {}
-    print(json.dumps({"out": str(out), "iteration": trainer.iteration,
-                      "mean_reward": last.get("mean_reward")}))
+    summary = {"out": str(out), "iteration": trainer.iteration,
+               "mean_reward": last.get("mean_reward")}
+    if trainer.config.refine is not None:
+        from gustctrl.rl.checkpoint import load_checkpoint
+        from gustctrl.rl.refine import CHECKPOINT_NAME as REFINED
+        from gustctrl.rl.refine import REFINE_DIR
+
+        refined = out / REFINE_DIR / REFINED
+        if refined.is_file():
+            summary.update(refined_policy=str(refined),
+                           refine_round=load_checkpoint(refined)["refine_round"])
+    print(json.dumps(summary))
     return 0
 
 

@@ -4,8 +4,9 @@ Modules, bottom up: `config` (dataclass run configurations, JSON/TOML), `normali
 (observation statistics owned by the policy), `networks` (transformer / LSTM / MLP
 actor-critics), `checkpoint` (atomic, verified files), `seeding` (the run's seed streams),
 `ppo` (CleanRL-style PPO and the resumable `Trainer`), `pretrain` (imitation of an expert
-controller), `training` (pretrain -> PPO, resume, transfer: what ``gustctrl train`` runs),
-`curves` (learning-curve CSV and plots) and `policy_controller` (a trained policy as a
+controller), `refine` (model-based refinement of a residual policy after PPO), `training`
+(pretrain -> PPO -> refine, resume, transfer: what ``gustctrl train`` runs), `curves`
+(learning-curve CSV and plots) and `policy_controller` (a trained policy as a
 `Controller`; the spec type ``"policy"`` builds one, see `gustctrl.controllers.spec`).
 """
 
@@ -16,6 +17,7 @@ from gustctrl.rl.config import (
     NetworkConfig,
     PPOConfig,
     PretrainConfig,
+    RefineConfig,
     TrainConfig,
     WarmStartConfig,
     load_config,
@@ -34,6 +36,7 @@ __all__ = [
     "PPOConfig",
     "PolicyController",
     "PretrainConfig",
+    "RefineConfig",
     "TrainConfig",
     "Trainer",
     "WarmStartConfig",

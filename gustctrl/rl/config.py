@@ -435,6 +435,39 @@ class RayConfig:
 
 
 @dataclass(frozen=True)
+class RefineConfig:
+    """Model-based refinement after the PPO iterations (`gustctrl.rl.refine`): ``rounds``
+    rounds, each running the policy and its base law on ``cases_per_round`` fresh
+    training-split cases (seeded ``case_seed + round``), then ``steps_per_round`` Adam
+    steps (``learning_rate``, gradient norm clipped to ``max_grad_norm``) on the
+    surrogate's reward. ``zero_correction`` starts from the residual's base law exactly
+    (the PPO iterations then only supply the features and the observation statistics).
+    Every ``save_every``-th round's policy is kept under ``OUT/refine/policies``.
+    Needs the ``residual`` variant.
+    """
+
+    rounds: int = 60
+    cases_per_round: int = 24
+    steps_per_round: int = 30
+    learning_rate: float = 5e-5
+    max_grad_norm: float = 1.0
+    case_seed: int = 2000
+    zero_correction: bool = True
+    save_every: int = 5
+
+    def validate(self) -> None:
+        for name in ("rounds", "cases_per_round", "steps_per_round", "save_every"):
+            _positive_int("refine", name, getattr(self, name))
+        _limited("refine", "rounds", self.rounds, "iterations")
+        _limited("refine", "cases_per_round", self.cases_per_round, "num_envs")
+        _in_range("refine", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
+        _in_range("refine", "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        _require(isinstance(self.case_seed, int) and not isinstance(self.case_seed, bool)
+                 and 0 <= self.case_seed < 2**31,
+                 f"refine.case_seed must be an integer in [0, 2**31), got {self.case_seed!r}")
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """A complete training run.
 
@@ -451,6 +484,7 @@ class TrainConfig:
     pretrain: PretrainConfig | None = None
     init: InitConfig = field(default_factory=InitConfig)
     warm_start: WarmStartConfig | None = None
+    refine: RefineConfig | None = None
     ray: RayConfig = field(default_factory=RayConfig)
     variants: dict[str, dict[str, Any]] = field(default_factory=dict)
     torch_threads: int = 1
@@ -462,7 +496,8 @@ class TrainConfig:
         _positive_int("config", "torch_threads", self.torch_threads)
         _limited("config", "torch_threads", self.torch_threads, "threads")
         _check_flags("config", self)
-        for section in ("env", "network", "ppo", "pretrain", "init", "warm_start", "ray"):
+        for section in ("env", "network", "ppo", "pretrain", "init", "warm_start", "refine",
+                        "ray"):
             part = getattr(self, section)
             if part is not None:
                 _check_flags(section, part)
@@ -476,6 +511,10 @@ class TrainConfig:
         if self.ppo.vector == "ray":
             self.ray.blocks(self.ppo.num_envs)
         Variants(self.variants).check(self)
+        if self.refine is not None:
+            _require("residual" in self.variants, "refine needs the residual variant "
+                     "(variants.residual): its base law is what the refinement starts from "
+                     "and is measured against")
         if self.warm_start is not None:
             _require(self.pretrain is None, "give either a warm_start or a pretrain "
                      "section: both would set the run's first policy")
@@ -515,7 +554,7 @@ class TrainConfig:
 _SECTIONS = {
     "env": EnvConfig, "network": NetworkConfig, "ppo": PPOConfig,
     "pretrain": PretrainConfig, "init": InitConfig, "warm_start": WarmStartConfig,
-    "ray": RayConfig,
+    "refine": RefineConfig, "ray": RayConfig,
 }
 
 

@@ -6,6 +6,8 @@ keep), a warm-start stage when ``config.warm_start`` is set (a cheaper run first
 ``OUT/warm_start``, whose policy is then transferred), expert pretraining when
 ``config.pretrain`` is set, or a fresh initialisation. A
 resumed run continues from ``out_dir/checkpoint.pt`` with the configuration saved there.
+When ``config.refine`` is set, the finished PPO run is then refined
+(`gustctrl.rl.refine`) in ``OUT/refine``, which a resume also continues.
 Both hold the output directory for the whole run (`gustctrl.rl.rundir.own_run_dir`), so
 a second process on the same directory is refused instead of overwriting the first.
 """
@@ -41,6 +43,7 @@ from gustctrl.rl.pretrain import (
     make_expert,
     pretrain_policy,
 )
+from gustctrl.rl.refine import REFINE_DIR, refine
 from gustctrl.rl.rundir import own_run_dir
 from gustctrl.rl.seeding import env_seeds, stream_seed
 
@@ -199,6 +202,8 @@ def _train(config: TrainConfig | None, out: Path, resume: bool,
             trainer.plot()
     finally:
         trainer.close()
+    if trainer.config.refine is not None and trainer.iteration >= trainer.config.ppo.iterations:
+        refine(trainer.config, out / REFINE_DIR, out / CHECKPOINT_NAME, progress=progress)
     return trainer
 
 

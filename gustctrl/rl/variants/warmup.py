@@ -67,9 +67,13 @@ class CriticWarmup(Variant):
         return self.iterations == 0
 
     def check(self, variants: Variants, config: Any) -> None:
-        require(self.iterations < config.ppo.iterations,
-                f"{self.where}.iterations must be an integer from 1 to ppo.iterations - 1 "
-                f"({config.ppo.iterations - 1}), got {self.iterations!r}")
+        # Before a refinement (the refine section) PPO may be all warm-up: it then only
+        # calibrates the observation statistics and the critic, and the refinement moves
+        # the actor.
+        top = config.ppo.iterations - (getattr(config, "refine", None) is None)
+        name = "ppo.iterations" + ("" if top == config.ppo.iterations else " - 1")
+        require(self.iterations <= top, f"{self.where}.iterations must be an integer from 1 "
+                f"to {name} ({top}), got {self.iterations!r}")
 
     def critic_only(self, iteration: int) -> bool:
         return iteration < self.iterations
