@@ -131,6 +131,7 @@ def test_gustctrl_train_runs_ppo_then_the_refinement(tmp_path, capsys):
     assert summary["refine_round"] == 2
     refined = tmp_path / "run" / REFINE_DIR / "checkpoint.pt"
     assert summary["refined_policy"] == str(refined)
+    assert (tmp_path / "run" / REFINE_DIR / "learning_curve.png").is_file()
     policy = load_policy(refined)              # a policy checkpoint, as policy:checkpoint=
     assert policy.base_law(torch.zeros(1, policy.window, policy.obs_size)) is not None
     # resuming a finished run changes nothing

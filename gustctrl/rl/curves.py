@@ -3,7 +3,8 @@
 The plot follows the paper's Figs. learning_mid_single / learning_mid_three /
 learning_quarter_single: episode reward against episode (one episode of every parallel
 environment per iteration), the mean over seeds as a solid line with a +-1 std band,
-and a dashed moving average (window 50) of the mean.
+and a dashed moving average (window 50) of the mean. `plot_refine_curve` draws a
+refinement's rounds (`gustctrl.rl.refine`).
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import numpy as np
 
 from gustctrl.errors import file_problem
 
-__all__ = ["moving_average", "plot_learning_curves", "read_curve_csv", "write_curve_csv"]
+__all__ = ["moving_average", "plot_learning_curves", "plot_refine_curve", "read_curve_csv",
+           "write_curve_csv"]
 
 
 def write_curve_csv(path: str | Path, rows: Sequence[Mapping[str, float]]) -> Path:
@@ -124,3 +126,40 @@ def plot_learning_curves(runs: Mapping[str, Sequence[str | Path]], path: str | P
     plt.close(fig)
     return path
 
+
+
+def plot_refine_curve(csv_path: str | Path, path: str | Path, title: str | None = None) -> Path:
+    """The curve of a refinement (`gustctrl.rl.refine`): the policy's and the base law's
+    mean reward per round on that round's fresh training cases (top), and their paired
+    difference per round with its moving average over 10 rounds (bottom)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = read_curve_csv(csv_path)
+    for key in ("round", "base_reward", "difference", "wins"):
+        if key not in c:
+            raise ValueError(f"refinement curve {csv_path} has no {key!r} column")
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.4, 5.2), dpi=120, sharex=True)
+    top.plot(c["round"], c["mean_reward"], color="C3", lw=1.2, label="refined policy")
+    top.plot(c["round"], c["base_reward"], color="0.4", lw=1.0, ls="--", label="base law")
+    top.set_ylabel("mean episode reward")
+    top.legend(loc="lower right")
+    bottom.axhline(0.0, color="0.5", lw=0.8)
+    bottom.bar(c["round"], c["difference"], color="C3", alpha=0.45, width=0.8,
+               label="policy - base law, that round's cases")
+    bottom.plot(c["round"], moving_average(c["difference"], 10), color="C3", lw=1.4,
+                label="moving average (10 rounds)")
+    bottom.set_xlabel("round (fresh training cases each)")
+    bottom.set_ylabel("paired difference")
+    bottom.legend(loc="upper left", fontsize=8)
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3)
+    top.set_title(title or "model-based refinement")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path

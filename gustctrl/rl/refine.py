@@ -168,7 +168,8 @@ class Refiner:
     """A resumable refinement in ``out_dir``, from the policy checkpoint ``start``.
 
     After every round it writes ``checkpoint.pt`` (atomically: the policy, the optimiser,
-    the round and the curve), ``learning_curve.csv`` and, every ``refine.save_every``
+    the round and the curve), ``learning_curve.csv`` (``learning_curve.png`` at the end,
+    `plot`) and, every ``refine.save_every``
     rounds, the round's policy under ``policies/`` (a policy checkpoint, as
     ``policy:checkpoint=`` reads).
     """
@@ -285,6 +286,12 @@ class Refiner:
                             self.policy_checkpoint())
         curves.write_curve_csv(self.out_dir / CURVE_NAME, self.curve)
 
+    def plot(self) -> Path:
+        """``learning_curve.png`` of the rounds so far (`gustctrl.rl.curves.plot_refine_curve`)."""
+        return curves.plot_refine_curve(self.out_dir / CURVE_NAME,
+                                        self.out_dir / "learning_curve.png",
+                                        title=f"{self.config.name}: refinement")
+
     def close(self) -> None:
         if self._env is not None:
             self._env.close()
@@ -300,6 +307,8 @@ def refine(config: TrainConfig, out_dir: str | Path, start: str | Path, *,
                else Refiner(config, out, start))
     try:
         refiner.train(rounds, progress=progress)
+        if refiner.curve:
+            refiner.plot()
     finally:
         refiner.close()
     return refiner
