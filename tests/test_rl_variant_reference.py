@@ -53,7 +53,7 @@ EXTRA = {
 #: fresh policy).
 INIT = {"configs/mid_three_residual_anneal.json":
         "lab/runs/mid_three_residual_p50_exact_ar09_lr3_exo_s2/checkpoint.pt",
-        "lab/configs/mid_three_frozen_norm.json": "controllers/ibpm_quarter_three/policy.pt",
+        "lab/configs/mid_three_frozen_norm.json": "lab/runs/quarter_three_transfer/checkpoint.pt",
         "lab/configs/mid_three_residual_p50_exact_ar09_lr3_adv0.json": None}
 #: Old checkpoints whose run is resumed for one more (tiny) iteration.
 RESUME = ["lab/runs/mid_three_residual_p50_exact_ar09_lr3_exo_s2/checkpoint.pt"]
@@ -76,6 +76,9 @@ def tiny(config: TrainConfig) -> TrainConfig:
         changes.update({"pretrain.episodes": 2, "pretrain.epochs": 1})
     if config.warm_start is not None:
         changes["warm_start.iterations"] = 1
+    if config.refine is not None:  # pinned: the PPO part; the refinement has its own tests
+        changes.update({"refine.rounds": 1, "refine.cases_per_round": 2,
+                        "refine.steps_per_round": 1})
     return config.override(**changes)
 
 
