@@ -10,7 +10,7 @@ the plate, the sensors and the pressure-jump arrows at four consecutive control 
 
     python benchmarks/lift_decomposition.py \\
         --quarter onnx:path=exported/ibpm_quarter_single.onnx \\
-        --mid onnx:path=exported/ibpm_mid_three_residual.onnx \\
+        --mid onnx:path=exported/ibpm_mid_three_refined.onnx \\
         --case single-15:0 --out gustctrl-out/lift_decomposition
 
 writes ``decomp_<pivot>.png``, ``vorticity_<pivot>.png`` and ``decomposition.json`` (the

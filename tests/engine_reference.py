@@ -40,9 +40,11 @@ from gustctrl.plant.factory import make_plant
 PATH = Path(__file__).resolve().parent / "data" / "engine_reference.npz"
 ROOT = Path(__file__).resolve().parent.parent
 IBPM_COARSE = {"grid": COARSE.to_dict()}
-#: The shipped controllers (controllers/registry.json) and the pivot each was trained at.
+#: Learned controllers (shipped in controllers/registry.json, or retired with their ONNX
+#: file to lab/retired/) and the pivot each was trained at.
 ONNX = {"onnx_quarter_single": ("exported/ibpm_quarter_single.onnx", "quarter"),
-        "onnx_mid_three_residual": ("exported/ibpm_mid_three_residual.onnx", "mid"),
+        "onnx_mid_three_residual": (
+            "lab/retired/ibpm_mid_three_residual/ibpm_mid_three_residual.onnx", "mid"),
         "onnx_linear_mid_single": ("exported/linear_mid_single.onnx", "mid")}
 CLASSICAL = {"p": "p:kp=20", "pid": "pid:kp=20,ki=50,kd=0.5"}
 _TRAJ = ("t", "cl", "cd", "alpha", "alpha_dot", "cl_ref", "commanded", "applied",

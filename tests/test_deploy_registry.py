@@ -84,8 +84,9 @@ def test_labels_tell_imitation_from_rl():
 
     assert entry(pretrain_expert="pid:kp=1", iterations=None).label.startswith("imitation x (")
     assert entry(pretrain_expert="p:kp=50", iterations=77).label.startswith("RL x (")
-    # a residual policy: its P law plus PPO's correction, no imitation
-    assert get_shipped("ibpm_mid_three_residual").label.startswith("RL ")
+    # a residual policy: its PID law plus a refined correction, no imitation
+    assert get_shipped("ibpm_mid_three_refined").label.startswith("RL ")
+    assert get_shipped("ibpm_mid_three_refined").trained_on["refine_rounds"] == 50
     assert get_shipped("linear_mid_single").label.startswith("RL ")  # pretrained + 50 PPO
 
 

@@ -100,13 +100,17 @@ def test_files_without_the_record_still_load_and_verify():
     from gustctrl.rl.policy_controller import PolicyController
 
     entries = load_registry()
-    assert len(entries) >= 4
+    old = [e for e in entries if OnnxController(e.onnx).info.trained_plant is None]
+    assert len(old) >= 2  # shipped before the record existed
     for e in entries:
         assert e.verify() == [], e.name
         info = OnnxController(e.onnx).info
-        assert info.trained_plant is None and info.trained_on()["plant"] == e.trained_on["plant"]
+        assert info.trained_on()["plant"] == e.trained_on["plant"]
         checkpoint = e.files["checkpoint"]
-        assert trained_plant(checkpoint) is None
+        if e in old:
+            assert trained_plant(checkpoint) is None
+        else:  # the newer files carry the record, in the ONNX metadata and the checkpoint
+            assert info.trained_plant.kind == trained_plant(checkpoint).kind == "ibpm"
         assert PolicyController.from_checkpoint(checkpoint).trained_plant == e.trained_on["plant"]
 
 

@@ -131,7 +131,10 @@ def test_the_spec_is_canonical_and_only_policy_variants_travel_with_the_policy()
 
 
 def _expected_variants(config: dict) -> dict:
-    """The variant table the flat keys of a saved config mean, worked out by hand."""
+    """The variant table the flat keys of a saved config mean, worked out by hand (a
+    config saved after the refactor carries its table, complete)."""
+    if config.get("variants"):
+        return config["variants"]
     net, ppo = config.get("network", {}), config.get("ppo", {})
     out: dict = {}
     if net.get("residual_kp") or net.get("residual_pid"):

@@ -499,6 +499,8 @@ def _trained_on(state: Mapping[str, Any]) -> dict[str, Any]:
         "dt_control": float(meta["dt_control"]), "action_limits": list(meta["action_limits"]),
         "seed": config.get("seed"), "iterations": state.get("iteration"),
         "pretrain_expert": pretrain.get("expert"), "config_name": config.get("name"),
+        # a policy refined after PPO (gustctrl.rl.refine) says after how many rounds
+        **({"refine_rounds": int(state["refine_round"])} if "refine_round" in state else {}),
     }
 
 
