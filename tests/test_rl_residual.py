@@ -304,8 +304,11 @@ def test_a_round_ascends_the_surrogate_and_is_measured_against_the_base_law(refi
 def test_a_killed_refinement_resumes_to_the_same_policy(refine_start, tmp_path):
     cfg = TrainConfig.from_dict(REFINE_CFG)
     straight = refine(cfg, tmp_path / "a", refine_start)
-    refine(cfg, tmp_path / "b", refine_start, rounds=1)              # killed after round 1
-    again = refine(cfg, tmp_path / "b", refine_start)
+    copy = tmp_path / "start.pt"
+    copy.write_bytes(refine_start.read_bytes())
+    refine(cfg, tmp_path / "b", copy, rounds=1)                      # killed after round 1
+    copy.unlink()  # the resume needs only its own checkpoint
+    again = refine(cfg, tmp_path / "b", copy)
     assert again.round == straight.round == 2
     a, b = straight.policy.state_dict(), again.policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)

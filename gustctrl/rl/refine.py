@@ -174,20 +174,23 @@ class Refiner:
     ``policy:checkpoint=`` reads).
     """
 
-    def __init__(self, config: TrainConfig, out_dir: str | Path, start: str | Path) -> None:
+    def __init__(self, config: TrainConfig, out_dir: str | Path, start: str | Path, *,
+                 _saved: dict[str, Any] | None = None) -> None:
         if config.refine is None:
             raise ValueError(f"config {config.name!r} has no refine section")
         self.config, self.cfg = config, config.refine
         self.out_dir = Path(out_dir)
         torch.set_num_threads(config.torch_threads)
-        state = load_checkpoint(start)
+        state = _saved if _saved is not None else load_checkpoint(start)
         self.plant_meta = dict(state["plant_meta"])
         self.policy = load_policy(state).eval()
         if self.policy.base_law(torch.zeros(1, self.policy.window, self.policy.obs_size)) is None:
             raise ValueError("refine needs a residual policy (variants.residual): the base "
                              "law is what the refinement is measured against")
-        if self.cfg.zero_correction:
+        if self.cfg.zero_correction and _saved is None:
             _zero_correction(self.policy)
+        # the base law is the policy with a zero output layer: its output does not depend
+        # on the encoder, so a resumed refinement rebuilds it from its own policy
         self.base = copy.deepcopy(self.policy)
         _zero_correction(self.base)
         self.params = [q for name, q in self.policy.named_parameters()
@@ -203,11 +206,11 @@ class Refiner:
 
     @classmethod
     def resume(cls, config: TrainConfig, out_dir: str | Path) -> Refiner:
-        """Continue the refinement saved in ``out_dir`` where it stopped."""
+        """Continue the refinement saved in ``out_dir`` where it stopped (its own
+        checkpoint is all it needs: the start need not exist any more)."""
         state = load_checkpoint(Path(out_dir) / CHECKPOINT_NAME)
         saved = state["refine"]
-        refiner = cls(config, out_dir, saved["start"])
-        refiner.policy.load_state_dict(state["policy_state"])
+        refiner = cls(config, out_dir, saved["start"], _saved=state)
         refiner.optimizer.load_state_dict(saved["optimizer_state"])
         refiner.round = int(saved["round"])
         refiner.curve = [dict(row) for row in saved["curve"]]
