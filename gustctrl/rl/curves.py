@@ -96,6 +96,8 @@ def plot_learning_curves(runs: Mapping[str, Sequence[str | Path]], path: str | P
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from gustctrl.result_plots import save_figure
+
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     for k, (label, files) in enumerate(runs.items()):
         if not files:
@@ -120,12 +122,9 @@ def plot_learning_curves(runs: Mapping[str, Sequence[str | Path]], path: str | P
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    path = save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
-
 
 
 def plot_refine_curve(csv_path: str | Path, path: str | Path, title: str | None = None) -> Path:
@@ -136,6 +135,8 @@ def plot_refine_curve(csv_path: str | Path, path: str | Path, title: str | None 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from gustctrl.result_plots import save_figure
 
     c = read_curve_csv(csv_path)
     for key in ("round", "base_reward", "difference", "wins"):
@@ -158,8 +159,6 @@ def plot_refine_curve(csv_path: str | Path, path: str | Path, title: str | None 
         ax.grid(alpha=0.3)
     top.set_title(title or "model-based refinement")
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
+    path = save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
