@@ -55,7 +55,7 @@ import torch
 from gustctrl import __version__
 from gustctrl.evaluation import parse_cases
 from gustctrl.plant.linear import LinearPlant
-from gustctrl.plant.observation import n_features
+from gustctrl.plant.observation import observation_vector
 from gustctrl.reward import RewardConfig
 from gustctrl.rl import curves
 from gustctrl.rl.checkpoint import FORMAT, load_checkpoint, load_policy, save_checkpoint
@@ -80,26 +80,14 @@ def observation_sensitivity(plant_meta: dict[str, Any], steps: int) -> np.ndarra
     pitch acceleration (row 0: the measurement at the end of that control step), in the
     layout of `gustctrl.plant.observation` for ``plant_meta``."""
     extras = list(plant_meta.get("observation_extras") or [])
-    sensors = list(plant_meta["sensor_positions"])
+    # a unit pulse leaves alpha ramping: no pitch limit may cut a sensitivity short
     plant = LinearPlant(pivot=float(plant_meta["pivot"]), model="fitted",
-                        dt_control=float(plant_meta["dt_control"]), sensor_positions=sensors)
-    m, n_s = plant.sampled, len(sensors)
-
-    def to_obs(y: np.ndarray) -> np.ndarray:  # the model's rows: [C_L, alpha, alpha_dot, C_dp]
-        extra = {"alpha_dot": y[2], "action": 0.0}
-        return np.concatenate([y[3:3 + n_s], [y[0], y[1]], [extra[e] for e in extras]])
-
-    x = np.asarray(m.Ba, dtype=float).copy()
-    rows = [to_obs(m.C @ x + m.Da)]
-    for _ in range(steps - 1):
-        x = m.Ad @ x
-        rows.append(to_obs(m.C @ x))
-    h = np.stack(rows)
-    if "action" in extras:  # the window's applied action is the action itself
-        h[0, n_s + 2 + extras.index("action")] = 1.0
-    if h.shape[1] != n_features(n_s, extras):
-        raise AssertionError("observation_sensitivity disagrees with the observation layout")
-    return h
+                        dt_control=float(plant_meta["dt_control"]),
+                        sensor_positions=list(plant_meta["sensor_positions"]),
+                        alpha_limit=1e9)
+    plant.reset()  # at rest, no gust: the measurements are the pulse's response alone
+    return np.stack([observation_vector(plant.step(1.0 if k == 0 else 0.0)[0], extras)
+                     for k in range(steps)])
 
 
 @torch.no_grad()
