@@ -301,8 +301,10 @@ def test_a_round_ascends_the_surrogate_and_is_measured_against_the_base_law(refi
     assert (tmp_path / "policies" / "round_0001.pt").is_file()
 
 
-def test_a_killed_refinement_resumes_to_the_same_policy(refine_start, tmp_path):
-    cfg = TrainConfig.from_dict(REFINE_CFG)
+@pytest.mark.parametrize("replay", [1, 2])
+def test_a_killed_refinement_resumes_to_the_same_policy(refine_start, tmp_path, replay):
+    cfg = TrainConfig.from_dict({**REFINE_CFG,
+                                 "refine": {**REFINE_CFG["refine"], "replay_rounds": replay}})
     straight = refine(cfg, tmp_path / "a", refine_start)
     copy = tmp_path / "start.pt"
     copy.write_bytes(refine_start.read_bytes())
@@ -313,6 +315,19 @@ def test_a_killed_refinement_resumes_to_the_same_policy(refine_start, tmp_path):
     a, b = straight.policy.state_dict(), again.policy.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert [r["difference"] for r in again.curve] == [r["difference"] for r in straight.curve]
+    # with replay, round 2's surrogate holds round 1's episodes too, restored on resume
+    assert len(again.replay) == replay
+    saved = load_checkpoint(tmp_path / "b" / "checkpoint.pt")["refine"]["replay"]
+    assert len(saved) == (replay if replay > 1 else 0)
+    if replay > 1:
+        assert torch.equal(saved[0]["Y"], straight.replay[0][0])
+        assert sum(y.shape[0] for y, _ in straight.replay) == 2 * cfg.refine.cases_per_round
+        # replay episodes that do not fit the policy are refused, by file
+        state = load_checkpoint(tmp_path / "b" / "checkpoint.pt")
+        state["refine"]["replay"][0]["Y"] = state["refine"]["replay"][0]["Y"][:, :, :2]
+        save_checkpoint(tmp_path / "c" / "checkpoint.pt", state)
+        with pytest.raises(ValueError, match=r"c/checkpoint\.pt: its replay episodes"):
+            refine(cfg, tmp_path / "c", refine_start)
 
 
 def test_gustctrl_train_runs_ppo_then_the_refinement(tmp_path, capsys):
@@ -339,6 +354,7 @@ def test_gustctrl_train_runs_ppo_then_the_refinement(tmp_path, capsys):
     ({"refine": {"learning_rate": -1.0}}, "refine.learning_rate"),
     ({"refine": {"zero_correction": "yes"}}, "refine.zero_correction"),
     ({"refine": {"case_seed": -3}}, "refine.case_seed"),
+    ({"refine": {"replay_rounds": 0}}, "refine.replay_rounds"),
     ({"refine": {"step": 3}}, "unknown key"),
 ])
 def test_bad_refine_sections_are_refused_by_name(change, message):

@@ -443,6 +443,8 @@ class RefineConfig:
     surrogate's reward. ``zero_correction`` starts from the residual's base law exactly
     (the PPO iterations then only supply the features and the observation statistics).
     Every ``save_every``-th round's policy is kept under ``OUT/refine/policies``.
+    ``replay_rounds`` > 1 adds the episodes of the previous rounds (up to that many rounds
+    in all) to each round's surrogate: more cases per gradient, no more plant episodes.
     Needs the ``residual`` variant.
     """
 
@@ -454,12 +456,15 @@ class RefineConfig:
     case_seed: int = 2000
     zero_correction: bool = True
     save_every: int = 5
+    replay_rounds: int = 1
 
     def validate(self) -> None:
-        for name in ("rounds", "cases_per_round", "steps_per_round", "save_every"):
+        for name in ("rounds", "cases_per_round", "steps_per_round", "save_every",
+                     "replay_rounds"):
             _positive_int("refine", name, getattr(self, name))
         _limited("refine", "rounds", self.rounds, "iterations")
         _limited("refine", "cases_per_round", self.cases_per_round, "num_envs")
+        _limited("refine", "replay_rounds", self.replay_rounds, "num_envs")
         _in_range("refine", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         _in_range("refine", "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
         _require(isinstance(self.case_seed, int) and not isinstance(self.case_seed, bool)

@@ -26,6 +26,10 @@ One round, read top to bottom in `Refiner.run_round`:
    (`observation_sensitivity`; the pressure jumps, the lift, alpha, alpha_dot, and the
    applied action itself). It is exact at the data's actions and first-order accurate
    near them; on the fitted linear plant itself it is exact everywhere.
+   With ``refine.replay_rounds`` > 1 the surrogate also holds the episodes of the
+   previous rounds (their data and their actions, exact there as well): the policy moves
+   little per round, so they stay first-order accurate, and the gradient averages over
+   more gust cases at no extra plant cost.
 3. ``refine.steps_per_round`` Adam steps on the surrogate's mean episode reward
    (`gustctrl.reward`), back-propagated through the closed loop: the policy reads its own
    surrogate windows, so the gradient sees how a correction now changes later
@@ -189,6 +193,8 @@ class Refiner:
         self.round = 0
         self.curve: list[dict[str, float]] = []
         self.start = str(start)
+        # the surrogate episodes of the last ``replay_rounds`` rounds, oldest first
+        self.replay: list[tuple[torch.Tensor, torch.Tensor]] = []
         self._env: Any = None
         self._H: torch.Tensor | None = None
 
@@ -202,6 +208,15 @@ class Refiner:
         refiner.optimizer.load_state_dict(saved["optimizer_state"])
         refiner.round = int(saved["round"])
         refiner.curve = [dict(row) for row in saved["curve"]]
+        replay = saved.get("replay", [])  # absent in checkpoints of single-round surrogates
+        for item in replay:
+            Y, A = item.get("Y"), item.get("A")
+            if not (isinstance(Y, torch.Tensor) and isinstance(A, torch.Tensor) and Y.ndim == 3
+                    and A.shape == (*Y.shape[:1], Y.shape[1] - 1)
+                    and Y.shape[2] == refiner.policy.obs_size):
+                raise ValueError(f"{Path(out_dir) / CHECKPOINT_NAME}: its replay episodes "
+                                 "do not fit the policy")
+        refiner.replay = [(item["Y"], item["A"]) for item in replay]
         return refiner
 
     # -- one round ----------------------------------------------------------------------
@@ -220,6 +235,9 @@ class Refiner:
         mid = float(self.policy.action_mid.reshape(-1)[0])
         Y = torch.as_tensor(data["Y"][:n][keep], dtype=torch.float32)
         A = torch.as_tensor(mid + half * data["a"][:n][keep], dtype=torch.float32)
+        self.replay = [*self.replay, (Y, A)][-cfg.replay_rounds:]
+        Y = torch.cat([y for y, _ in self.replay])
+        A = torch.cat([a for _, a in self.replay])
         if self._H is None or self._H.shape[0] != Y.shape[1] - 1:
             self._H = torch.as_tensor(observation_sensitivity(self.plant_meta, Y.shape[1] - 1),
                                       dtype=torch.float32)
@@ -271,7 +289,9 @@ class Refiner:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         save_checkpoint(self.out_dir / CHECKPOINT_NAME, self.policy_checkpoint(refine={
             "round": self.round, "start": self.start, "curve": self.curve,
-            "optimizer_state": self.optimizer.state_dict()}))
+            "optimizer_state": self.optimizer.state_dict(),
+            "replay": [{"Y": y, "A": a} for y, a in self.replay] if self.cfg.replay_rounds > 1
+            else []}))
         if self.round % self.cfg.save_every == 0 or self.round == self.cfg.rounds:
             save_checkpoint(self.out_dir / "policies" / f"round_{self.round:04d}.pt",
                             self.policy_checkpoint())
