@@ -284,6 +284,15 @@ def test_the_surrogate_is_exact_on_the_fitted_linear_plant(refine_start):
         value = surrogate_return(other, Y, A, H, len(meta["sensor_positions"]), RewardConfig())
     assert abs(truth["returns"].mean() - data["returns"].mean()) > 0.05
     assert float(value) == pytest.approx(truth["returns"].mean(), abs=2e-3)
+    # restarted from the data every 7 steps: exact at the data's own policy, and between
+    # the data and the other policy's truth (a change reaches only 7 steps ahead)
+    with torch.no_grad():
+        at_data = surrogate_return(base, Y, A, H, len(meta["sensor_positions"]),
+                                   RewardConfig(), horizon=7)
+        short = surrogate_return(other, Y, A, H, len(meta["sensor_positions"]),
+                                 RewardConfig(), horizon=7)
+    assert float(at_data) == pytest.approx(data["returns"].mean(), abs=2e-3)
+    assert abs(float(short) - float(value)) > 1e-3
 
 
 def test_a_round_ascends_the_surrogate_and_is_measured_against_the_base_law(refine_start,
@@ -299,6 +308,25 @@ def test_a_round_ascends_the_surrogate_and_is_measured_against_the_base_law(refi
     assert row["surrogate_start"] == pytest.approx(row["mean_reward"], abs=1e-3)
     assert row["surrogate_end"] > row["surrogate_start"]
     assert (tmp_path / "policies" / "round_0001.pt").is_file()
+
+
+def test_an_ensemble_surrogate_is_exact_at_the_data_and_steps_elsewhere(refine_start,
+                                                                        tmp_path):
+    rows, states = [], []
+    for scales in ([1.0], [1.0, 1.01]):
+        cfg = TrainConfig.from_dict({**REFINE_CFG, "refine": {
+            **REFINE_CFG["refine"], "sensitivity_scales": scales}})
+        assert cfg.refine.sensitivity_scales == tuple(scales)
+        refiner = Refiner(cfg, tmp_path / str(len(scales)), refine_start)
+        try:
+            rows.append(refiner.run_round())
+        finally:
+            refiner.close()
+        states.append(refiner.policy.state_dict())
+    # every member is exact at the data: the same start value, the same data
+    assert rows[1]["surrogate_start"] == pytest.approx(rows[1]["mean_reward"], abs=1e-3)
+    assert rows[0]["mean_reward"] == rows[1]["mean_reward"]
+    assert not all(torch.equal(states[0][k], states[1][k]) for k in states[0])
 
 
 @pytest.mark.parametrize("replay", [1, 2])
@@ -355,6 +383,9 @@ def test_gustctrl_train_runs_ppo_then_the_refinement(tmp_path, capsys):
     ({"refine": {"zero_correction": "yes"}}, "refine.zero_correction"),
     ({"refine": {"case_seed": -3}}, "refine.case_seed"),
     ({"refine": {"replay_rounds": 0}}, "refine.replay_rounds"),
+    ({"refine": {"horizon": 0}}, "refine.horizon"),
+    ({"refine": {"sensitivity_scales": []}}, "refine.sensitivity_scales"),
+    ({"refine": {"sensitivity_scales": [1.0, "x"]}}, "refine.sensitivity_scales"),
     ({"refine": {"step": 3}}, "unknown key"),
 ])
 def test_bad_refine_sections_are_refused_by_name(change, message):

@@ -445,6 +445,10 @@ class RefineConfig:
     Every ``save_every``-th round's policy is kept under ``OUT/refine/policies``.
     ``replay_rounds`` > 1 adds the episodes of the previous rounds (up to that many rounds
     in all) to each round's surrogate: more cases per gradient, no more plant episodes.
+    ``horizon`` restarts the surrogate from the data every that many steps
+    (`gustctrl.rl.refine.surrogate_return`); ``None``: one surrogate per episode.
+    ``sensitivity_scales`` averages the surrogate over copies of the model's sensitivity
+    with its pressure and lift entries scaled by each factor (``(1.0,)``: the model's).
     Needs the ``residual`` variant.
     """
 
@@ -457,6 +461,12 @@ class RefineConfig:
     zero_correction: bool = True
     save_every: int = 5
     replay_rounds: int = 1
+    horizon: int | None = None
+    sensitivity_scales: tuple[float, ...] = (1.0,)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.sensitivity_scales, list):  # from JSON
+            object.__setattr__(self, "sensitivity_scales", tuple(self.sensitivity_scales))
 
     def validate(self) -> None:
         for name in ("rounds", "cases_per_round", "steps_per_round", "save_every",
@@ -465,6 +475,15 @@ class RefineConfig:
         _limited("refine", "rounds", self.rounds, "iterations")
         _limited("refine", "cases_per_round", self.cases_per_round, "num_envs")
         _limited("refine", "replay_rounds", self.replay_rounds, "num_envs")
+        scales = self.sensitivity_scales
+        _require(isinstance(scales, (tuple, list)) and 0 < len(scales) <= 16
+                 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                         and 0.0 < x < 10.0 for x in scales),
+                 "refine.sensitivity_scales must be 1 to 16 numbers in (0, 10), "
+                 f"got {scales!r}")
+        if self.horizon is not None:
+            _positive_int("refine", "horizon", self.horizon)
+            _limited("refine", "horizon", self.horizon, "episode_steps")
         _in_range("refine", "learning_rate", self.learning_rate, 0.0, 1.0, lo_open=True)
         _in_range("refine", "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
         _require(isinstance(self.case_seed, int) and not isinstance(self.case_seed, bool)

@@ -30,6 +30,12 @@ One round, read top to bottom in `Refiner.run_round`:
    previous rounds (their data and their actions, exact there as well): the policy moves
    little per round, so they stay first-order accurate, and the gradient averages over
    more gust cases at no extra plant cost.
+   With ``refine.sensitivity_scales`` the surrogate is an ensemble: the flow's entries
+   of H (pressures and lift) scaled by each factor, the reward averaged over them. All
+   members are exact at the data. Why: at quarter chord the PID's loop is within a few
+   per cent of a period-two instability through the lift's instantaneous (added-mass)
+   response to alpha_ddot, and a member with a larger response makes a correction that
+   erodes that margin pay for it along the data's own trajectories.
 3. ``refine.steps_per_round`` Adam steps on the surrogate's mean episode reward
    (`gustctrl.reward`), back-propagated through the closed loop: the policy reads its own
    surrogate windows, so the gradient sees how a correction now changes later
@@ -124,7 +130,8 @@ def closed_loop_data(policies: list[ActorCritic], env: Any, gusts: list) -> dict
 
 
 def surrogate_return(policy: ActorCritic, Y: torch.Tensor, A: torch.Tensor, H: torch.Tensor,
-                     cl_index: int, reward: RewardConfig) -> torch.Tensor:
+                     cl_index: int, reward: RewardConfig,
+                     horizon: int | None = None) -> torch.Tensor:
     """Mean episode reward of ``policy`` on the surrogates of the episodes ``Y`` (``(n, T +
     1, F)`` observation vectors) driven by the physical applied actions ``A`` (``(n, T)``),
     differentiable in the policy's parameters.
@@ -132,13 +139,22 @@ def surrogate_return(policy: ActorCritic, Y: torch.Tensor, A: torch.Tensor, H: t
     The policy's window is rebuilt from the surrogate's vectors as
     `gustctrl.plant.observation.ObservationWindow` does (the first vector fills it); the
     pitch-limit penalty is not modelled (episodes that hit it are left out of the data).
+    With a ``horizon``, the surrogate restarts from the data every ``horizon`` steps (the
+    window, the previous action and the actions so far are the data's again): a change
+    of the actions then reaches at most ``horizon`` steps ahead, where the linear
+    sensitivity is trusted, not the whole episode. It is exact at the data either way.
     """
     n, t1, f = Y.shape
     win = Y[:, :1].expand(n, policy.window, f)
     acts: list[torch.Tensor] = []
     total = torch.zeros(n)
     prev = torch.zeros(n)
+    lags = torch.arange(1 - policy.window, 1)
     for k in range(t1 - 1):
+        if horizon and k and k % horizon == 0:
+            acts = list(A[:, :k].unbind(1))
+            prev = A[:, k - 1]
+            win = Y[:, torch.clamp(lags + k, min=0)]
         a = policy(win)[:, 0]                       # physical, clamped to the limits
         acts.append(a)
         change = torch.stack(acts, 1) - A[:, :k + 1]
@@ -242,12 +258,18 @@ class Refiner:
             self._H = torch.as_tensor(observation_sensitivity(self.plant_meta, Y.shape[1] - 1),
                                       dtype=torch.float32)
         cl_index = len(self.plant_meta["sensor_positions"])
+        # the flow's entries (pressures and lift, up to cl_index) of H are the model's;
+        # alpha, alpha_dot and the action are kinematics, exact at any scale
+        flow = torch.zeros(self._H.shape[1])
+        flow[:cl_index + 1] = 1.0
+        Hs = [self._H * (1.0 + (scale - 1.0) * flow) for scale in cfg.sensitivity_scales]
         values = []
         self.policy.train()
         for _ in range(cfg.steps_per_round):
             self.optimizer.zero_grad()
-            value = surrogate_return(self.policy, Y, A, self._H, cl_index,
-                                     self.config.env.reward)
+            value = sum(surrogate_return(self.policy, Y, A, H, cl_index,
+                                         self.config.env.reward, cfg.horizon)
+                        for H in Hs) / len(Hs)
             (-value).backward()
             torch.nn.utils.clip_grad_norm_(self.params, cfg.max_grad_norm)
             self.optimizer.step()

@@ -65,7 +65,8 @@ ROOT = Path(__file__).resolve().parents[2]
 #: (task name, pivot, case set of the best classical controller, the cases studied)
 TASKS = (("quarter/single-15", "quarter", "single-15", "single-15:0-4"),
          ("quarter/three-45", "quarter", "three-45", "three-45:0-2"),
-         ("mid/three-45", "mid", "three-45", "three-45:0-2"))
+         ("mid/three-45", "mid", "three-45", "three-45:0-2"),
+         ("quarter/eight-15", "quarter", "eight-15", "eight-15:0-2"))
 REWARD = RewardConfig()
 EPS = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7)
 
@@ -83,7 +84,8 @@ def affine_map(pivot: str, case: Case, n: int) -> tuple[np.ndarray, np.ndarray]:
     pulse = simulate(plant, OpenLoop(np.r_[1.0, np.zeros(n - 1)]), None, n_steps=n).cl[1:]
     idx = np.arange(n)[:, None] - np.arange(n)[None, :]
     G = np.where(idx >= 0, pulse[np.clip(idx, 0, None)], 0.0)
-    a = np.random.default_rng(0).uniform(-1, 1, n)
+    # small enough that a 200-step random walk of alpha_dot stays inside the pitch limit
+    a = np.random.default_rng(0).uniform(-1, 1, n) * (1.0 if n <= 100 else 0.1)
     check = simulate(plant, OpenLoop(a), case.gusts, n_steps=n).cl[1:]
     err = float(np.max(np.abs(G @ a + c - check)))
     if err > 1e-9:
@@ -194,6 +196,10 @@ def recorded_best(pivot: str, task_set: str) -> tuple[str, dict[str, Any], dict[
     data = json.loads((ROOT / "controllers" / "baselines.json").read_text())
     entry = next(e for e in data[pivot] if e["label"] == label)
     rec = json.loads((ROOT / entry["results"][task_set]["file"]).read_text())
+    if isinstance(rec, list):  # a file of several controllers: the one with the spec
+        rec = next(r for r in rec if r["controller"].get("type") == spec["type"]
+                   and all(r["controller"].get(k) == v for k, v in spec.items()
+                           if k in ("kp", "ki", "kd")))
     return label, spec, {p["case"]: float(p["reward"]) for p in rec["per_case"]}
 
 
@@ -271,9 +277,11 @@ def main() -> None:
     ap.add_argument("--forms", default="c_open,c_fb,c_pid",
                     help="forms of (c): c_open starts from replay (a), c_fb from (b) and keeps "
                     "the PID, c_pid starts from the PID's run and replays open loop")
-    ap.add_argument("--tasks", default=",".join(t[0] for t in TASKS),
+    ap.add_argument("--tasks", default=",".join(t[0] for t in TASKS[:3]),
                     help="comma-separated task names (default all)")
     ap.add_argument("--linear-only", action="store_true")
+    ap.add_argument("--steps", type=int, default=100,
+                    help="episode length: 200 for the eight-gust task (run it on its own)")
     args = ap.parse_args()
     if args.table is not None:
         print(table(args.table))
@@ -283,7 +291,7 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    n = 100
+    n = args.steps
     t_start = time.time()
     out: dict[str, Any] = {"command": "lab/diagnostics/headroom.py", "args": vars(args) | {
                                "out": str(args.out)}, "n_steps": n,

@@ -9,7 +9,8 @@ measurements, per observation entry (relative 2-norm error):
   open loop, once as they are and once with +1 (physical) at step 30;
 - at rest: no gust, a pulse of +1 at step 0 (the plant's own impulse response).
 
-    python lab/diagnostics/sensitivity_check.py CHECKPOINT [--case train@5:three-1] [--dtype float64]
+    python lab/diagnostics/sensitivity_check.py CHECKPOINT [--case train@5:three-1]
+        [--dtype float64]
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ policy's IBPM return on those *same* cases measured again after k Adam steps (k 
 round's fresh cases is generalisation; if it does not, the surrogate itself misleads.
 
     python lab/diagnostics/surrogate_realised.py CONFIG CHECKPOINT [--round 1] [--at 3 10 30]
+        [--horizon H] [--lr LR]
 """
 
 from __future__ import annotations
@@ -29,10 +30,15 @@ def main() -> None:
     ap.add_argument("checkpoint")
     ap.add_argument("--round", type=int, default=1)
     ap.add_argument("--at", type=int, nargs="+", default=[3, 10, 30])
+    ap.add_argument("--horizon", type=int, default=None, help="surrogate restarts (refine.horizon)")
+    ap.add_argument("--lr", type=float, default=None, help="learning rate (default: the config's)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     cfg = load_config(args.config)
     r = Refiner(cfg, "/tmp/surrogate_realised", args.checkpoint)
+    if args.lr is not None:
+        for group in r.optimizer.param_groups:
+            group["lr"] = args.lr
     n = r.cfg.cases_per_round
     cases = f"train@{r.cfg.case_seed + args.round}:{_FAMILY[cfg.env.n_gusts]}-{n}"
     gusts = [c.gusts for c in parse_cases(cases)]
@@ -55,14 +61,14 @@ def main() -> None:
     r.policy.train()
     for k in range(1, max(args.at) + 1):
         r.optimizer.zero_grad()
-        v = surrogate_return(r.policy, Y, A, H, cl, cfg.env.reward)
+        v = surrogate_return(r.policy, Y, A, H, cl, cfg.env.reward, args.horizon)
         (-v).backward()
         torch.nn.utils.clip_grad_norm_(r.params, r.cfg.max_grad_norm)
         r.optimizer.step()
         if k in args.at:
             r.policy.eval()
             with torch.no_grad():
-                vs = float(surrogate_return(r.policy, Y, A, H, cl, cfg.env.reward))
+                vs = float(surrogate_return(r.policy, Y, A, H, cl, cfg.env.reward, args.horizon))
             got = closed_loop_data([r.policy], env1, gusts)["returns"]
             rows.append({"steps": k, "surrogate": vs, "plant": float(got.mean()),
                          "plant_minus_base": float((got - base).mean()),
@@ -73,6 +79,7 @@ def main() -> None:
     env1.close()
     if args.out:
         json.dump({"config": args.config, "checkpoint": args.checkpoint, "cases": cases,
+                   "horizon": args.horizon, "lr": args.lr,
                    "rows": rows}, open(args.out, "w"), indent=1)
 
 

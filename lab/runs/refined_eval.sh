@@ -5,7 +5,7 @@
 # choice (three-90:45-89, eight-30:15-29, single-30:15-29), float64 IBPM as gustctrl
 # evaluate, against the best classical controller of each task (controllers/baselines.json,
 # best_for), which is rerun on the fresh sets in the same call.
-# Usage: lab/runs/refined_eval.sh quarter_three|mid_three|quarter_single POLICY.pt OUTDIR
+# Usage: lab/runs/refined_eval.sh quarter_three|mid_three|quarter_single|quarter_eight POLICY.pt OUTDIR
 set -e
 task=$1; pol=$2; out=$3
 mkdir -p "$out"
@@ -25,6 +25,10 @@ mid_three)
   E --pivot mid -c policy:checkpoint=$pol -c "$MID_KT" --cases three-90:45-89 --batch 45 --out $out/three90_fresh.json
   E --pivot mid -c policy:checkpoint=$pol --cases eight-15 --batch 15 --out $out/eight15.json
   E --pivot mid -c policy:checkpoint=$pol -c "$MID_TUNED" -c "$MID_KT" --cases eight-30:15-29 --batch 15 --out $out/eight30_fresh.json
+  ;;
+quarter_eight)
+  E --pivot quarter -c policy:checkpoint=$pol --cases eight-15 --batch 15 --out $out/eight15.json
+  E --pivot quarter -c policy:checkpoint=$pol -c @$B/pid_three_quarter.json --cases eight-30:15-29 --batch 15 --out $out/eight30_fresh.json
   ;;
 quarter_single)
   E --pivot quarter -c policy:checkpoint=$pol --cases single-15 --batch 15 --out $out/single15.json
@@ -47,6 +51,10 @@ paired_mid_three)
   P $out/eight15.json --against docs/results/ibpm_mid_eight/baselines.json --baseline "$MID_TUNED" --out $out/paired_eight15.json
   P $out/eight30_fresh.json --against $out/eight30_fresh.json --baseline "$MID_TUNED" --out $out/paired_eight30_fresh.json
   P $out/eight30_fresh.json --against $out/eight30_fresh.json --baseline "$MID_KT" --out $out/paired_eight30_fresh_kt.json
+  ;;
+paired_quarter_eight)
+  P $out/eight15.json --against $B/quarter_eight15.json --baseline @$B/pid_three_quarter.json --out $out/paired_eight15.json
+  P $out/eight30_fresh.json --against $out/eight30_fresh.json --baseline @$B/pid_three_quarter.json --out $out/paired_eight30_fresh.json
   ;;
 paired_quarter_single)
   P $out/single15.json --against $B/quarter_single15_pid_three.json --out $out/paired_single15.json
