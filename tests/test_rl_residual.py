@@ -211,6 +211,55 @@ def test_pid_spec_round_trip_and_bad_setups(run_pid):
                                run_pid[0] / "checkpoint.pt")
 
 
+def test_the_smoothed_correction_is_a_two_step_mean_in_torch_and_onnx(run_pid, tmp_path):
+    state = load_checkpoint(run_pid[0] / "checkpoint.pt")
+    plain = load_policy(state)
+    with torch.no_grad():  # a correction large enough to see
+        plain.actor_mean[-1].weight.normal_(0.0, 0.5)
+        plain.actor_mean[-1].bias.fill_(0.1)
+    spec = plain.spec()
+    assert "smooth" not in spec["variants"]["residual"]      # earlier specs unchanged
+    spec["variants"]["residual"]["smooth"] = True
+    smooth = ActorCritic.from_spec(spec)
+    smooth.load_state_dict(plain.state_dict())
+    assert ActorCritic.from_spec(smooth.spec()).variants.get("residual").smooth is True
+    obs = torch.randn(8, plain.window, plain.obs_size) * 0.1
+    earlier = torch.cat([obs[:, :1], obs[:, :-1]], 1)
+    with torch.no_grad():
+        law = plain.base_law(obs)
+        c_now = plain.action_mean(obs) - law
+        c_before = plain.action_mean(earlier) - plain.base_law(earlier)
+        want = law + 0.5 * (c_now + c_before)
+        torch.testing.assert_close(smooth.action_mean(obs), want, rtol=0, atol=1e-6)
+        assert (c_now - c_before).abs().max() > 1e-3     # the two windows' corrections differ
+        # a window filled with one vector (an episode's start): the same as without
+        full = obs[:, :1].expand_as(obs).contiguous()
+        torch.testing.assert_close(smooth(full), plain(full), rtol=0, atol=1e-6)
+    # the exported graph computes the same from the window alone (no state of its own)
+    state = {**state, "policy_spec": smooth.spec(), "policy_state": smooth.state_dict()}
+    path = tmp_path / "smooth.pt"
+    save_checkpoint(path, state)
+    deployed = OnnxController(export_checkpoint(path, tmp_path / "smooth.onnx"))
+    for k in range(len(obs)):
+        got = deployed.session.run([deployed.output_name],
+                                   {deployed.input_name: obs.numpy()[k:k + 1]})[0]
+        np.testing.assert_allclose(got.reshape(-1), smooth(obs[k:k + 1]).detach().numpy().ravel(),
+                                   rtol=0, atol=1e-5)
+    # gustctrl controllers smooth writes the same policy from the unsmoothed file
+    plain_path = tmp_path / "plain.pt"
+    save_checkpoint(plain_path, {**state, "policy_spec": plain.spec(),
+                                 "policy_state": plain.state_dict()})
+    assert main(["controllers", "smooth", str(plain_path), str(tmp_path / "cli.pt")]) == 0
+    again = load_policy(tmp_path / "cli.pt")
+    torch.testing.assert_close(again(obs), smooth(obs), rtol=0, atol=0)
+    assert load_checkpoint(tmp_path / "cli.pt")["derived_from"]["checkpoint"] == str(plain_path)
+    assert main(["controllers", "smooth", str(tmp_path / "cli.pt"), str(tmp_path / "x.pt")]) == 2
+    assert not (tmp_path / "x.pt").exists()
+    with pytest.raises(ValueError, match=r"variants\.residual\.smooth"):
+        TrainConfig.from_dict({**PID_CFG, "variants": {"residual": {
+            "pid": PID_SPEC, "smooth": "yes"}}}).validate()
+
+
 # -- model-based refinement of a residual policy (gustctrl.rl.refine): the surrogate is
 # exact on the fitted linear plant for any change of the policy, a round ascends the
 # surrogate, a run resumed after a kill ends bit for bit where an uninterrupted one does,

@@ -169,7 +169,11 @@ def test_the_config_saved_in_an_old_checkpoint_means_the_same(path):
     # the policy's own spec (flat keys of its network config) builds the same network
     policy = load_policy(state)
     for name in ("residual", "critic"):
-        assert policy.variants.spec().get(name) == cfg.variants.get(name), name
+        spec = policy.variants.spec().get(name)
+        if name == "residual" and "derived_from" in state:
+            # `gustctrl controllers smooth` set the filter after training, and says so
+            assert spec.pop("smooth") is True
+        assert spec == cfg.variants.get(name), name
     assert policy.variants.spec().get("exploration", {}).get("correlation") == \
         cfg.variants.get("exploration", {}).get("correlation")
     window = torch.zeros(1, policy.window, policy.obs_size)

@@ -54,6 +54,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     help="headline results as a JSON object")
     sh.add_argument("--replace", action="store_true", help="replace an entry of that name")
     sh.set_defaults(func=run_ship)
+    sm = sub.add_parser("smooth", help="a residual policy with its correction averaged over "
+                        "two control steps (no gain at period two), as a new checkpoint")
+    sm.add_argument("checkpoint", type=Path, help="a residual policy's checkpoint")
+    sm.add_argument("out", type=Path, help="the policy file to write")
+    sm.set_defaults(func=run_smooth)
     rx = sub.add_parser("reexport", help="export the shipped ONNX files again from their "
                         "checkpoints and record their new sha256")
     rx.add_argument("names", nargs="*", metavar="NAME", help="entries (default all)")
@@ -137,6 +142,13 @@ def run_ship(args: argparse.Namespace) -> int:
     entry = ship(args.name, args.checkpoint, description=args.description, files=files,
                  summary=summary, registry=args.registry, replace=args.replace)
     print(f"shipped {entry.name}: {entry.onnx} ({entry.label})")
+    return 0
+
+
+def run_smooth(args: argparse.Namespace) -> int:
+    from gustctrl.rl.checkpoint import smooth_correction
+
+    print(f"wrote {smooth_correction(args.checkpoint, args.out)}")
     return 0
 
 

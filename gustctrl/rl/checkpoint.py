@@ -11,6 +11,7 @@ new one, never a partial file. A truncated or altered file fails the hash check 
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import os
@@ -24,7 +25,7 @@ from gustctrl.plant.factory import PlantSpec, recorded_plant
 from gustctrl.rl.networks import ActorCritic
 
 __all__ = ["FORMAT", "CheckpointError", "load_checkpoint", "load_policy", "save_checkpoint",
-           "trained_plant"]
+           "smooth_correction", "trained_plant"]
 
 FORMAT = 1
 _MAGIC = b"gustctrl-checkpoint"
@@ -99,6 +100,29 @@ def load_policy(path_or_state: str | Path | dict[str, Any]) -> ActorCritic:
     for p in policy.parameters():
         p.requires_grad_(False)
     return policy
+
+
+def smooth_correction(source: str | Path, out: str | Path) -> Path:
+    """Write to ``out`` the residual policy of ``source`` with its correction averaged over
+    two control steps (``variants.residual.smooth``, `gustctrl.rl.variants.residual`): the
+    same weights, no gain of the correction at period two; no retraining. The file records
+    where it came from (``derived_from``). ValueError if ``source`` is no residual policy."""
+    state = load_checkpoint(source)
+    spec = copy.deepcopy(state["policy_spec"])
+    residual = (spec.get("variants") or {}).get("residual")
+    if not residual:
+        raise ValueError(f"{source}: not a residual policy (variants.residual), so it has no "
+                         "correction to smooth")
+    if residual.get("smooth"):
+        raise ValueError(f"{source}: its correction is smoothed already")
+    residual["smooth"] = True
+    ActorCritic.from_spec(spec).load_state_dict(state["policy_state"])  # it still loads
+    keep = ("format", "gustctrl_version", "policy_state", "plant_meta", "config",
+            "iteration", "refine_round")
+    return save_checkpoint(out, {**{k: state[k] for k in keep if k in state},
+                                 "policy_spec": spec, "derived_from": {
+                                     "checkpoint": str(source),
+                                     "change": "variants.residual.smooth = true, no retraining"}})
 
 
 def trained_plant(path_or_state: str | Path | dict[str, Any]) -> PlantSpec | None:

@@ -270,7 +270,7 @@ class ActorCritic(nn.Module):
         return self.critic(belief_v).squeeze(-1)
 
     def _mean(self, obs: torch.Tensor, belief_pi: torch.Tensor) -> torch.Tensor:
-        mean = self.actor_mean(belief_pi)
+        mean = self.variants.correction(self, obs, self.actor_mean(belief_pi))
         law = self.base_law(obs)
         return mean if law is None else mean + law
 

@@ -84,6 +84,11 @@ class Variant:
         """A fixed law under the policy mean (normalised action, ``(batch, 1)``), or None."""
         return None
 
+    def correction(self, policy: Any, obs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        """The network's output ``mean`` for the windows ``obs`` as the policy uses it
+        (``(batch, 1)``; unchanged unless a variant filters it)."""
+        return mean
+
     def critic_size(self, policy: Any) -> int:
         """How many numbers this variant adds to what the value head reads."""
         return 0
@@ -228,6 +233,11 @@ class Variants:
         laws = [law for v in self.members if (law := v.base_law(policy, obs)) is not None]
         require(len(laws) <= 1, "variants: more than one base law under the policy")
         return laws[0] if laws else None
+
+    def correction(self, policy: Any, obs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        for v in self.members:
+            mean = v.correction(policy, obs, mean)
+        return mean
 
     def critic_size(self, policy: Any) -> int:
         return sum(v.critic_size(policy) for v in self.members)

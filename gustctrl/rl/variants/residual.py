@@ -16,6 +16,14 @@ a_{k-1} the applied action the window holds (``env.observation_extras`` must lis
 learns a correction to it. The exported controller carries the PID in these weights, with
 no state of its own. (Flat keys of older configurations: ``network.residual_kp``,
 ``network.residual_pid``.)
+
+``"smooth": true`` averages the correction with the one the network gives for the window
+one step earlier (the window shifted by one, its oldest entry repeated; at an episode's
+start the two are the same): a two-step mean has no gain at period two. Why: at quarter
+chord the tuned PID's loop is within a few per cent of a period-two instability through
+the lift's instantaneous (added-mass) response to alpha_ddot, and a correction that acts
+at period two can tip it into a limit cycle on long episodes. Still a function of the
+window, so the exported controller has no state either.
 """
 
 from __future__ import annotations
@@ -50,8 +58,18 @@ class Residual(Variant):
 
     kp: float = 0.0
     pid: str = ""
+    smooth: bool = False
+
+    def params(self) -> dict[str, Any]:
+        # without the filter, the table (and every saved spec) is what it was before it
+        out = super().params()
+        if not self.smooth:
+            out.pop("smooth")
+        return out
 
     def validate(self) -> None:
+        require(isinstance(self.smooth, bool), f"{self.where}.smooth must be true or false, "
+                f"got {self.smooth!r}")
         in_range(self.where, "kp", self.kp, 0.0, 1e4)
         require(isinstance(self.pid, str), f"{self.where}.pid must be a PID spec string, "
                 f"got {self.pid!r}")
@@ -127,6 +145,12 @@ class Residual(Variant):
         else:
             law = self.kp * obs[..., -1, policy.cl_index:policy.cl_index + 1]
         return (law.to(policy.action_half.dtype) - policy.action_mid) / policy.action_half
+
+    def correction(self, policy: Any, obs: torch.Tensor, mean: torch.Tensor) -> torch.Tensor:
+        if not self.smooth:
+            return mean
+        earlier = torch.cat([obs[..., :1, :], obs[..., :-1, :]], dim=-2)
+        return 0.5 * (mean + policy.actor_mean(policy.encoder(policy.normalizer(earlier))))
 
     @classmethod
     def on_transfer(cls, old: Variant | None, new: Variant | None, checkpoint: str,
