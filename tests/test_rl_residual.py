@@ -260,6 +260,21 @@ def test_the_smoothed_correction_is_a_two_step_mean_in_torch_and_onnx(run_pid, t
             "pid": PID_SPEC, "smooth": "yes"}}}).validate()
 
 
+def test_smoothing_reads_the_flat_keys_of_older_policies(tmp_path):
+    """ibpm_mid_three_refined names its PID with the network's flat keys of older specs."""
+    from pathlib import Path
+
+    from gustctrl.rl.checkpoint import smooth_correction
+
+    source = Path(__file__).resolve().parents[1] / "controllers/ibpm_mid_three_refined/policy.pt"
+    assert "variants" not in load_checkpoint(source)["policy_spec"]
+    smooth = load_policy(smooth_correction(source, tmp_path / "mid.pt"))
+    assert smooth.variants.get("residual").smooth is True
+    plain = load_policy(source)
+    full = torch.zeros(1, plain.window, plain.obs_size)   # an episode's start: the same
+    torch.testing.assert_close(smooth(full), plain(full), rtol=0, atol=0)
+
+
 # -- model-based refinement of a residual policy (gustctrl.rl.refine): the surrogate is
 # exact on the fitted linear plant for any change of the policy, a round ascends the
 # surrogate, a run resumed after a kill ends bit for bit where an uninterrupted one does,

@@ -108,8 +108,9 @@ def smooth_correction(source: str | Path, out: str | Path) -> Path:
     same weights, no gain of the correction at period two; no retraining. The file records
     where it came from (``derived_from``). ValueError if ``source`` is no residual policy."""
     state = load_checkpoint(source)
-    spec = copy.deepcopy(state["policy_spec"])
-    residual = (spec.get("variants") or {}).get("residual")
+    # the canonical spec: older policies name their residual law with flat network keys
+    spec = copy.deepcopy(ActorCritic.from_spec(state["policy_spec"]).spec())
+    residual = spec["variants"].get("residual")
     if not residual:
         raise ValueError(f"{source}: not a residual policy (variants.residual), so it has no "
                          "correction to smooth")
