@@ -11,7 +11,6 @@ new one, never a partial file. A truncated or altered file fails the hash check 
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import io
 import os
@@ -108,8 +107,9 @@ def smooth_correction(source: str | Path, out: str | Path) -> Path:
     same weights, no gain of the correction at period two; no retraining. The file records
     where it came from (``derived_from``). ValueError if ``source`` is no residual policy."""
     state = load_checkpoint(source)
-    # the canonical spec: older policies name their residual law with flat network keys
-    spec = copy.deepcopy(ActorCritic.from_spec(state["policy_spec"]).spec())
+    # the canonical spec (a fresh dict): older policies name their residual law with flat
+    # network keys
+    spec = ActorCritic.from_spec(state["policy_spec"]).spec()
     residual = spec["variants"].get("residual")
     if not residual:
         raise ValueError(f"{source}: not a residual policy (variants.residual), so it has no "

@@ -279,9 +279,14 @@ class ActorCritic(nn.Module):
         ``(batch, 1)``: the policy mean less the network's correction (None: none)."""
         return self.variants.base_law(self, obs)
 
+    def actor_belief(self, obs: torch.Tensor) -> torch.Tensor:
+        """What the actor head reads for raw windows ``obs``: the normalised windows
+        through the (policy) encoder."""
+        return self.encoder(self.normalizer(obs))
+
     def action_mean(self, obs: torch.Tensor) -> torch.Tensor:
         """Policy mean in the normalised action space, ``(batch, 1)``."""
-        return self._mean(obs, self.encoder(self.normalizer(obs)))
+        return self._mean(obs, self.actor_belief(obs))
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Deterministic physical action alpha_ddot for a raw window batch, ``(batch, 1)``."""

@@ -150,7 +150,7 @@ class Residual(Variant):
         if not self.smooth:
             return mean
         earlier = torch.cat([obs[..., :1, :], obs[..., :-1, :]], dim=-2)
-        return 0.5 * (mean + policy.actor_mean(policy.encoder(policy.normalizer(earlier))))
+        return 0.5 * (mean + policy.actor_mean(policy.actor_belief(earlier)))
 
     @classmethod
     def on_transfer(cls, old: Variant | None, new: Variant | None, checkpoint: str,
